@@ -1,0 +1,6 @@
+/* Red = the volume texture at (uv, slice_depth); green/blue echo uv for orientation checks. */
+void main()
+{
+  float value = texture(volume_texture, vec3(uv, slice_depth)).r;
+  out_colour = vec4(value, uv, 1.0);
+}

@@ -1,0 +1,100 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``PIV_RENDER``: final renders and ``blender --background`` through the GPU drawing core.
+
+``bl_use_gpu_context`` is what gives background mode a GPU context at all (Mesa llvmpipe via
+EGL on machines without a GPU), so this engine is also what the GPU tests render through.
+"""
+
+import time
+
+import bpy
+
+from .offscreen import render_to_array
+from . import scene_draw
+
+
+class LastRender:
+    """Pixels and timing of the latest frame, for the statistics panel and for tests
+    (background mode gives no access to the Render Result image's pixels)."""
+
+    pixels = None
+    frame_ms = 0.0
+    width = 0
+    height = 0
+
+
+def render_size(render_settings):
+    scale = render_settings.resolution_percentage / 100.0
+    return (max(1, int(render_settings.resolution_x * scale)),
+            max(1, int(render_settings.resolution_y * scale)))
+
+
+def world_background(scene):
+    """Premultiplied RGBA behind the volumes: transparent film, else the world colour."""
+    if scene.render.film_transparent or scene.world is None:
+        return (0.0, 0.0, 0.0, 0.0) if scene.render.film_transparent else (0.0, 0.0, 0.0, 1.0)
+    world = scene.world
+    colour = tuple(world.color)
+    tree = getattr(world, "node_tree", None)
+    if tree is not None:
+        for node in tree.nodes:
+            if node.type == "BACKGROUND":
+                rgba = node.inputs["Color"].default_value
+                strength = node.inputs["Strength"].default_value
+                colour = tuple(c * strength for c in rgba[:3])
+                break
+    return (*colour[:3], 1.0)
+
+
+class PIV_RENDER(bpy.types.RenderEngine):
+    bl_idname = "PIV_RENDER"
+    bl_label = "Pre-Integrated Volumes"
+    bl_use_gpu_context = True
+    bl_use_preview = False
+
+    def render(self, depsgraph):
+        scene = depsgraph.scene
+        width, height = render_size(scene.render)
+        start = time.perf_counter()
+        try:
+            pixels = render_to_array(
+                width, height,
+                lambda _offscreen: scene_draw.draw_for_render(self, depsgraph, width, height),
+                clear_colour=world_background(scene))
+        except Exception as error:  # a failed frame must not take Blender down
+            self.report({"ERROR"}, f"Pre-Integrated Volumes render failed: {error}")
+            raise
+        LastRender.pixels = pixels
+        LastRender.frame_ms = (time.perf_counter() - start) * 1000.0
+        LastRender.width, LastRender.height = width, height
+
+        result = self.begin_result(0, 0, width, height)
+        result.layers[0].passes["Combined"].rect = pixels.reshape(-1, 4)
+        self.end_result(result)
+
+
+def compatible_panels():
+    """Panels of other engines that make sense here (output, format, dimensions, film)."""
+    wanted = {"RENDER_PT_format", "RENDER_PT_frame_range", "RENDER_PT_output",
+              "RENDER_PT_encoding", "RENDER_PT_color_management", "RENDER_PT_film",
+              "DATA_PT_lens", "DATA_PT_camera", "DATA_PT_context_volume",
+              "DATA_PT_volume_file", "DATA_PT_volume_grids"}
+    return [panel for name in wanted if (panel := getattr(bpy.types, name, None)) is not None]
+
+
+classes = (PIV_RENDER,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    for panel in compatible_panels():
+        panel.COMPAT_ENGINES.add(PIV_RENDER.bl_idname)
+
+
+def unregister():
+    for panel in compatible_panels():
+        panel.COMPAT_ENGINES.discard(PIV_RENDER.bl_idname)
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
+    LastRender.pixels = None
