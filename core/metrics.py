@@ -1,0 +1,110 @@
+"""Image error metrics for renderer-vs-reference comparisons (DESIGN.md §8).
+
+Inputs are premultiplied, scene-linear images ``(H, W, 4)`` RGBA or ``(H, W, 3)`` RGB (the
+renderer outputs, row order irrelevant as long as both agree).
+
+- ``rmse``: root mean square over all pixels and the three RGB channels of the
+  premultiplied linear RGB. With ``background`` given, both images are first composited
+  over it (then it is the RMSE of what a viewer sees). Alpha is not included; compare it
+  with ``max_abs(..., channels="alpha")`` or ``rmse(a[..., 3:], b[..., 3:])``.
+- ``max_abs``: largest absolute difference over pixels and the chosen channels.
+- ``ciede2000_stats``: (mean, 95th percentile) of CIEDE2000 through colour-science:
+  composite over ``background`` (default black), clip to [0, 1], treat as linear sRGB
+  (no transfer function decoding), -> CIE XYZ -> CIE L*a*b* under D65 (2° observer).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+__all__ = ["rmse", "max_abs", "ciede2000", "ciede2000_stats", "composite_rgb"]
+
+
+def composite_rgb(image, background=None) -> np.ndarray:
+    """Premultiplied ``image`` -> RGB float64; over ``background`` (RGB) when given.
+
+    An RGB image (3 channels) is taken as opaque and returned unchanged.
+    """
+    img = np.asarray(image, dtype=np.float64)
+    if img.shape[-1] not in (3, 4):
+        raise ValueError(f"expected RGB or RGBA in the last axis, got shape {img.shape}")
+    rgb = img[..., :3]
+    if background is None or img.shape[-1] == 3:
+        return rgb
+    bg = np.asarray(background, dtype=np.float64)[..., :3]
+    return rgb + (1.0 - img[..., 3:4]) * bg
+
+
+def _check_pair(a, b):
+    a = np.asarray(a)
+    b = np.asarray(b)
+    if a.shape != b.shape:
+        raise ValueError(f"shape mismatch: {a.shape} vs {b.shape}")
+    return a, b
+
+
+def rmse(a, b, background=None) -> float:
+    """RMSE of linear premultiplied RGB (composited over ``background`` when given)."""
+    a, b = _check_pair(a, b)
+    diff = composite_rgb(a, background) - composite_rgb(b, background)
+    return float(np.sqrt(np.mean(diff * diff)))
+
+
+def max_abs(a, b, channels: str = "rgba") -> float:
+    """Max absolute difference; ``channels``: ``"rgba"`` (all present), ``"rgb"`` or ``"alpha"``."""
+    a, b = _check_pair(a, b)
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if channels == "rgb":
+        a, b = a[..., :3], b[..., :3]
+    elif channels == "alpha":
+        if a.shape[-1] != 4:
+            raise ValueError("alpha requested from an image without an alpha channel")
+        a, b = a[..., 3], b[..., 3]
+    elif channels != "rgba":
+        raise ValueError("channels must be 'rgba', 'rgb' or 'alpha'")
+    return float(np.max(np.abs(a - b))) if a.size else 0.0
+
+
+def _import_colour():
+    # colour-science warns at import about optional SciPy/Matplotlib; they are not needed here.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import colour
+    return colour
+
+
+def linear_srgb_to_lab(rgb) -> np.ndarray:
+    """Linear sRGB in [0, 1] -> CIE L*a*b* (D65, L in [0, 100]) via colour-science."""
+    colour = _import_colour()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        xyz = colour.RGB_to_XYZ(
+            np.asarray(rgb, dtype=np.float64),
+            colour.RGB_COLOURSPACES["sRGB"],
+            apply_cctf_decoding=False,
+        )
+        d65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+        return colour.XYZ_to_Lab(xyz, d65)
+
+
+def ciede2000(a, b, background=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Per-pixel CIEDE2000 between two premultiplied images composited over ``background``."""
+    a, b = _check_pair(a, b)
+    rgb_a = np.clip(composite_rgb(a, background), 0.0, 1.0)
+    rgb_b = np.clip(composite_rgb(b, background), 0.0, 1.0)
+    colour = _import_colour()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(
+            colour.delta_E(linear_srgb_to_lab(rgb_a), linear_srgb_to_lab(rgb_b), method="CIE 2000"),
+            dtype=np.float64,
+        )
+
+
+def ciede2000_stats(a, b, background=(0.0, 0.0, 0.0)):
+    """``(mean, p95)`` of per-pixel CIEDE2000 (see module docstring for the pipeline)."""
+    delta = ciede2000(a, b, background=background).ravel()
+    return float(np.mean(delta)), float(np.percentile(delta, 95.0))
