@@ -1,17 +1,21 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Pre-Integrated Volumes: registration only; everything else lives in the sub-packages."""
+"""Pre-Integrated Volumes: registration only; everything else lives in the sub-packages.
 
-from . import properties, renderer, operators, ui
+The sub-packages are imported inside register() so that importing this package has no side
+effects (test runners and tools may import it under another name)."""
 
-# Order matters: properties before the classes that point at them, UI last.
-_modules = (properties, renderer, operators, ui)
+
+def _modules():
+    from . import properties, renderer, operators, ui
+    # Order matters: properties before the classes that point at them, UI last.
+    return (properties, renderer, operators, ui)
 
 
 def register():
-    for module in _modules:
+    for module in _modules():
         module.register()
 
 
 def unregister():
-    for module in reversed(_modules):
+    for module in reversed(_modules()):
         module.unregister()

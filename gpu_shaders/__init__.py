@@ -51,3 +51,47 @@ def slice_preview_shader():
         return gpu.shader.create_from_info(info)
 
     return cached_shader("slice_preview", build)
+
+
+TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
+CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
+
+# Mirrors the struct in volume_params.glsl: 2 mat4 + 9 vec4, all std140-aligned.
+PARAMS_FLOATS = 2 * 16 + 9 * 4
+
+
+def volume_shader(technique, classification):
+    """The volume shader for one technique and classification (one compiled variant each)."""
+    import gpu
+    if technique not in TECHNIQUES:
+        raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
+    if classification not in CLASSIFICATIONS:
+        raise ValueError(f"unknown classification {classification!r}")
+
+    body = "raycast_frag" if technique == "RAYCAST" else "slab_frag"
+
+    def build():
+        interface = gpu.types.GPUStageInterfaceInfo(f"piv_volume_iface_{body}")
+        interface.flat("INT", "slab_index")
+        info = gpu.types.GPUShaderCreateInfo()
+        info.define("CLASSIFICATION", str(CLASSIFICATIONS.index(classification)))
+        info.typedef_source(source("volume_params"))
+        info.uniform_buf(0, "VolumeParams", "params")
+        info.vertex_in(0, "VEC2", "position")
+        info.vertex_out(interface)
+        info.sampler(0, "DEPTH_2D", "scene_depth")
+        if classification == "PRE_CLASSIFIED":
+            info.sampler(1, "FLOAT_3D", "classified_volume")
+        else:
+            info.sampler(1, "FLOAT_3D", "volume_texture")
+        if classification == "PRE_INTEGRATED":
+            info.sampler(2, "FLOAT_2D_ARRAY", "preintegration_table")
+        elif classification == "POST_CLASSIFIED":
+            info.sampler(2, "FLOAT_2D", "transfer_function")
+        info.fragment_out(0, "VEC4", "out_colour")
+        info.vertex_source(source("volume_vert"))
+        info.fragment_source(source("volume_common") + "\n" + source(body))
+        return gpu.shader.create_from_info(info)
+
+    # Both slab stacks share one fragment program; only their plane function differs.
+    return cached_shader(("volume", body, classification), build)

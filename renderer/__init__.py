@@ -1,12 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """GPU drawing: render engine, viewport draw handler, GPU resource caches."""
 
-from . import engine
+from . import engine, viewport
 
 
 def register():
     engine.register()
+    viewport.register()
 
 
 def unregister():
+    viewport.unregister()
     engine.unregister()

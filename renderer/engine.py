@@ -18,6 +18,7 @@ class LastRender:
     (background mode gives no access to the Render Result image's pixels)."""
 
     pixels = None
+    camera = None  # core.camera.Camera of the frame, so tests can render the same view
     frame_ms = 0.0
     width = 0
     height = 0
@@ -56,15 +57,18 @@ class PIV_RENDER(bpy.types.RenderEngine):
         scene = depsgraph.scene
         width, height = render_size(scene.render)
         start = time.perf_counter()
+        frame = {}
+
+        def draw(targets):
+            frame["camera"] = scene_draw.draw_for_render(self, depsgraph, targets)
+
         try:
-            pixels = render_to_array(
-                width, height,
-                lambda _offscreen: scene_draw.draw_for_render(self, depsgraph, width, height),
-                clear_colour=world_background(scene))
+            pixels = render_to_array(width, height, draw, clear_colour=world_background(scene))
         except Exception as error:  # a failed frame must not take Blender down
             self.report({"ERROR"}, f"Pre-Integrated Volumes render failed: {error}")
             raise
         LastRender.pixels = pixels
+        LastRender.camera = frame.get("camera")
         LastRender.frame_ms = (time.perf_counter() - start) * 1000.0
         LastRender.width, LastRender.height = width, height
 

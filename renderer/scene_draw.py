@@ -1,8 +1,148 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Camera set-up and the per-frame loop over visible volumes, shared by viewport and render."""
+"""The per-frame loop shared by the viewport and the render engine: which volumes are
+visible, their cached resources, far-to-near order, and the opaque meshes' depth."""
+
+import numpy as np
+import bpy
+import gpu
+from gpu_extras.batch import batch_for_shader
+from mathutils import Matrix
+
+from ..core import render_plan
+from ..core.camera import Camera
+from ..blender.ramp import volume_transfer_function
+from . import resources, volume_draw, volume_source
 
 
-def draw_for_render(engine, depsgraph, width, height):
-    """Draw every visible volume of ``depsgraph`` for the scene camera into the bound target."""
-    # The volume drawing core is added by the renderer work; the skeleton draws the clear only.
-    return None
+def numpy_matrix(matrix):
+    return np.array([list(row) for row in matrix], dtype=np.float64)
+
+
+def visible_volumes(depsgraph, viewport_view_layer=None):
+    """(evaluated object, original Volume datablock, world matrix) of each drawn volume."""
+    for instance in depsgraph.object_instances:
+        obj = instance.object
+        if obj.type != "VOLUME":
+            continue
+        original = obj.original
+        if viewport_view_layer is not None and not original.visible_get(
+                view_layer=viewport_view_layer):
+            continue
+        volume = original.data
+        if volume is None or not volume.piv.enabled:
+            continue
+        yield obj, volume, numpy_matrix(instance.matrix_world)
+
+
+def _distance(camera, matrix):
+    return float(np.linalg.norm(matrix[:3, 3] - camera.eye))
+
+
+class FrameStats:
+    """Figures of the last drawn frame, for the statistics panel."""
+    volumes = 0
+    gpu_bytes = 0
+    table_bake_ms = 0.0
+    warnings = ()
+
+
+def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None):
+    """Draw every visible volume for ``camera`` into the bound target, farthest first."""
+    items = sorted(visible_volumes(depsgraph, view_layer),
+                   key=lambda item: -_distance(camera, item[2]))
+    warnings = []
+    gpu_bytes = 0
+    bake_ms = 0.0
+    for _obj, volume, matrix in items:
+        settings = volume.piv
+        try:
+            data = volume_source.load_volume_data(volume)
+            tf = volume_transfer_function(volume)
+        except ValueError as error:
+            warnings.append(str(error))
+            continue
+        warnings.extend(data.warnings)
+        plan = render_plan.plan_frame(settings.technique, camera, matrix, data.box_min,
+                                      data.box_size, data.voxel_size, settings.sampling_rate)
+        textures = resources.cache.textures_for(volume.name_full).update(data, tf, settings, plan)
+        volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth)
+        gpu_bytes += sum(textures.gpu_bytes.values())
+        bake_ms = max(bake_ms, textures.table_bake_ms)
+    FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
+    FrameStats.warnings = tuple(warnings)
+    if report is not None:
+        for warning in warnings:
+            report({"WARNING"}, warning)
+
+
+def draw_meshes(depsgraph, camera):
+    """Opaque meshes in their viewport display colour with a headlight, so volumes are
+    occluded by (and composited in front of) scene geometry in final renders."""
+    shader = gpu.shader.from_builtin("SMOOTH_COLOR")
+    view_projection = camera.view_projection
+    gpu.state.depth_test_set("LESS_EQUAL")
+    gpu.state.depth_mask_set(True)
+    gpu.matrix.push()
+    gpu.matrix.push_projection()
+    try:
+        gpu.matrix.load_identity()
+        gpu.matrix.load_projection_matrix(Matrix(view_projection.tolist()))
+        for instance in depsgraph.object_instances:
+            obj = instance.object
+            if obj.type != "MESH":
+                continue
+            mesh = obj.data
+            mesh.calc_loop_triangles()
+            if not mesh.loop_triangles:
+                continue
+            matrix = numpy_matrix(instance.matrix_world)
+            vertices = np.empty((len(mesh.vertices), 3), dtype=np.float32)
+            mesh.vertices.foreach_get("co", vertices.ravel())
+            world = vertices @ matrix[:3, :3].T + matrix[:3, 3]
+            triangles = np.empty((len(mesh.loop_triangles), 3), dtype=np.int32)
+            mesh.loop_triangles.foreach_get("vertices", triangles.ravel())
+            corners = world[triangles]                               # (T, 3, 3)
+            normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+            normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+            # A directional headlight along the view axis, two-sided.
+            light = np.abs(normals @ camera.forward)
+            base = np.asarray(obj.color[:3], dtype=np.float32)
+            if obj.active_material is not None:
+                base = np.asarray(obj.active_material.diffuse_color[:3], dtype=np.float32)
+            colours = (0.2 + 0.8 * light)[:, None] * base[None, :]
+            colours = np.repeat(np.c_[colours, np.ones(len(colours))], 3, axis=0)
+            # float32 explicitly: float64 arrays upload as garbage without an error.
+            batch = batch_for_shader(shader, "TRIS", {"pos": corners.reshape(-1, 3).astype(np.float32),
+                                                      "color": colours.astype(np.float32)})
+            batch.draw(shader)
+    finally:
+        gpu.matrix.pop_projection()
+        gpu.matrix.pop()
+        gpu.state.depth_test_set("NONE")
+        gpu.state.depth_mask_set(False)
+
+
+def render_camera(depsgraph, width, height):
+    scene = depsgraph.scene
+    camera_object = scene.camera.evaluated_get(depsgraph)
+    view = numpy_matrix(camera_object.matrix_world.inverted())
+    projection = numpy_matrix(camera_object.calc_matrix_camera(
+        depsgraph, x=width, y=height, scale_x=scene.render.pixel_aspect_x,
+        scale_y=scene.render.pixel_aspect_y))
+    return Camera(view, projection, width, height)
+
+
+def draw_for_render(engine, depsgraph, targets):
+    """Meshes, then volumes over them, into ``targets`` (see offscreen.FrameTargets)."""
+    camera = render_camera(depsgraph, targets.width, targets.height)
+    with targets.opaque.bind():
+        draw_meshes(depsgraph, camera)
+    with targets.transparent.bind():
+        draw_volumes(depsgraph, camera, targets.depth, report=engine.report)
+    return camera
+
+
+def forget_deleted(live_names):
+    """Free GPU and CPU caches of volumes that were deleted."""
+    resources.cache.prune(live_names)
+    volume_source.forget(live_names)

@@ -159,11 +159,12 @@ def test_3d_r16f_texture_upload_and_linear_sampling(addon, gpu_run):
                                 {"position": [(-1, -1), (1, -1), (1, 1), (-1, 1)]})
         images = []
         for depth in (0.25, 0.75, 0.5):  # slice centres of z = 0 and 1, and halfway
-            def draw(_offscreen, depth=depth):
-                shader.bind()
-                shader.uniform_sampler("volume_texture", texture)
-                shader.uniform_float("slice_depth", depth)
-                quad.draw(shader)
+            def draw(targets, depth=depth):
+                with targets.transparent.bind():
+                    shader.bind()
+                    shader.uniform_sampler("volume_texture", texture)
+                    shader.uniform_float("slice_depth", depth)
+                    quad.draw(shader)
             images.append(render_to_array(width, height, draw))
         return images
 

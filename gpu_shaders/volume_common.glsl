@@ -1,0 +1,176 @@
+/* Rays, box clipping, scene depth and the per-segment emission-absorption integral for the
+ * three classifications. Premultiplied colour everywhere, front to back within a segment. */
+
+#define PRE_CLASSIFIED 0
+#define POST_CLASSIFIED 1
+#define PRE_INTEGRATED 2
+
+const float INFINITE_DISTANCE = 1e30;
+
+struct Ray {
+  vec3 origin;    /* world: the eye (perspective) or the near-plane point (orthographic) */
+  vec3 direction; /* world, unit length: t is a world-space distance */
+  float t_near;   /* where the near and far clip planes cut the ray, as rasterised geometry */
+  float t_far;
+};
+
+Ray pixel_ray()
+{
+  vec2 ndc = gl_FragCoord.xy / params.viewport.xy * 2.0 - 1.0;
+  vec4 near_point = params.inverse_view_projection * vec4(ndc, -1.0, 1.0);
+  vec4 far_point = params.inverse_view_projection * vec4(ndc, 1.0, 1.0);
+  near_point /= near_point.w;
+  far_point /= far_point.w;
+  Ray ray;
+  ray.origin = (params.camera_position.w > 0.5) ? params.camera_position.xyz : near_point.xyz;
+  ray.direction = normalize(far_point.xyz - near_point.xyz);
+  ray.t_near = dot(near_point.xyz - ray.origin, ray.direction);
+  ray.t_far = dot(far_point.xyz - ray.origin, ray.direction);
+  return ray;
+}
+
+/* Distance along the ray to the opaque scene (meshes), from the depth texture. */
+float scene_distance(Ray ray)
+{
+  float depth = texelFetch(scene_depth, ivec2(gl_FragCoord.xy), 0).r;
+  if (depth >= 1.0) {
+    return INFINITE_DISTANCE;
+  }
+  vec2 ndc = gl_FragCoord.xy / params.viewport.xy * 2.0 - 1.0;
+  vec4 point = params.inverse_view_projection * vec4(ndc, depth * 2.0 - 1.0, 1.0);
+  return dot(point.xyz / point.w - ray.origin, ray.direction);
+}
+
+vec3 object_point(Ray ray, float t)
+{
+  return (params.world_to_object * vec4(ray.origin + t * ray.direction, 1.0)).xyz;
+}
+
+/* [t_enter, t_exit] of the ray inside the box and the clip range; empty when t_enter >= t_exit. */
+vec2 box_interval(Ray ray)
+{
+  vec3 origin = (params.world_to_object * vec4(ray.origin, 1.0)).xyz;
+  vec3 direction = mat3(params.world_to_object) * ray.direction;
+  vec3 inverse = 1.0 / direction; /* IEEE infinities handle axis-parallel rays */
+  vec3 t0 = (params.box_min.xyz - origin) * inverse;
+  vec3 t1 = (params.box_min.xyz + params.box_size.xyz - origin) * inverse;
+  vec3 lo = min(t0, t1);
+  vec3 hi = max(t0, t1);
+  float t_enter = max(max(lo.x, lo.y), max(lo.z, ray.t_near));
+  float t_exit = min(min(hi.x, hi.y), min(hi.z, ray.t_far));
+  return vec2(t_enter, t_exit);
+}
+
+vec3 texture_coordinate(vec3 point)
+{
+  return (point - params.box_min.xyz) / params.box_size.xyz;
+}
+
+#if CLASSIFICATION != PRE_CLASSIFIED
+float scalar_at(vec3 point)
+{
+  return texture(volume_texture, texture_coordinate(point)).r;
+}
+#endif
+
+/* 1 - exp(-x) without cancellation for small x (GLSL has no expm1). */
+float one_minus_exp(float x)
+{
+  return (x < 1e-3) ? x * (1.0 - x * (0.5 - x / 6.0)) : 1.0 - exp(-x);
+}
+
+/* -log(1 - a) without cancellation for small a. */
+float optical_depth_of(float alpha)
+{
+  return (alpha < 1e-3) ? alpha * (1.0 + alpha * (0.5 + alpha / 3.0))
+                        : -log(max(1.0 - alpha, 1e-30));
+}
+
+/* Partial-segment rule: a segment r times as long with the same composition:
+ * alpha' = 1 - (1 - alpha)^r, C' = C * alpha' / alpha (limit r as alpha -> 0). */
+vec4 rescale_segment(vec4 rgba, float r)
+{
+  float alpha = clamp(rgba.a, 0.0, 1.0);
+  float scaled_alpha = one_minus_exp(r * optical_depth_of(alpha));
+  float ratio = (alpha > 1e-7) ? scaled_alpha / alpha : r;
+  return vec4(rgba.rgb * ratio, scaled_alpha);
+}
+
+/* Homogeneous segment of emission density `emission` and extinction `tau` over `length`. */
+vec4 homogeneous_segment(vec3 emission, float tau, float length)
+{
+  float x = tau * length;
+  float alpha = one_minus_exp(x);
+  /* colour = emission / tau * alpha, written so tau -> 0 gives emission * length */
+  float weight = (x > 1e-4) ? alpha / tau : length * (1.0 - 0.5 * x);
+  return vec4(emission * weight, alpha);
+}
+
+#if CLASSIFICATION == PRE_INTEGRATED
+/* Table lookup at texel centres: x = back scalar, y = front scalar, layer = length index. */
+vec4 table_fetch(float sf, float sb, float layer)
+{
+  float n = params.table_lengths.z;
+  vec2 uv = (vec2(sb, sf) * (n - 1.0) + 0.5) / n;
+  return texture(preintegration_table, vec3(uv, layer));
+}
+
+/* Pre-integrated segment of any length: the two table layers around `length`, each
+ * rescaled to the exact length by the partial-segment rule, blended linearly. */
+vec4 preintegrated_segment(float sf, float sb, float length)
+{
+  float layers = params.segment.z;
+  float position = clamp((length - params.table_lengths.x) / params.table_lengths.y, 0.0,
+                         layers - 1.0);
+  float lower = floor(position);
+  float upper = min(lower + 1.0, layers - 1.0);
+  float blend = position - lower;
+  float lower_length = params.table_lengths.x + lower * params.table_lengths.y;
+  float upper_length = params.table_lengths.x + upper * params.table_lengths.y;
+  vec4 a = rescale_segment(table_fetch(sf, sb, lower), length / lower_length);
+  if (blend <= 0.0) {
+    return a;
+  }
+  vec4 b = rescale_segment(table_fetch(sf, sb, upper), length / upper_length);
+  return mix(a, b, blend);
+}
+#endif
+
+#if CLASSIFICATION == POST_CLASSIFIED
+/* (emission.rgb, tau) of the transfer function at scalar s (post-classification). */
+vec4 classify(float s)
+{
+  float n = float(textureSize(transfer_function, 0).x);
+  return texture(transfer_function, vec2((s * (n - 1.0) + 0.5) / n, 0.5));
+}
+#endif
+
+/* The segment from front point pf to back point pb (object space), length in world units.
+ * All classifications fetch the same two points; only where the TF is applied differs. */
+vec4 integrate_segment(vec3 pf, vec3 pb, float length)
+{
+#if CLASSIFICATION == PRE_INTEGRATED
+  return preintegrated_segment(scalar_at(pf), scalar_at(pb), length);
+#else
+#  if CLASSIFICATION == POST_CLASSIFIED
+  vec4 front = classify(scalar_at(pf));
+  vec4 back = classify(scalar_at(pb));
+#  else /* PRE_CLASSIFIED: the TF was applied per voxel, the texture interpolates the result */
+  vec4 front = texture(classified_volume, texture_coordinate(pf));
+  vec4 back = texture(classified_volume, texture_coordinate(pb));
+#  endif
+  vec4 mean = 0.5 * (front + back);
+  return homogeneous_segment(mean.rgb, mean.a, length);
+#endif
+}
+
+/* A tiny integer hash for per-pixel jitter that does not change between frames. */
+float pixel_hash(vec2 pixel)
+{
+  uvec2 q = uvec2(pixel);
+  uint h = q.x * 1664525u + q.y * 1013904223u;
+  h ^= h >> 16u;
+  h *= 2246822519u;
+  h ^= h >> 13u;
+  return float(h & 0x00FFFFFFu) / 16777216.0;
+}

@@ -1,0 +1,8 @@
+/* A screen-space rectangle bounding the volume's projection: every pixel whose ray may hit the
+ * box runs the fragment shader once per draw (slab techniques draw one instance per slab,
+ * farthest first, so over-blending composites back to front). */
+void main()
+{
+  slab_index = gl_InstanceID;
+  gl_Position = vec4(position, 0.0, 1.0);
+}

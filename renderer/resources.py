@@ -1,0 +1,168 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""GPU resources per volume datablock, rebuilt only when their inputs change.
+
+Each texture has a key of exactly what it depends on: the scalar texture on the voxel data,
+the pre-integration table on the transfer function, table size/method and the length stack,
+the pre-classified texture on data and transfer function. Only what the chosen
+classification uses is built ("model only what a scene needs").
+"""
+
+from dataclasses import dataclass, field
+import time
+
+import numpy as np
+import gpu
+
+from ..core import preintegration
+from .textures import volume_texture
+
+# Post-classification reads the transfer function from a 1D lookup this fine, so its error
+# is the sampling of the ray, not the resolution of the lookup.
+TRANSFER_FUNCTION_SAMPLES = 4096
+
+
+@dataclass
+class VolumeData:
+    """Scalar field in [0,1] indexed [x, y, z], with its object-space box."""
+    scalar: np.ndarray
+    voxel_size: tuple
+    box_min: tuple
+    box_size: tuple
+    key: tuple
+    warnings: tuple = ()
+
+
+def scalar_format(table_size):
+    """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser."""
+    return "R16F" if table_size <= 256 else "R32F"
+
+
+def table_stack(tf, lengths, size, method):
+    return np.stack([preintegration.build_table(tf, segment_length=float(length), size=size,
+                                                method=method) for length in lengths])
+
+
+def array_texture(stack):
+    """2D array texture from (layers, N_front, N_back, 4): x = back, y = front."""
+    layers, size_f, size_b, _ = stack.shape
+    flat = np.ascontiguousarray(stack, dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((size_b, size_f), layers=layers, format="RGBA32F",
+                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return texture
+
+
+def transfer_function_texture(tf, samples=TRANSFER_FUNCTION_SAMPLES):
+    s = np.linspace(0.0, 1.0, samples)
+    rgba = np.concatenate([tf.emission_at(s), tf.extinction_at(s)[:, None]], axis=1)
+    flat = np.ascontiguousarray(rgba, dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((samples, 1), format="RGBA32F",
+                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return texture
+
+
+def classified_texture(scalar, tf):
+    """Pre-classification: (emission density, extinction) per voxel, interpolated later."""
+    rgba = np.concatenate([tf.emission_at(scalar), tf.extinction_at(scalar)[..., None]], axis=-1)
+    nx, ny, nz = scalar.shape
+    flat = np.ascontiguousarray(rgba.transpose(2, 1, 0, 3), dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((nx, ny, nz), format="RGBA32F",
+                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return texture
+
+
+@dataclass
+class VolumeTextures:
+    """What ``volume_draw.draw_volume`` binds for one volume and one frame plan."""
+    box_min: tuple = (0.0, 0.0, 0.0)
+    box_size: tuple = (1.0, 1.0, 1.0)
+    table_size: int = 256
+    plan: object = None
+    scalar: object = None
+    classified: object = None
+    table: object = None
+    transfer_function: object = None
+    keys: dict = field(default_factory=dict)
+    table_bake_ms: float = 0.0
+    gpu_bytes: dict = field(default_factory=dict)
+
+    def _refresh(self, name, key, build, nbytes):
+        if self.keys.get(name) != key:
+            setattr(self, name, build())
+            self.keys[name] = key
+            self.gpu_bytes[name] = nbytes
+
+    def update(self, data, tf, settings, plan):
+        """Rebuild whatever the inputs changed; cheap when nothing did."""
+        self.plan = plan
+        self.box_min, self.box_size = data.box_min, data.box_size
+        self.table_size = int(settings.table_size)
+        classification = settings.classification
+        voxels = data.scalar.size
+        if classification == "PRE_CLASSIFIED":
+            self._refresh("classified", (data.key, tf.digest()),
+                          lambda: classified_texture(data.scalar, tf), voxels * 16)
+        else:
+            fmt = scalar_format(self.table_size)
+            self._refresh("scalar", (data.key, fmt),
+                          lambda: volume_texture(data.scalar, format=fmt),
+                          voxels * (2 if fmt == "R16F" else 4))
+        if classification == "PRE_INTEGRATED":
+            lengths = tuple(np.round(plan.table.lengths(), 9))
+            key = (tf.digest(), self.table_size, settings.table_method, lengths)
+
+            def bake():
+                start = time.perf_counter()
+                stack = table_stack(tf, lengths, self.table_size, settings.table_method.lower())
+                self.table_bake_ms = (time.perf_counter() - start) * 1000.0
+                return array_texture(stack)
+
+            self._refresh("table", key, bake, len(lengths) * self.table_size ** 2 * 16)
+        elif classification == "POST_CLASSIFIED":
+            self._refresh("transfer_function", tf.digest(),
+                          lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
+        return self
+
+    def free(self):
+        for name in ("scalar", "classified", "table", "transfer_function"):
+            setattr(self, name, None)
+        self.keys.clear()
+        self.gpu_bytes.clear()
+
+
+class ResourceCache:
+    """VolumeTextures per datablock (keyed by ``name_full`` so renames start afresh)."""
+
+    def __init__(self):
+        self._entries = {}
+
+    def textures_for(self, key):
+        entry = self._entries.get(key)
+        if entry is None:
+            entry = self._entries[key] = VolumeTextures()
+        return entry
+
+    def prune(self, live_keys):
+        """Free resources of volumes that no longer exist."""
+        for key in list(self._entries):
+            if key not in live_keys:
+                self._entries.pop(key).free()
+
+    def clear(self):
+        for entry in self._entries.values():
+            entry.free()
+        self._entries.clear()
+
+    def __len__(self):
+        return len(self._entries)
+
+    def keys(self):
+        return set(self._entries)
+
+
+cache = ResourceCache()

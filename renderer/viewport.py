@@ -1,0 +1,74 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The 3D viewport: a ``POST_VIEW`` draw handler drawing every visible volume over the scene,
+and a depsgraph handler that redraws the viewport when a ramp changes and frees the GPU
+resources of deleted volumes."""
+
+import bpy
+import gpu
+
+from ..core.camera import Camera
+from .. import gpu_shaders
+from . import resources, scene_draw, volume_source
+
+_draw_handle = None
+
+
+def _scene_depth_texture(width, height):
+    """A copy of the viewport depth buffer: volumes must stop at meshes, and a texture being
+    rendered to cannot be sampled, so the depth is read back and uploaded."""
+    framebuffer = gpu.state.active_framebuffer_get()
+    depth = framebuffer.read_depth(0, 0, width, height)
+    return gpu.types.GPUTexture((width, height), format="DEPTH_COMPONENT32F", data=depth)
+
+
+def draw_viewport():
+    context = bpy.context
+    region, region_3d = context.region, context.region_data
+    if region is None or region_3d is None or context.space_data.type != "VIEW_3D":
+        return
+    if not any(v.piv.enabled for v in bpy.data.volumes):
+        return
+    width, height = region.width, region.height
+    camera = Camera(scene_draw.numpy_matrix(region_3d.view_matrix),
+                    scene_draw.numpy_matrix(region_3d.window_matrix), width, height)
+    depth = _scene_depth_texture(width, height)
+    scene_draw.draw_volumes(context.evaluated_depsgraph_get(), camera, depth,
+                            view_layer=context.view_layer)
+
+
+def tag_viewports_redraw():
+    window_manager = bpy.context.window_manager
+    for window in (window_manager.windows if window_manager else ()):
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+
+
+@bpy.app.handlers.persistent
+def on_depsgraph_update(_scene, depsgraph):
+    ramp_trees = {v.piv.ramp_tree for v in bpy.data.volumes if v.piv.ramp_tree is not None}
+    if any(update.id.original in ramp_trees for update in depsgraph.updates
+           if isinstance(update.id, bpy.types.NodeTree)):
+        tag_viewports_redraw()
+    live = {volume.name_full for volume in bpy.data.volumes}
+    if not resources.cache.keys() <= live:
+        scene_draw.forget_deleted(live)
+
+
+def register():
+    global _draw_handle
+    _draw_handle = bpy.types.SpaceView3D.draw_handler_add(draw_viewport, (), "WINDOW",
+                                                          "POST_VIEW")
+    bpy.app.handlers.depsgraph_update_post.append(on_depsgraph_update)
+
+
+def unregister():
+    global _draw_handle
+    if _draw_handle is not None:
+        bpy.types.SpaceView3D.draw_handler_remove(_draw_handle, "WINDOW")
+        _draw_handle = None
+    if on_depsgraph_update in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
+    resources.cache.clear()
+    volume_source.forget()
+    gpu_shaders.clear_cache()

@@ -1,0 +1,103 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Voxel data of a Blender Volume datablock, read from its VDB file with Blender's bundled
+``openvdb`` and cached by file, modification time, grid and data range."""
+
+import os
+
+import numpy as np
+import bpy
+
+from .resources import VolumeData
+
+# Grids written by api.add_volume carry their dense shape, so zero borders (which VDB does
+# not store) still belong to the box.
+SHAPE_METADATA = "piv_shape"
+# Largest edge uploaded as a 3D texture; larger volumes are downsampled with a warning.
+MAX_TEXTURE_EDGE = 1024
+
+_cache = {}
+
+
+def openvdb_module():
+    bpy.utils.expose_bundled_modules()
+    import openvdb
+    return openvdb
+
+
+def volume_file(volume):
+    """Absolute path of the VDB file for the current frame (sequences follow the frame)."""
+    path = volume.grids.frame_filepath or volume.filepath
+    return bpy.path.abspath(path, library=volume.library) if path else ""
+
+
+def _read_dense(path, grid_name):
+    vdb = openvdb_module()
+    try:
+        grid = vdb.read(path, grid_name)
+    except Exception as error:
+        raise ValueError(f"cannot read grid {grid_name!r} from {path}: {error}") from None
+    voxel = np.asarray(grid.transform.voxelSize(), dtype=np.float64)
+    if SHAPE_METADATA in grid.metadata:
+        shape = tuple(int(round(v)) for v in grid[SHAPE_METADATA])
+        origin = (0, 0, 0)
+    else:
+        lo, hi = grid.evalActiveVoxelBoundingBox()
+        origin = tuple(int(v) for v in lo)
+        shape = tuple(int(h) - int(l) + 1 for l, h in zip(lo, hi))
+        if min(shape) < 1:
+            raise ValueError(f"grid {grid_name!r} in {path} has no active voxels")
+    dense = np.zeros(shape, dtype=np.float32)
+    grid.copyToArray(dense, ijk=origin)
+    first_centre = np.asarray(grid.transform.indexToWorld(origin), dtype=np.float64)
+    return dense, voxel, first_centre - 0.5 * voxel
+
+
+def downsample_factor(shape, limit=None):
+    limit = MAX_TEXTURE_EDGE if limit is None else limit
+    return max(1, int(np.ceil(max(shape) / limit)))
+
+
+def _downsample(dense, factor):
+    """Box-filter by an integer factor (edges padded by replication)."""
+    pad = [(0, (-n) % factor) for n in dense.shape]
+    padded = np.pad(dense, pad, mode="edge")
+    nx, ny, nz = (n // factor for n in padded.shape)
+    return padded.reshape(nx, factor, ny, factor, nz, factor).mean(axis=(1, 3, 5))
+
+
+def load_volume_data(volume):
+    """:class:`VolumeData` for a Volume datablock, from cache when nothing changed."""
+    settings = volume.piv
+    path = volume_file(volume)
+    if not path or not os.path.exists(path):
+        raise ValueError(f"volume {volume.name!r}: file not found: {path or '(none)'}")
+    key = (path, os.path.getmtime(path), settings.grid_name,
+           float(settings.value_min), float(settings.value_max))
+    data = _cache.get(volume.name_full)
+    if data is not None and data.key == key:
+        return data
+    dense, voxel, box_min = _read_dense(path, settings.grid_name)
+    warnings = []
+    factor = downsample_factor(dense.shape)
+    if factor > 1:
+        warnings.append(f"{volume.name}: {dense.shape} voxels exceed the {MAX_TEXTURE_EDGE}³ "
+                        f"texture limit, drawn at 1/{factor} resolution")
+        box_size = np.asarray(dense.shape) * voxel
+        dense = _downsample(dense, factor)
+        voxel = box_size / np.asarray(dense.shape)
+    span = settings.value_max - settings.value_min
+    if span == 0:
+        raise ValueError(f"volume {volume.name!r}: data minimum equals maximum")
+    scalar = np.clip((dense - settings.value_min) / span, 0.0, 1.0).astype(np.float32)
+    box_size = np.asarray(scalar.shape) * voxel
+    data = VolumeData(scalar, tuple(voxel), tuple(box_min), tuple(box_size), key,
+                      tuple(warnings))
+    _cache[volume.name_full] = data
+    return data
+
+
+def forget(live_names=None):
+    """Drop cached voxel data (all, or of volumes no longer in ``live_names``)."""
+    for name in list(_cache):
+        if live_names is None or name not in live_names:
+            del _cache[name]

@@ -1,0 +1,92 @@
+"""Scene set-up for renderer tests: a volume from an array, a camera, a render through
+PIV_RENDER, and the CPU reference of the same view."""
+
+import math
+
+import numpy as np
+import bpy
+from mathutils import Matrix, Vector
+
+from gpu_harness import ensure_camera
+
+
+def add_volume(array, voxel_size=0.25, ramp=None, extinction=1.0, **settings):
+    from preintegrated_volumes import api
+    obj = api.add_volume(array, name="TestVolume", voxel_size=voxel_size)
+    if ramp is not None:
+        positions, rgba = ramp[:2]
+        interpolation = ramp[2] if len(ramp) > 2 else "LINEAR"
+        api.set_ramp(obj, positions, rgba, extinction=extinction, interpolation=interpolation)
+    else:
+        obj.data.piv.extinction = extinction
+    for key, value in settings.items():
+        setattr(obj.data.piv, key, value)
+    return obj
+
+
+def place_camera(eye, target=(0.0, 0.0, 0.0), ortho_scale=None, lens=50.0,
+                 clip=(0.01, 100.0)):
+    scene = bpy.context.scene
+    camera = ensure_camera(scene)
+    eye, target = Vector(eye), Vector(target)
+    camera.location = eye
+    camera.rotation_euler = (target - eye).to_track_quat("-Z", "Y").to_euler()
+    data = camera.data
+    data.clip_start, data.clip_end = clip
+    if ortho_scale is not None:
+        data.type = "ORTHO"
+        data.ortho_scale = ortho_scale
+    else:
+        data.type = "PERSP"
+        data.lens = lens
+    bpy.context.view_layer.update()
+    return camera
+
+
+def render(width=48, height=48, transparent=True, world=(0.0, 0.0, 0.0)):
+    """Render with PIV_RENDER; returns (pixels (H, W, 4) row 0 bottom, core Camera)."""
+    from preintegrated_volumes.renderer.engine import LastRender
+    scene = bpy.context.scene
+    scene.render.engine = "PIV_RENDER"
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = transparent
+    if not transparent:
+        if scene.world is None:
+            scene.world = bpy.data.worlds.new("World")
+        scene.world.color = world
+        tree = scene.world.node_tree
+        if tree is not None:
+            node = next(n for n in tree.nodes if n.type == "BACKGROUND")
+            node.inputs["Color"].default_value = (*world, 1.0)
+            node.inputs["Strength"].default_value = 1.0
+    LastRender.pixels = None
+    bpy.ops.render.render()
+    assert LastRender.pixels is not None
+    return LastRender.pixels, LastRender.camera
+
+
+def reference(obj, camera, step=None, depth=None):
+    """The converged CPU image of the same volume, transfer function and camera."""
+    from preintegrated_volumes.core.reference import render_reference
+    from preintegrated_volumes.core.volume import VolumeGrid
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    from preintegrated_volumes.renderer.volume_source import load_volume_data
+    volume = obj.data
+    data = load_volume_data(volume)
+    matrix = np.array(obj.matrix_world, dtype=np.float64)
+    grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=matrix)
+    return render_reference(grid, volume_transfer_function(volume), camera, step=step,
+                            depth=depth)
+
+
+def output_path(name):
+    """out/<name> in the repository (git-ignored), for images a person should look at."""
+    from addon_loader import REPO_ROOT
+    directory = REPO_ROOT / "out"
+    directory.mkdir(exist_ok=True)
+    return directory / name
+
+
+def linear_ramp(colour=(1.0, 0.5, 0.25), alpha=1.0):
+    return ([0.0, 1.0], [(*colour, alpha), (*colour, alpha)])

@@ -1,0 +1,281 @@
+"""GPU renderer through PIV_RENDER (Mesa llvmpipe without a GPU) against closed forms and
+the CPU reference renderer. Thresholds are stated per test; measured values are in the
+comments so a regression shows how far it moved."""
+
+import math
+
+import numpy as np
+import pytest
+import bpy
+
+import render_helpers as rh
+
+pytestmark = pytest.mark.gpu
+
+TECHNIQUES = ("RAYCAST", "VIEW_SLABS", "OBJECT_SLABS")
+CLASSIFICATIONS = ("PRE_INTEGRATED", "POST_CLASSIFIED", "PRE_CLASSIFIED")
+SOFT_RAMP = ([0.0, 0.3, 0.6, 1.0],
+             [(0, 0, 0, 0), (0.2, 0.4, 1.0, 0.3), (1.0, 0.5, 0.1, 0.8), (1, 1, 1, 1)])
+
+
+def _metrics():
+    from preintegrated_volumes.core import metrics
+    return metrics
+
+
+def _set(obj, technique, classification, rate=1.0):
+    piv = obj.data.piv
+    piv.technique, piv.classification, piv.sampling_rate = technique, classification, rate
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+def test_homogeneous_box_is_beer_lambert(addon, technique):
+    """Constant scalar, constant ramp: alpha = 1 - exp(-tau L) and colour = c·alpha exactly,
+    for every classification, axis-aligned and rotated (chord length per pixel). Bound 1e-3
+    (measured ~1e-6)."""
+    from preintegrated_volumes.core.reference import beer_lambert_box
+    from preintegrated_volumes.core.volume import VolumeGrid
+    colour, tau = np.array([1.0, 0.5, 0.25]), 0.3
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp(tuple(colour)), extinction=tau)
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    expected_centre = np.r_[colour, 1.0] * (1 - math.exp(-tau * 2.0))
+    for rotation in ((0, 0, 0), (0.4, 0.7, 0.2)):
+        obj.rotation_euler = rotation
+        bpy.context.view_layer.update()
+        for classification in CLASSIFICATIONS:
+            _set(obj, technique, classification)
+            pixels, camera = rh.render(32, 32)
+            grid = VolumeGrid(np.full((8, 8, 8), 0.5), 0.25, np.array(obj.matrix_world))
+            closed_form = beer_lambert_box(grid, camera, tau, colour)
+            assert np.abs(pixels - closed_form).max() < 1e-3, (rotation, classification)
+            if rotation == (0, 0, 0):
+                np.testing.assert_allclose(pixels[16, 16], expected_centre, atol=1e-4)
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+def test_smooth_volume_matches_reference(addon, technique):
+    """A smooth field, rotated, in perspective: pre-integrated and post-classified at 4
+    samples per voxel are within 2e-3 max abs of the converged reference (measured <=1.1e-3);
+    at 1 per voxel within 3e-2. Pre-classified converges to its own model: within 2e-3 of the
+    pre-classified reference at 4 per voxel."""
+    from preintegrated_volumes.core import fields
+    from preintegrated_volumes.core.reference import render_reference
+    from preintegrated_volumes.core.volume import VolumeGrid
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    metrics = _metrics()
+    obj = rh.add_volume(fields.sphere_distance(16, 0.45), voxel_size=0.125, ramp=SOFT_RAMP,
+                        extinction=3.0)
+    obj.rotation_euler = (0.3, 0.5, 0.2)
+    rh.place_camera((3, -4, 2.5), lens=50)
+    reference = None
+    for classification in CLASSIFICATIONS:
+        for rate, bound in ((1.0, 3e-2), (4.0, 2e-3)):
+            _set(obj, technique, classification, rate)
+            pixels, camera = rh.render(40, 40)
+            if reference is None:
+                reference = rh.reference(obj, camera)
+                grid = VolumeGrid(obj.data.piv and
+                                  __import__("preintegrated_volumes.renderer.volume_source",
+                                             fromlist=["x"]).load_volume_data(obj.data).scalar,
+                                  0.125, np.array(obj.matrix_world))
+                pre_reference = render_reference(grid, volume_transfer_function(obj.data),
+                                                 camera, classification="pre_classified")
+            target = pre_reference if classification == "PRE_CLASSIFIED" else reference
+            if classification == "PRE_CLASSIFIED" and rate == 1.0:
+                bound = 3e-2
+            error = metrics.max_abs(pixels, target)
+            assert error < bound, (classification, rate, error)
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+@pytest.mark.parametrize("projection", ("ortho", "perspective"))
+def test_camera_inside_the_volume(addon, technique, projection):
+    """The eye inside the box: rays start at the near plane; within 3e-3 of the reference at
+    4 samples per voxel (pre-integrated)."""
+    from preintegrated_volumes.core import fields
+    obj = rh.add_volume(fields.sphere_distance(16, 0.45), voxel_size=0.125, ramp=SOFT_RAMP,
+                        extinction=2.0)
+    if projection == "ortho":
+        rh.place_camera((0.1, -0.3, 0.2), target=(0.1, 1.0, 0.2), ortho_scale=1.5)
+    else:
+        rh.place_camera((0.1, -0.3, 0.2), target=(0.1, 1.0, 0.2), lens=20)
+    _set(obj, technique, "PRE_INTEGRATED", 4.0)
+    pixels, camera = rh.render(32, 32)
+    reference = rh.reference(obj, camera)
+    assert reference[12:20, 12:20, 3].min() > 0.05  # the view is inside the volume
+    assert _metrics().max_abs(pixels, reference) < 3e-3
+
+
+def _add_plane(z, colour, size=4.0):
+    bpy.ops.mesh.primitive_plane_add(size=size, location=(0, 0, z))
+    plane = bpy.context.active_object
+    material = bpy.data.materials.new("PlaneColour")
+    material.diffuse_color = (*colour, 1.0)
+    plane.data.materials.append(material)
+    return plane
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+def test_mesh_in_front_hides_and_mesh_behind_does_not(addon, technique):
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp((1.0, 0.5, 0.25)), extinction=0.5)
+    _set(obj, technique, "PRE_INTEGRATED")
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    volume_only, _ = rh.render(32, 32)
+    volume_alpha = 1 - math.exp(-0.5 * 2.0)
+
+    front = _add_plane(2.0, (0.0, 1.0, 0.0))   # between camera and volume
+    pixels, _ = rh.render(32, 32)
+    # Headlit mesh facing the camera: 0.2 + 0.8·1 of its colour, the volume invisible.
+    np.testing.assert_allclose(pixels[16, 16], (0.0, 1.0, 0.0, 1.0), atol=1e-4)
+    bpy.data.objects.remove(front)
+
+    behind = _add_plane(-2.0, (0.0, 1.0, 0.0))
+    pixels, _ = rh.render(32, 32)
+    expected = volume_only[16, 16] + (1 - volume_alpha) * np.array([0, 1, 0, 1])
+    np.testing.assert_allclose(pixels[16, 16], expected, atol=1e-4)
+    bpy.data.objects.remove(behind)
+
+    inside = _add_plane(0.0, (0.0, 1.0, 0.0))   # cuts the volume in half: half the path
+    pixels, _ = rh.render(32, 32)
+    half_alpha = 1 - math.exp(-0.5 * 1.0)
+    expected = np.r_[np.array([1.0, 0.5, 0.25]) * half_alpha, half_alpha] \
+        + (1 - half_alpha) * np.array([0, 1, 0, 1])
+    np.testing.assert_allclose(pixels[16, 16], expected, atol=1e-3)
+
+
+@pytest.mark.parametrize("technique", ("VIEW_SLABS", "OBJECT_SLABS"))
+def test_rotation_sweep_has_no_stack_switch_artefact(addon, technique):
+    """Turn the volume through the 45° stack switch: the error against the reference stays
+    below 2.5e-3 RMSE at every angle (measured <=1.2e-3) and does not jump at the switch."""
+    from preintegrated_volumes.core import fields
+    metrics = _metrics()
+    obj = rh.add_volume(fields.sphere_distance(16, 0.45), voxel_size=0.125, ramp=SOFT_RAMP,
+                        extinction=3.0)
+    _set(obj, technique, "PRE_INTEGRATED", 1.0)
+    rh.place_camera((0, -4, 1), lens=50)
+    errors = []
+    for degrees in (0, 20, 40, 44, 46, 50, 70, 90):
+        obj.rotation_euler = (0.0, 0.0, math.radians(degrees))
+        bpy.context.view_layer.update()
+        pixels, camera = rh.render(32, 32)
+        errors.append(metrics.rmse(pixels, rh.reference(obj, camera)))
+    assert max(errors) < 2.5e-3, errors
+    # the switch (44° -> 46°) changes the error no more than the other neighbouring angles
+    assert abs(errors[4] - errors[3]) < 1.5e-3, errors
+
+
+def test_transparent_film_alpha_and_world_background(addon):
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp((1.0, 0.5, 0.25)), extinction=0.5)
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    transparent, _ = rh.render(32, 32, transparent=True)
+    alpha = 1 - math.exp(-1.0)
+    assert transparent[16, 16, 3] == pytest.approx(alpha, abs=1e-5)
+    assert transparent[0, 0, 3] == 0.0  # outside the box: fully transparent
+    world = (0.1, 0.2, 0.3)
+    opaque, _ = rh.render(32, 32, transparent=False, world=world)
+    expected = transparent + (1 - transparent[..., 3:4]) * np.r_[world, 1.0]
+    np.testing.assert_allclose(opaque, expected, atol=1e-5)
+
+
+def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
+    """The paper's Fig. 10 case: a spherical-harmonic field on 16³ voxels, a random 24-stop
+    ramp, about 15 slabs across. Object-aligned slabs (the paper's setting): pre-integrated at
+    1 slab per voxel is at least as close to the reference as post-classified at 4 per voxel
+    (RMSE measured 2.7e-3 vs 3.4e-3). The view-aligned stack and the ray caster sample off the
+    voxel-centre planes, where trilinear reconstruction is not linear between samples; there
+    pre-integration at 1 per voxel halves the error of post-classification at 1 per voxel
+    (measured 1.2e-2 vs 2.4e-2) and matches post-classification at 4 per voxel from 2 per
+    voxel on (measured 2.9e-3 vs 3.1e-3). Saves the image grid to out/fig10_grid.png."""
+    from preintegrated_volumes.core import fields
+    metrics = _metrics()
+    positions, rgba = fields.random_high_frequency_ramp(seed=0, stops=24)
+    obj = rh.add_volume(fields.spherical_harmonic(16), voxel_size=1 / 8,
+                        ramp=(positions, rgba), extinction=4.0)
+    rh.place_camera((0.3, -4.5, 0.8), lens=50)
+    rows, reference = [], None
+    for technique in TECHNIQUES:
+        errors, images = {}, []
+        for classification, rate in (("PRE_CLASSIFIED", 1.0), ("POST_CLASSIFIED", 1.0),
+                                     ("POST_CLASSIFIED", 4.0), ("PRE_INTEGRATED", 1.0),
+                                     ("PRE_INTEGRATED", 2.0)):
+            _set(obj, technique, classification, rate)
+            pixels, camera = rh.render(64, 64)
+            if reference is None:
+                reference = rh.reference(obj, camera)
+            errors[classification, rate] = metrics.rmse(pixels, reference)
+            images.append(pixels)
+        rows.append(np.concatenate(images + [reference], axis=1))
+        pre1 = errors["PRE_INTEGRATED", 1.0]
+        post1 = errors["POST_CLASSIFIED", 1.0]
+        post4 = errors["POST_CLASSIFIED", 4.0]
+        assert pre1 < errors["PRE_CLASSIFIED", 1.0] / 2, (technique, errors)
+        if technique == "OBJECT_SLABS":
+            assert pre1 <= post4, (technique, errors)
+        else:
+            assert pre1 < 0.6 * post1, (technique, errors)
+            assert errors["PRE_INTEGRATED", 2.0] <= 1.1 * post4, (technique, errors)
+    grid = np.concatenate(rows[::-1], axis=0)   # row 0 is the bottom: first technique on top
+    _save_png(grid, rh.output_path("fig10_grid.png"))
+
+
+def _save_png(pixels, path):
+    """Premultiplied linear RGBA -> sRGB PNG over black, via a Blender image."""
+    height, width = pixels.shape[:2]
+    opaque = np.array(pixels, dtype=np.float32)
+    opaque[..., 3] = 1.0   # premultiplied over black
+    image = bpy.data.images.new("piv_grid", width, height, alpha=True, float_buffer=True)
+    image.pixels.foreach_set(opaque.ravel())
+    image.filepath_raw = str(path)
+    image.file_format = "PNG"
+    image.save()
+    bpy.data.images.remove(image)
+
+
+def test_oversized_volume_is_downsampled_with_a_warning(addon, monkeypatch):
+    from preintegrated_volumes.renderer import volume_source, scene_draw
+    monkeypatch.setattr(volume_source, "MAX_TEXTURE_EDGE", 8)
+    obj = rh.add_volume(np.full((20, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp(), extinction=0.3)
+    rh.place_camera((0, 0, 5), ortho_scale=6.0)
+    volume_source.forget()
+    pixels, _ = rh.render(32, 32)
+    assert any("1/3 resolution" in w for w in scene_draw.FrameStats.warnings)
+    data = volume_source.load_volume_data(obj.data)
+    assert data.scalar.shape == (7, 3, 3)
+    np.testing.assert_allclose(data.box_size, (5.0, 2.0, 2.0))   # the box keeps its size
+    np.testing.assert_allclose(pixels[16, 16, 3], 1 - math.exp(-0.3 * 2.0), atol=1e-4)
+
+
+def test_gpu_resources_freed_on_delete_and_unregister(addon):
+    from preintegrated_volumes.renderer import resources
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), ramp=rh.linear_ramp())
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    rh.render(16, 16)
+    assert len(resources.cache) == 1
+    volume = obj.data
+    bpy.data.objects.remove(obj)
+    bpy.data.volumes.remove(volume)
+    bpy.context.view_layer.update()    # depsgraph update handler prunes deleted volumes
+    assert len(resources.cache) == 0
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), ramp=rh.linear_ramp())
+    rh.render(16, 16)
+    assert len(resources.cache) == 1
+    addon.unregister()
+    assert len(resources.cache) == 0
+    addon.register()
+
+
+def test_ramp_edit_rebakes_without_user_action(addon):
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp((1.0, 0.0, 0.0)), extinction=0.5)
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    red, _ = rh.render(16, 16)
+    ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
+    for element in ramp.elements:
+        element.color = (0.0, 0.0, 1.0, 1.0)
+    blue, _ = rh.render(16, 16)
+    assert red[8, 8, 0] > 0.3 and red[8, 8, 2] == 0.0
+    assert blue[8, 8, 2] > 0.3 and blue[8, 8, 0] == 0.0
