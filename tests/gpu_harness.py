@@ -7,6 +7,8 @@ test-only engine with ``bl_use_gpu_context = True`` runs the queued function ins
 
 import bpy
 
+from render_helpers import ensure_camera
+
 
 class PIV_TEST_GPU_ENGINE(bpy.types.RenderEngine):
     bl_idname = "PIV_TEST_GPU"
@@ -26,15 +28,6 @@ class PIV_TEST_GPU_ENGINE(bpy.types.RenderEngine):
         scene = depsgraph.scene
         result = self.begin_result(0, 0, scene.render.resolution_x, scene.render.resolution_y)
         self.end_result(result)
-
-
-def ensure_camera(scene):
-    """Blender refuses to render without a camera; add a plain one when the scene has none."""
-    if scene.camera is None:
-        camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-        scene.collection.objects.link(camera)
-        scene.camera = camera
-    return scene.camera
 
 
 def run_with_gpu(function):

@@ -63,6 +63,7 @@ def test_smooth_volume_matches_reference(addon, technique):
     from preintegrated_volumes.core.reference import render_reference
     from preintegrated_volumes.core.volume import VolumeGrid
     from preintegrated_volumes.blender.ramp import volume_transfer_function
+    from preintegrated_volumes.renderer.volume_source import load_volume_data
     metrics = _metrics()
     obj = rh.add_volume(fields.sphere_distance(16, 0.45), voxel_size=0.125, ramp=SOFT_RAMP,
                         extinction=3.0)
@@ -75,10 +76,8 @@ def test_smooth_volume_matches_reference(addon, technique):
             pixels, camera = rh.render(40, 40)
             if reference is None:
                 reference = rh.reference(obj, camera)
-                grid = VolumeGrid(obj.data.piv and
-                                  __import__("preintegrated_volumes.renderer.volume_source",
-                                             fromlist=["x"]).load_volume_data(obj.data).scalar,
-                                  0.125, np.array(obj.matrix_world))
+                grid = VolumeGrid(load_volume_data(obj.data).scalar, 0.125,
+                                  np.array(obj.matrix_world))
                 pre_reference = render_reference(grid, volume_transfer_function(obj.data),
                                                  camera, classification="pre_classified")
             target = pre_reference if classification == "PRE_CLASSIFIED" else reference

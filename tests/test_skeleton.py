@@ -13,7 +13,7 @@ import pytest
 import bpy
 
 from addon_loader import REPO_ROOT
-from gpu_harness import ensure_camera
+from render_helpers import ensure_camera
 
 PYTHON = sys.executable
 

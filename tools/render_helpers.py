@@ -1,5 +1,6 @@
-"""Scene set-up for renderer tests: a volume from an array, a camera, a render through
-PIV_RENDER, and the CPU reference of the same view."""
+"""Scene set-up shared by renderer tests and benchmarks: a volume from an array, a camera, a
+render through PIV_RENDER, and the CPU reference of the same view. Needs the add-on loaded
+as ``preintegrated_volumes`` (tools/addon_loader.py) and registered."""
 
 import math
 
@@ -7,7 +8,15 @@ import numpy as np
 import bpy
 from mathutils import Matrix, Vector
 
-from gpu_harness import ensure_camera
+
+
+def ensure_camera(scene):
+    """Blender refuses to render without a camera; add a plain one when the scene has none."""
+    if scene.camera is None:
+        camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+        scene.collection.objects.link(camera)
+        scene.camera = camera
+    return scene.camera
 
 
 def add_volume(array, voxel_size=0.25, ramp=None, extinction=1.0, **settings):
