@@ -2,8 +2,8 @@
 """Settings stored on Blender data: ``volume.piv`` (saved with the .blend, undoable)."""
 
 import bpy
-from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty,
-                       PointerProperty, StringProperty)
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
+                       FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
 TECHNIQUE_ITEMS = (
     ("OBJECT_SLABS", "Object-Aligned Slabs",
@@ -29,6 +29,16 @@ TABLE_METHOD_ITEMS = (
     ("INTEGRAL", "Integral Functions",
      "The paper's fast approximation without self-attenuation inside a segment"),
 )
+MODE_ITEMS = (
+    ("DVR", "Direct Volume Rendering", "Emission and absorption from the transfer function"),
+    ("ISOSURFACES", "Isosurfaces", "Only the isosurfaces in the list, lit with Blinn-Phong"),
+    ("MIXED", "Mixed", "Semi-transparent volume and isosurfaces together, ordered per ray"),
+)
+LIGHT_SOURCE_ITEMS = (
+    ("HEADLIGHT", "Headlight", "Light from the viewer's position"),
+    ("OBJECT", "Scene Light", "Direction of a chosen light object (from the volume's centre "
+                              "toward a point or spot light; along a sun's rays)"),
+)
 COLOUR_MODEL_ITEMS = (
     ("tau_c", "Extinction × Colour",
      "Emission density is extinction times the ramp colour (paper eq. 7)"),
@@ -42,6 +52,23 @@ def _tag_redraw(_self, context):
     for area in (screen.areas if screen else ()):
         if area.type == "VIEW_3D":
             area.tag_redraw()
+
+
+class PIV_Isosurface(bpy.types.PropertyGroup):
+    enabled: BoolProperty(name="Enabled", default=True, update=_tag_redraw,
+                          description="Draw this isosurface")
+    value: FloatProperty(name="Value", default=0.5, min=0.0, max=1.0, precision=4,
+                         update=_tag_redraw,
+                         description="Scalar value of the surface (ramp position, 0–1)")
+    colour: FloatVectorProperty(name="Colour", subtype="COLOR", size=3, min=0.0, soft_max=1.0,
+                                default=(0.8, 0.8, 0.8), update=_tag_redraw,
+                                description="Surface colour, scene-linear")
+    opacity: FloatProperty(name="Opacity", default=1.0, min=0.0, max=1.0, update=_tag_redraw,
+                           description="Opacity of the surface (1 = opaque)")
+
+
+def _poll_light(_self, obj):
+    return obj.type == "LIGHT"
 
 
 class PIV_VolumeSettings(bpy.types.PropertyGroup):
@@ -88,12 +115,36 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         name="Jitter", default=False, update=_tag_redraw,
         description="Offset each pixel's first ray segment to turn wood-grain banding into "
                     "noise (ray casting)")
-    box_min: FloatVectorProperty(
-        name="Box Minimum", size=3, subtype="XYZ", options={"HIDDEN"},
-        description="Object-space corner of the voxel box, as written by the importer")
+    mode: EnumProperty(
+        name="Mode", items=MODE_ITEMS, default="DVR", update=_tag_redraw,
+        description="What is rendered: the volume, isosurfaces, or both")
+    isosurfaces: CollectionProperty(type=PIV_Isosurface, name="Isosurfaces")
+    active_isosurface: IntProperty(name="Active Isosurface", default=0, min=0)
+    shading: BoolProperty(
+        name="Volume Shading", default=False, update=_tag_redraw,
+        description="Light the volume with gradients (central differences); costs a gradient "
+                    "texture and two extra fetches per segment")
+    ambient: FloatProperty(name="Ambient", default=0.2, min=0.0, soft_max=1.0,
+                           update=_tag_redraw, description="Ambient light weight")
+    diffuse: FloatProperty(name="Diffuse", default=0.7, min=0.0, soft_max=1.0,
+                           update=_tag_redraw, description="Lambert diffuse weight")
+    specular: FloatProperty(name="Specular", default=0.3, min=0.0, soft_max=1.0,
+                            update=_tag_redraw, description="Blinn-Phong specular weight")
+    shininess: FloatProperty(name="Shininess", default=32.0, min=1.0, max=256.0,
+                             update=_tag_redraw, description="Blinn-Phong exponent")
+    light_source: EnumProperty(name="Light", items=LIGHT_SOURCE_ITEMS, default="HEADLIGHT",
+                               update=_tag_redraw, description="Where the light comes from")
+    light_object: PointerProperty(type=bpy.types.Object, name="Light Object",
+                                  poll=_poll_light, update=_tag_redraw,
+                                  description="Scene light giving the light direction")
+    two_sided: BoolProperty(name="Two-Sided", default=True, update=_tag_redraw,
+                            description="Light both sides of surfaces (normals face the viewer)")
+
+    def enabled_isosurfaces(self):
+        return [iso for iso in self.isosurfaces if iso.enabled]
 
 
-classes = (PIV_VolumeSettings,)
+classes = (PIV_Isosurface, PIV_VolumeSettings)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 

@@ -56,17 +56,25 @@ def slice_preview_shader():
 TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
 CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
 
-# Mirrors the struct in volume_params.glsl: 2 mat4 + 9 vec4, all std140-aligned.
-PARAMS_FLOATS = 2 * 16 + 9 * 4
+MODES = ("DVR", "ISOSURFACES", "MIXED")
+
+# Mirrors the struct in volume_params.glsl: 2 mat4 + 12 vec4, all std140-aligned.
+PARAMS_FLOATS = 2 * 16 + 12 * 4
 
 
-def volume_shader(technique, classification):
-    """The volume shader for one technique and classification (one compiled variant each)."""
+def volume_shader(technique, classification, mode="DVR", shading=False):
+    """The volume shader for one technique, classification, mode and shading switch: each a
+    compiled variant, so a scene pays only for the features it uses."""
     import gpu
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
     if classification not in CLASSIFICATIONS:
         raise ValueError(f"unknown classification {classification!r}")
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+    shading = bool(shading) and mode != "ISOSURFACES"
+    uses_gradients = shading or mode != "DVR"
+    uses_scalar = classification != "PRE_CLASSIFIED" or mode != "DVR"
 
     body = "raycast_frag" if technique == "RAYCAST" else "slab_frag"
 
@@ -75,23 +83,31 @@ def volume_shader(technique, classification):
         interface.flat("INT", "slab_index")
         info = gpu.types.GPUShaderCreateInfo()
         info.define("CLASSIFICATION", str(CLASSIFICATIONS.index(classification)))
+        info.define("MODE", str(MODES.index(mode)))
+        info.define("SHADING", "1" if shading else "0")
         info.typedef_source(source("volume_params"))
         info.uniform_buf(0, "VolumeParams", "params")
         info.vertex_in(0, "VEC2", "position")
         info.vertex_out(interface)
         info.sampler(0, "DEPTH_2D", "scene_depth")
-        if classification == "PRE_CLASSIFIED":
-            info.sampler(1, "FLOAT_3D", "classified_volume")
-        else:
+        if uses_scalar:
             info.sampler(1, "FLOAT_3D", "volume_texture")
-        if classification == "PRE_INTEGRATED":
-            info.sampler(2, "FLOAT_2D_ARRAY", "preintegration_table")
-        elif classification == "POST_CLASSIFIED":
-            info.sampler(2, "FLOAT_2D", "transfer_function")
+        if mode != "ISOSURFACES":
+            if classification == "PRE_CLASSIFIED":
+                info.sampler(2, "FLOAT_3D", "classified_volume")
+            elif classification == "PRE_INTEGRATED":
+                info.sampler(2, "FLOAT_2D_ARRAY", "preintegration_table")
+            else:
+                info.sampler(2, "FLOAT_2D", "transfer_function")
+        if uses_gradients:
+            info.sampler(3, "FLOAT_3D", "gradient_texture")
+        if mode != "DVR":
+            info.sampler(4, "FLOAT_2D", "iso_table")
+            info.sampler(5, "FLOAT_2D", "iso_weight")
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("volume_vert"))
         info.fragment_source(source("volume_common") + "\n" + source(body))
         return gpu.shader.create_from_info(info)
 
     # Both slab stacks share one fragment program; only their plane function differs.
-    return cached_shader(("volume", body, classification), build)
+    return cached_shader(("volume", body, classification, mode, shading), build)

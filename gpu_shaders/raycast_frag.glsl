@@ -13,18 +13,21 @@ void main()
   /* Jitter shortens the first segment by a per-pixel fraction: banding becomes noise. */
   float t_back = t_front + step * ((params.segment.y > 0.5) ? 1.0 - pixel_hash(gl_FragCoord.xy) : 1.0);
   vec3 p_front = object_point(ray, t_front);
+  float s_front = scalar_at(p_front); /* each sample is fetched once and shared */
   vec4 result = vec4(0.0);
   int max_segments = int(params.viewport.w);
   for (int i = 0; i < max_segments; i++) {
     t_back = min(t_back, t_end);
     vec3 p_back = object_point(ray, t_back);
-    vec4 segment = integrate_segment(p_front, p_back, t_back - t_front);
+    float s_back = scalar_at(p_back);
+    vec4 segment = integrate_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front);
     result += (1.0 - result.a) * segment;
     if (result.a >= params.viewport.z || t_back >= t_end) {
       break;
     }
     t_front = t_back;
     p_front = p_back;
+    s_front = s_back;
     t_back = t_front + step;
   }
   out_colour = result;

@@ -24,6 +24,8 @@ void main()
   if (t_front >= t_back) {
     discard;
   }
-  out_colour = integrate_segment(object_point(ray, t_front), object_point(ray, t_back),
+  vec3 p_front = object_point(ray, t_front);
+  vec3 p_back = object_point(ray, t_back);
+  out_colour = integrate_segment(ray, p_front, p_back, scalar_at(p_front), scalar_at(p_back),
                                  t_back - t_front);
 }

@@ -5,6 +5,12 @@
 #define POST_CLASSIFIED 1
 #define PRE_INTEGRATED 2
 
+#define MODE_DVR 0
+#define MODE_ISOSURFACES 1
+#define MODE_MIXED 2
+#define USES_SCALAR (CLASSIFICATION != PRE_CLASSIFIED || MODE != MODE_DVR)
+#define USES_GRADIENT (SHADING || MODE != MODE_DVR)
+
 const float INFINITE_DISTANCE = 1e30;
 
 struct Ray {
@@ -66,10 +72,16 @@ vec3 texture_coordinate(vec3 point)
   return (point - params.box_min.xyz) / params.box_size.xyz;
 }
 
-#if CLASSIFICATION != PRE_CLASSIFIED
+
+#if USES_SCALAR
 float scalar_at(vec3 point)
 {
   return texture(volume_texture, texture_coordinate(point)).r;
+}
+#else
+float scalar_at(vec3 point)
+{
+  return 0.0; /* pre-classified DVR never needs the scalar itself */
 }
 #endif
 
@@ -106,7 +118,7 @@ vec4 homogeneous_segment(vec3 emission, float tau, float length)
   return vec4(emission * weight, alpha);
 }
 
-#if CLASSIFICATION == PRE_INTEGRATED
+#if CLASSIFICATION == PRE_INTEGRATED && MODE != MODE_ISOSURFACES
 /* Table lookup at texel centres: x = back scalar, y = front scalar, layer = length index. */
 vec4 table_fetch(float sf, float sb, float layer)
 {
@@ -136,7 +148,7 @@ vec4 preintegrated_segment(float sf, float sb, float length)
 }
 #endif
 
-#if CLASSIFICATION == POST_CLASSIFIED
+#if CLASSIFICATION == POST_CLASSIFIED && MODE != MODE_ISOSURFACES
 /* (emission.rgb, tau) of the transfer function at scalar s (post-classification). */
 vec4 classify(float s)
 {
@@ -145,22 +157,102 @@ vec4 classify(float s)
 }
 #endif
 
-/* The segment from front point pf to back point pb (object space), length in world units.
- * All classifications fetch the same two points; only where the TF is applied differs. */
-vec4 integrate_segment(vec3 pf, vec3 pb, float length)
+/* The DVR part of a segment from pf to pb (object space) with scalars sf, sb there and
+ * `length` in world units. All classifications fetch the same two points; only where the TF
+ * is applied differs. */
+vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
 {
-#if CLASSIFICATION == PRE_INTEGRATED
-  return preintegrated_segment(scalar_at(pf), scalar_at(pb), length);
+#if MODE == MODE_ISOSURFACES
+  return vec4(0.0);
+#elif CLASSIFICATION == PRE_INTEGRATED
+  return preintegrated_segment(sf, sb, length);
 #else
 #  if CLASSIFICATION == POST_CLASSIFIED
-  vec4 front = classify(scalar_at(pf));
-  vec4 back = classify(scalar_at(pb));
+  vec4 front = classify(sf);
+  vec4 back = classify(sb);
 #  else /* PRE_CLASSIFIED: the TF was applied per voxel, the texture interpolates the result */
   vec4 front = texture(classified_volume, texture_coordinate(pf));
   vec4 back = texture(classified_volume, texture_coordinate(pb));
 #  endif
   vec4 mean = 0.5 * (front + back);
   return homogeneous_segment(mean.rgb, mean.a, length);
+#endif
+}
+
+#if USES_GRADIENT
+/* World-space gradient of the scalar at an object-space point (central differences, stored
+ * per voxel in object units and interpolated by the texture). */
+vec3 gradient_at(vec3 point)
+{
+  vec3 object_gradient = texture(gradient_texture, texture_coordinate(point)).xyz;
+  return transpose(mat3(params.world_to_object)) * object_gradient;
+}
+
+/* Blinn-Phong factor f = ambient + diffuse max(n.l, 0) + specular max(n.h, 0)^shininess for
+ * the normal -gradient; 1 where the gradient vanishes (no defined normal). */
+float lighting_factor(vec3 gradient, Ray ray)
+{
+  float magnitude = length(gradient);
+  if (magnitude < 1e-6) {
+    return 1.0;
+  }
+  vec3 normal = -gradient / magnitude;
+  vec3 to_eye = -ray.direction;
+  if (params.flags.x > 0.5 && dot(normal, to_eye) < 0.0) {
+    normal = -normal;
+  }
+  vec3 to_light = (params.light.w > 0.5) ? to_eye : params.light.xyz;
+  vec3 halfway = normalize(to_light + to_eye);
+  return params.lighting.x + params.lighting.y * max(dot(normal, to_light), 0.0) +
+         params.lighting.z * pow(max(dot(normal, halfway), 0.0), params.lighting.w);
+}
+#endif
+
+/* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the first
+ * isosurface the ray crosses in it (paper §5.3: one table lookup for any number of
+ * surfaces), with the DVR split exactly around it. Premultiplied RGBA. */
+vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length)
+{
+#if MODE == MODE_DVR
+  vec4 segment = dvr_segment(pf, pb, sf, sb, length);
+#  if SHADING
+  segment.rgb *= lighting_factor(0.5 * (gradient_at(pf) + gradient_at(pb)), ray);
+#  endif
+  return segment;
+#else
+  /* Nearest texel: a hit/miss decision must not be blended. Consecutive segments share
+   * their sample, so the closed-front/open-back rule of the table hits a surface once. */
+  float n = params.flags.y;
+  ivec2 texel = ivec2(floor(vec2(sb, sf) * (n - 1.0) + 0.5));
+  vec4 surface = texelFetch(iso_table, texel, 0);
+  if (surface.a <= 0.0) {
+    vec4 segment = dvr_segment(pf, pb, sf, sb, length);
+#  if SHADING
+    segment.rgb *= lighting_factor(0.5 * (gradient_at(pf) + gradient_at(pb)), ray);
+#  endif
+    return segment;
+  }
+  float weight = texelFetch(iso_weight, texel, 0).r;
+  vec3 gradient_front = gradient_at(pf);
+  vec3 gradient_back = gradient_at(pb);
+  vec3 p_iso = mix(pf, pb, weight);
+  float s_iso = mix(sf, sb, weight);
+  vec4 lit = vec4(surface.rgb * lighting_factor(mix(gradient_front, gradient_back, weight), ray)
+                  * surface.a, surface.a);
+#  if MODE == MODE_MIXED
+  /* The scalar is linear along the segment, so its parts before and after the surface are
+   * segments of their own: exact table lookups, not an approximation. */
+  vec4 front = dvr_segment(pf, p_iso, sf, s_iso, weight * length);
+  vec4 back = dvr_segment(p_iso, pb, s_iso, sb, (1.0 - weight) * length);
+#    if SHADING
+  front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_at(p_iso)), ray);
+  back.rgb *= lighting_factor(0.5 * (gradient_at(p_iso) + gradient_back), ray);
+#    endif
+  vec4 result = front + (1.0 - front.a) * lit;
+  return result + (1.0 - result.a) * back;
+#  else
+  return lit;
+#  endif
 #endif
 }
 

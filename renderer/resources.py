@@ -32,6 +32,15 @@ class VolumeData:
     warnings: tuple = ()
 
 
+def effective_mode(settings):
+    """The mode actually drawn: isosurface modes without an enabled surface fall back to DVR
+    (MIXED) or draw nothing (ISOSURFACES returns None)."""
+    mode = settings.mode
+    if mode != "DVR" and not settings.enabled_isosurfaces():
+        return "DVR" if mode == "MIXED" else None
+    return mode
+
+
 def scalar_format(table_size):
     """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser."""
     return "R16F" if table_size <= 256 else "R32F"
@@ -76,6 +85,49 @@ def classified_texture(scalar, tf):
     return texture
 
 
+def gradient_texture(scalar, voxel_size):
+    """Object-space gradient per voxel (central differences, one-sided at the borders),
+    RGBA16F: normals need direction, not precision."""
+    try:
+        from ..core.shading import gradient_grid
+        gradient = gradient_grid(scalar, voxel_size)
+    except ImportError:  # TEMPORARY until core.shading lands
+        gradient = np.stack(np.gradient(scalar.astype(np.float64), *voxel_size), axis=-1)
+    rgba = np.concatenate([gradient, np.zeros(gradient.shape[:3] + (1,), np.float32)], axis=-1)
+    nx, ny, nz = scalar.shape
+    flat = np.ascontiguousarray(rgba.transpose(2, 1, 0, 3), dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((nx, ny, nz), format="RGBA16F",
+                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return texture
+
+
+def iso_textures(isosurfaces, size):
+    """The isosurface table (paper §5.3) as two nearest-filtered textures: straight RGB +
+    opacity of the first surface crossed, and the interpolation weight IP."""
+    from ..core.isotable import build_iso_table
+    values = [iso[0] for iso in isosurfaces]
+    colours = [iso[1] for iso in isosurfaces]
+    opacities = [iso[2] for iso in isosurfaces]
+    table = build_iso_table(values, colours, opacities, size)
+    colour_opacity, weight = table.packed()
+    textures = []
+    for array, fmt in ((colour_opacity, "RGBA32F"), (weight, "R32F")):
+        flat = np.ascontiguousarray(array, dtype=np.float32).ravel()
+        texture = gpu.types.GPUTexture((size, size), format=fmt,
+                                       data=gpu.types.Buffer("FLOAT", flat.size, flat))
+        texture.filter_mode(False)
+        texture.extend_mode("EXTEND")
+        textures.append(texture)
+    return tuple(textures)
+
+
+def isosurface_key(settings):
+    return tuple((round(iso.value, 7), tuple(round(c, 6) for c in iso.colour),
+                  round(iso.opacity, 6)) for iso in settings.enabled_isosurfaces())
+
+
 @dataclass
 class VolumeTextures:
     """What ``volume_draw.draw_volume`` binds for one volume and one frame plan."""
@@ -87,6 +139,9 @@ class VolumeTextures:
     classified: object = None
     table: object = None
     transfer_function: object = None
+    gradient: object = None
+    iso: object = None          # (colour_opacity texture, weight texture)
+    iso_table_size: int = 256
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
     gpu_bytes: dict = field(default_factory=dict)
@@ -103,15 +158,26 @@ class VolumeTextures:
         self.box_min, self.box_size = data.box_min, data.box_size
         self.table_size = int(settings.table_size)
         classification = settings.classification
+        mode = effective_mode(settings)
         voxels = data.scalar.size
-        if classification == "PRE_CLASSIFIED":
+        if classification == "PRE_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("classified", (data.key, tf.digest()),
                           lambda: classified_texture(data.scalar, tf), voxels * 16)
-        else:
+        if classification != "PRE_CLASSIFIED" or mode != "DVR":
             fmt = scalar_format(self.table_size)
             self._refresh("scalar", (data.key, fmt),
                           lambda: volume_texture(data.scalar, format=fmt),
                           voxels * (2 if fmt == "R16F" else 4))
+        if (settings.shading and mode != "ISOSURFACES") or mode != "DVR":
+            self._refresh("gradient", (data.key,),
+                          lambda: gradient_texture(data.scalar, data.voxel_size), voxels * 8)
+        if mode != "DVR":
+            key = (isosurface_key(settings), self.iso_table_size)
+            self._refresh("iso", key,
+                          lambda: iso_textures(key[0], self.iso_table_size),
+                          self.iso_table_size ** 2 * 20)
+        if mode == "ISOSURFACES":
+            return self
         if classification == "PRE_INTEGRATED":
             lengths = tuple(np.round(plan.table.lengths(), 9))
             key = (tf.digest(), self.table_size, settings.table_method, lengths)
@@ -129,7 +195,7 @@ class VolumeTextures:
         return self
 
     def free(self):
-        for name in ("scalar", "classified", "table", "transfer_function"):
+        for name in ("scalar", "classified", "table", "transfer_function", "gradient", "iso"):
             setattr(self, name, None)
         self.keys.clear()
         self.gpu_bytes.clear()

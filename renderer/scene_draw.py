@@ -62,10 +62,14 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None):
             warnings.append(str(error))
             continue
         warnings.extend(data.warnings)
+        mode = resources.effective_mode(settings)
+        if mode is None:
+            continue  # isosurface mode with no enabled surface: nothing to draw
         plan = render_plan.plan_frame(settings.technique, camera, matrix, data.box_min,
                                       data.box_size, data.voxel_size, settings.sampling_rate)
         textures = resources.cache.textures_for(volume.name_full).update(data, tf, settings, plan)
-        volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth)
+        volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,
+                                light_direction(settings, depsgraph, matrix))
         gpu_bytes += sum(textures.gpu_bytes.values())
         bake_ms = max(bake_ms, textures.table_bake_ms)
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
@@ -73,6 +77,23 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None):
     if report is not None:
         for warning in warnings:
             report({"WARNING"}, warning)
+
+
+def light_direction(settings, depsgraph, volume_matrix):
+    """World direction toward the light, None for the headlight. Suns shine along their -Z;
+    point, spot and area lights are taken from the volume's centre (one direction per volume
+    keeps the cost independent of the light type)."""
+    light = settings.light_object
+    if settings.light_source != "OBJECT" or light is None or light.type != "LIGHT":
+        return None
+    light = light.evaluated_get(depsgraph)
+    matrix = numpy_matrix(light.matrix_world)
+    if light.data.type == "SUN":
+        direction = matrix[:3, 2]
+    else:
+        direction = matrix[:3, 3] - volume_matrix[:3, 3]
+    norm = np.linalg.norm(direction)
+    return None if norm < 1e-12 else tuple(direction / norm)
 
 
 def draw_meshes(depsgraph, camera):

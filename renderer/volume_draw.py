@@ -16,8 +16,11 @@ def _column_major(matrix):
     return np.asarray(matrix, dtype=np.float32).T.ravel()
 
 
-def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitter):
-    """The VolumeParams uniform block (std140: mat4s and vec4s only) as float32."""
+def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitter,
+                lighting=(0.2, 0.7, 0.3, 32.0), light_direction=None, two_sided=True,
+                iso_table_size=256):
+    """The VolumeParams uniform block (std140: mat4s and vec4s only) as float32.
+    ``light_direction`` is a world vector toward the light, None for a headlight."""
     world_to_object = np.linalg.inv(np.asarray(object_matrix, dtype=np.float64))
     values = np.concatenate([
         _column_major(np.linalg.inv(camera.view_projection)),
@@ -31,19 +34,28 @@ def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitt
         list(plan.slab_plane),
         [plan.farthest_front, plan.slab_spacing, plan.slab_count, 0.0],
         [0.0, 1.0, 0.0, 0.0],
+        list(lighting),
+        [0.0, 0.0, 1.0, 1.0] if light_direction is None else [*light_direction, 0.0],
+        [1.0 if two_sided else 0.0, iso_table_size, 0.0, 0.0],
     ]).astype(np.float32)
     assert values.size == gpu_shaders.PARAMS_FLOATS
     return values
 
 
-def draw_volume(textures, settings, camera, object_matrix, scene_depth):
+def draw_volume(textures, settings, camera, object_matrix, scene_depth, mode="DVR",
+                light_direction=None):
     """Draw one volume. ``textures`` is a :class:`renderer.resources.VolumeTextures` built
     for ``settings`` and the plan's table lengths; ``camera`` a :class:`core.camera.Camera`
     matching the bound target; ``scene_depth`` a DEPTH texture of the opaque scene."""
     plan = textures.plan
-    shader = gpu_shaders.volume_shader(settings.technique, settings.classification)
+    shading = settings.shading and mode != "ISOSURFACES"
+    shader = gpu_shaders.volume_shader(settings.technique, settings.classification, mode,
+                                       shading)
     params = pack_params(plan, camera, object_matrix, textures.box_min, textures.box_size,
-                         textures.table_size, settings.jitter)
+                         textures.table_size, settings.jitter,
+                         (settings.ambient, settings.diffuse, settings.specular,
+                          settings.shininess), light_direction, settings.two_sided,
+                         textures.iso_table_size)
     ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", params.size, params))
     x0, y0, x1, y1 = render_plan.screen_rectangle(
         camera.view_projection, object_matrix, textures.box_min, textures.box_size, 2,
@@ -58,14 +70,21 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth):
         shader.bind()
         shader.uniform_block("params", ubo)
         shader.uniform_sampler("scene_depth", scene_depth)
-        if settings.classification == "PRE_CLASSIFIED":
-            shader.uniform_sampler("classified_volume", textures.classified)
-        else:
+        classification = settings.classification
+        if classification != "PRE_CLASSIFIED" or mode != "DVR":
             shader.uniform_sampler("volume_texture", textures.scalar)
-        if settings.classification == "PRE_INTEGRATED":
-            shader.uniform_sampler("preintegration_table", textures.table)
-        elif settings.classification == "POST_CLASSIFIED":
-            shader.uniform_sampler("transfer_function", textures.transfer_function)
+        if mode != "ISOSURFACES":
+            if classification == "PRE_CLASSIFIED":
+                shader.uniform_sampler("classified_volume", textures.classified)
+            elif classification == "PRE_INTEGRATED":
+                shader.uniform_sampler("preintegration_table", textures.table)
+            else:
+                shader.uniform_sampler("transfer_function", textures.transfer_function)
+        if shading or mode != "DVR":
+            shader.uniform_sampler("gradient_texture", textures.gradient)
+        if mode != "DVR":
+            shader.uniform_sampler("iso_table", textures.iso[0])
+            shader.uniform_sampler("iso_weight", textures.iso[1])
         if plan.slab_count:
             batch.draw_instanced(shader, instance_start=0, instance_count=plan.slab_count)
         else:
