@@ -28,12 +28,16 @@ def draw_viewport():
         return
     if not any(v.piv.enabled for v in bpy.data.volumes):
         return
-    width, height = region.width, region.height
-    camera = Camera(scene_draw.numpy_matrix(region_3d.view_matrix),
-                    scene_draw.numpy_matrix(region_3d.window_matrix), width, height)
+    draw_view(context.evaluated_depsgraph_get(), region_3d.view_matrix,
+              region_3d.window_matrix, region.width, region.height, context.view_layer)
+
+
+def draw_view(depsgraph, view_matrix, window_matrix, width, height, view_layer=None):
+    """Draw the volumes over the bound framebuffer (colour + depth of the scene so far)."""
+    camera = Camera(scene_draw.numpy_matrix(view_matrix), scene_draw.numpy_matrix(window_matrix),
+                    width, height)
     depth = _scene_depth_texture(width, height)
-    scene_draw.draw_volumes(context.evaluated_depsgraph_get(), camera, depth,
-                            view_layer=context.view_layer)
+    scene_draw.draw_volumes(depsgraph, camera, depth, view_layer=view_layer)
 
 
 def tag_viewports_redraw():

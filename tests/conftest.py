@@ -34,3 +34,10 @@ def gpu_run():
     """``gpu_run(fn)`` calls ``fn`` with a live GPU context and returns its result."""
     from gpu_harness import run_with_gpu
     return run_with_gpu
+
+
+@pytest.fixture(scope="session")
+def built_extension(tmp_path_factory):
+    """The extension zip, built and validated once per test session."""
+    from extension_tools import build_extension
+    return build_extension(tmp_path_factory.mktemp("dist"))

@@ -278,3 +278,31 @@ def test_ramp_edit_rebakes_without_user_action(addon):
     blue, _ = rh.render(16, 16)
     assert red[8, 8, 0] > 0.3 and red[8, 8, 2] == 0.0
     assert blue[8, 8, 2] > 0.3 and blue[8, 8, 0] == 0.0
+
+
+def test_viewport_path_matches_the_render_engine(addon, gpu_run):
+    """The draw handler's path (depth read back from the bound framebuffer, then the shared
+    drawing core) gives the render engine's image for the same camera, mesh included."""
+    from preintegrated_volumes.renderer import scene_draw, viewport
+    from preintegrated_volumes.renderer.offscreen import render_to_array
+    from mathutils import Matrix
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp((1.0, 0.5, 0.25)), extinction=0.5)
+    obj.rotation_euler = (0.3, 0.2, 0.1)
+    plane = _add_plane(0.2, (0.0, 1.0, 0.0), size=1.0)   # cuts into the volume
+    rh.place_camera((1, -1, 5), lens=35)
+    rendered, camera = rh.render(40, 32)
+
+    def job():
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+
+        def draw(targets):
+            with targets.opaque.bind():
+                scene_draw.draw_meshes(depsgraph, camera)
+                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
+                                   Matrix(camera.projection_matrix.tolist()), 40, 32)
+        return render_to_array(40, 32, draw)
+
+    viewport_image = gpu_run(job)
+    assert rendered[..., 1].max() > 0.5          # the mesh is there
+    np.testing.assert_allclose(viewport_image, rendered, atol=1e-5)

@@ -13,6 +13,7 @@ import pytest
 import bpy
 
 from addon_loader import REPO_ROOT
+from extension_tools import run_blender_python
 from render_helpers import ensure_camera
 
 PYTHON = sys.executable
@@ -183,28 +184,17 @@ def test_3d_r16f_texture_upload_and_linear_sampling(addon, gpu_run):
         np.testing.assert_allclose(image[..., 3], 1.0)
 
 
-EXT_TOOL = Path(bpy.utils.system_resource("SCRIPTS")) / "addons_core/bl_pkg/cli/blender_ext.py"
-
-
 @pytest.mark.slow
-def test_extension_builds_validates_installs_and_enables(tmp_path):
-    subprocess.run([PYTHON, str(REPO_ROOT / "tools/fetch_wheels.py")], check=True)
-    subprocess.run([PYTHON, str(EXT_TOOL), "validate", str(REPO_ROOT)], check=True)
-    dist = tmp_path / "dist"
-    dist.mkdir()
-    subprocess.run([PYTHON, str(EXT_TOOL), "build", "--source-dir", str(REPO_ROOT),
-                    "--output-dir", str(dist)], check=True, capture_output=True)
-    (archive,) = dist.glob("preintegrated_volumes-*.zip")
-    subprocess.run([PYTHON, str(EXT_TOOL), "validate", str(archive)], check=True)
+def test_extension_builds_validates_installs_and_enables(built_extension, tmp_path):
     import zipfile
-    names = zipfile.ZipFile(archive).namelist()
+    names = zipfile.ZipFile(built_extension).namelist()
     assert "blender_manifest.toml" in names and "__init__.py" in names
     assert not [n for n in names if n.startswith(("tests/", ".ci/", "bench/", "tools/"))]
 
     script = textwrap.dedent(f"""
         import bpy, sys
         result = bpy.ops.extensions.package_install_files(
-            filepath={str(archive)!r}, repo="user_default", enable_on_install=True)
+            filepath={str(built_extension)!r}, repo="user_default", enable_on_install=True)
         assert result == {{"FINISHED"}}, result
         name = "bl_ext.user_default.preintegrated_volumes"
         assert name in bpy.context.preferences.addons, list(bpy.context.preferences.addons.keys())
@@ -214,8 +204,5 @@ def test_extension_builds_validates_installs_and_enables(tmp_path):
         import OpenEXR, colour  # the bundled wheels are importable
         print("installed", ours[0].__module__)
     """)
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
-    done = subprocess.run([PYTHON, "-c", script], env=env, capture_output=True, text=True,
-                          timeout=300)
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    done = run_blender_python(script, tmp_path / "user")
     assert "installed bl_ext.user_default.preintegrated_volumes" in done.stdout
