@@ -88,6 +88,19 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     ramp_tree: PointerProperty(
         type=bpy.types.NodeTree, name="Ramp Node Tree",
         description="Node tree owning this volume's ColorRamp transfer function")
+    ramp_source: EnumProperty(
+        name="Ramp Source", default="VOLUME", update=_tag_redraw,
+        items=(("VOLUME", "Volume", "The volume's own ColorRamp"),
+               ("MATERIAL", "Material", "The ColorRamp node of a material, shared with "
+                                        "Cycles/EEVEE renders")),
+        description="Which ColorRamp is the transfer function")
+    ramp_material: PointerProperty(
+        type=bpy.types.Material, name="Ramp Material", update=_tag_redraw,
+        description="Material whose ColorRamp node (the one named 'PIV Ramp', else the "
+                    "first) is the transfer function")
+    last_bake_ms: FloatProperty(
+        name="Table Bake", default=0.0, subtype="TIME_ABSOLUTE", options={"SKIP_SAVE"},
+        description="Milliseconds the last pre-integration table bake took")
     extinction: FloatProperty(
         name="Extinction", default=1.0, min=0.0, soft_max=100.0, update=_tag_redraw,
         description="Extinction per Blender unit at ramp alpha 1 (like Principled Volume "
@@ -118,8 +131,11 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     mode: EnumProperty(
         name="Mode", items=MODE_ITEMS, default="DVR", update=_tag_redraw,
         description="What is rendered: the volume, isosurfaces, or both")
-    isosurfaces: CollectionProperty(type=PIV_Isosurface, name="Isosurfaces")
-    active_isosurface: IntProperty(name="Active Isosurface", default=0, min=0)
+    isosurfaces: CollectionProperty(
+        type=PIV_Isosurface, name="Isosurfaces",
+        description="Surfaces of constant scalar, any number at the cost of one table lookup")
+    active_isosurface: IntProperty(name="Active Isosurface", default=0, min=0,
+                                   description="Index of the selected isosurface in the list")
     shading: BoolProperty(
         name="Volume Shading", default=False, update=_tag_redraw,
         description="Light the volume with gradients (central differences); costs a gradient "

@@ -73,9 +73,26 @@ def ramp_signature(ramp):
 DEFAULT_RAMP = ((0.0, 1.0), ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0)))
 
 
+def material_ramp_node(material):
+    """The material's ColorRamp node: the one named RAMP_NODE, else the first one."""
+    tree = material.node_tree if material is not None else None
+    if tree is None:
+        return None
+    node = tree.nodes.get(RAMP_NODE)
+    if node is None or node.type != "VALTORGB":
+        node = next((n for n in tree.nodes if n.type == "VALTORGB"), None)
+    return node
+
+
 def volume_ramp(volume):
-    """The volume's ColorRamp, or None when it has none yet (drawing must not create data)."""
-    tree = volume.piv.ramp_tree
+    """The ColorRamp that is the volume's transfer function (its own, or its material's),
+    or None when there is none yet (drawing must not create data)."""
+    piv = volume.piv
+    if piv.ramp_source == "MATERIAL":
+        node = material_ramp_node(piv.ramp_material)
+        if node is not None:
+            return node.color_ramp
+    tree = piv.ramp_tree
     node = tree.nodes.get(RAMP_NODE) if tree is not None else None
     return node.color_ramp if node is not None else None
 

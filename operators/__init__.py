@@ -1,7 +1,16 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators: import, bake, export, add effect, isosurface list (bpy layer, kept thin)."""
-import bpy
 
-classes = ()
+from . import volume_ops
 
-register, unregister = bpy.utils.register_classes_factory(classes)
+_modules = [volume_ops]
+
+
+def register():
+    for module in _modules:
+        module.register()
+
+
+def unregister():
+    for module in reversed(_modules):
+        module.unregister()

@@ -52,6 +52,28 @@ def _read_dense(path, grid_name):
     return dense, voxel, first_centre - 0.5 * voxel
 
 
+def grid_summary(path, preferred="density"):
+    """(grid name, (min, max) of its values) for a VDB file: the preferred grid if present,
+    else the first float grid."""
+    vdb = openvdb_module()
+    try:
+        grids = vdb.readAllGridMetadata(path)
+    except Exception as error:
+        raise ValueError(f"cannot read {path}: {error}") from None
+    names = [grid.name for grid in grids]
+    if not names:
+        raise ValueError(f"{path} contains no grids")
+    name = preferred if preferred in names else names[0]
+    try:
+        low, high = vdb.read(path, name).evalMinMax()
+    except Exception as error:
+        raise ValueError(f"cannot read grid {name!r} from {path}: {error}") from None
+    low, high = float(low), float(high)
+    if not high > low:
+        high = low + 1.0   # constant grid: map it to the start of the ramp
+    return name, (low, high)
+
+
 def downsample_factor(shape, limit=None):
     limit = MAX_TEXTURE_EDGE if limit is None else limit
     return max(1, int(np.ceil(max(shape) / limit)))

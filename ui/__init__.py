@@ -1,7 +1,16 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """N-panel, UI lists, preset menus, file handler."""
-import bpy
 
-classes = ()
+from . import panel
 
-register, unregister = bpy.utils.register_classes_factory(classes)
+_modules = [panel]
+
+
+def register():
+    for module in _modules:
+        module.register()
+
+
+def unregister():
+    for module in reversed(_modules):
+        module.unregister()

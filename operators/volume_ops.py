@@ -1,0 +1,301 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Operators on the active volume: enable pre-integrated display, isosurface list, Cycles
+material, table bake into Images and EXR export. Thin wrappers over api/core."""
+
+import os
+import time
+
+import numpy as np
+import bpy
+from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy_extras.io_utils import ExportHelper
+
+from ..blender.ramp import (RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp,
+                            volume_transfer_function)
+from ..core import render_plan
+from ..core.preintegration import build_table
+from ..renderer import volume_source
+
+TABLE_IMAGE_PREFIX = "PIV Table "
+ISO_IMAGE_PREFIX = "PIV Iso Table "
+
+
+def active_volume(context):
+    obj = context.active_object
+    if obj is None or obj.type != "VOLUME" or obj.data is None:
+        return None, None
+    return obj, obj.data
+
+
+class VolumeOperator:
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return active_volume(context)[1] is not None
+
+
+class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
+    """Display this volume (for example a baked smoke or fire simulation) with pre-integrated
+    rendering: picks a grid, maps its value range to the ramp and gives it a ramp"""
+    bl_idname = "piv.volume_enable"
+    bl_label = "Use Pre-Integrated Display"
+
+    def execute(self, context):
+        _obj, volume = active_volume(context)
+        path = volume_source.volume_file(volume)
+        if not path or not os.path.exists(path):
+            self.report({"ERROR"}, f"{volume.name}: VDB file not found: {path or '(none)'}")
+            return {"CANCELLED"}
+        try:
+            grid_name, value_range = volume_source.grid_summary(path, volume.piv.grid_name)
+        except ValueError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        piv = volume.piv
+        piv.grid_name = grid_name
+        piv.value_min, piv.value_max = value_range
+        ensure_ramp_node(volume)
+        piv.enabled = True
+        self.report({"INFO"}, f"{volume.name}: grid {grid_name!r}, range "
+                              f"{value_range[0]:.4g} … {value_range[1]:.4g}")
+        return {"FINISHED"}
+
+
+class PIV_OT_isosurface_add(VolumeOperator, bpy.types.Operator):
+    """Add an isosurface at the middle of the scalar range"""
+    bl_idname = "piv.isosurface_add"
+    bl_label = "Add Isosurface"
+
+    def execute(self, context):
+        piv = active_volume(context)[1].piv
+        iso = piv.isosurfaces.add()
+        iso.value = 0.5
+        piv.active_isosurface = len(piv.isosurfaces) - 1
+        if piv.mode == "DVR":
+            piv.mode = "MIXED"
+        return {"FINISHED"}
+
+
+class PIV_OT_isosurface_remove(VolumeOperator, bpy.types.Operator):
+    """Remove the selected isosurface"""
+    bl_idname = "piv.isosurface_remove"
+    bl_label = "Remove Isosurface"
+
+    @classmethod
+    def poll(cls, context):
+        volume = active_volume(context)[1]
+        return volume is not None and len(volume.piv.isosurfaces) > 0
+
+    def execute(self, context):
+        piv = active_volume(context)[1].piv
+        index = min(piv.active_isosurface, len(piv.isosurfaces) - 1)
+        piv.isosurfaces.remove(index)
+        piv.active_isosurface = max(0, min(index, len(piv.isosurfaces) - 1))
+        return {"FINISHED"}
+
+
+class PIV_OT_isosurface_move(VolumeOperator, bpy.types.Operator):
+    """Move the selected isosurface up or down the list"""
+    bl_idname = "piv.isosurface_move"
+    bl_label = "Move Isosurface"
+
+    direction: EnumProperty(items=(("UP", "Up", ""), ("DOWN", "Down", "")))
+
+    def execute(self, context):
+        piv = active_volume(context)[1].piv
+        index = piv.active_isosurface
+        target = index - 1 if self.direction == "UP" else index + 1
+        if not 0 <= index < len(piv.isosurfaces) or not 0 <= target < len(piv.isosurfaces):
+            return {"CANCELLED"}
+        piv.isosurfaces.move(index, target)
+        piv.active_isosurface = target
+        return {"FINISHED"}
+
+
+def nominal_segment_length(obj, data):
+    """The length the renderer's ray caster uses: one world voxel over the sampling rate."""
+    return render_plan.nominal_segment_length(np.array(obj.matrix_world), data.voxel_size,
+                                              obj.data.piv.sampling_rate)
+
+
+def bake_tables(obj):
+    """(table, iso_table or None, segment length, bake ms) for the volume's current settings."""
+    volume = obj.data
+    piv = volume.piv
+    data = volume_source.load_volume_data(volume)
+    tf = volume_transfer_function(volume)
+    length = nominal_segment_length(obj, data)
+    size = int(piv.table_size)
+    start = time.perf_counter()
+    table = build_table(tf, segment_length=length, size=size, method=piv.table_method.lower())
+    elapsed = (time.perf_counter() - start) * 1000.0
+    iso = None
+    surfaces = piv.enabled_isosurfaces()
+    if surfaces:
+        from ..core.isotable import build_iso_table
+        iso = build_iso_table([s.value for s in surfaces], [tuple(s.colour) for s in surfaces],
+                              [s.opacity for s in surfaces], size)
+    return table, iso, length, elapsed, tf
+
+
+def store_image(name, rgba):
+    """A packed float Image holding ``rgba[i_f, i_b]`` at pixel (x = i_b, y = i_f)."""
+    height, width = rgba.shape[:2]
+    image = bpy.data.images.get(name)
+    if image is not None and (tuple(image.size) != (width, height) or not image.is_float):
+        bpy.data.images.remove(image)
+        image = None
+    if image is None:
+        image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
+    image.colorspace_settings.name = "Non-Color"   # table values, not a picture
+    image.alpha_mode = "PREMUL"
+    image.pixels.foreach_set(np.ascontiguousarray(rgba, dtype=np.float32).ravel())
+    image.pack()
+    return image
+
+
+class PIV_OT_table_bake(VolumeOperator, bpy.types.Operator):
+    """Bake the pre-integration table (and the isosurface table, when isosurfaces are used)
+    into float Images packed with the .blend (Image Editor: front scalar up, back across)"""
+    bl_idname = "piv.table_bake"
+    bl_label = "Bake Table"
+
+    def execute(self, context):
+        obj, volume = active_volume(context)
+        window_manager = context.window_manager
+        window_manager.progress_begin(0, 2)
+        try:
+            table, iso, length, elapsed, _tf = bake_tables(obj)
+            window_manager.progress_update(1)
+            store_image(TABLE_IMAGE_PREFIX + volume.name, table)
+            if iso is not None:
+                iso_rgba = iso.colour_opacity.copy()
+                store_image(ISO_IMAGE_PREFIX + volume.name, iso_rgba)
+        except (ValueError, MemoryError) as error:
+            self.report({"ERROR"}, f"{volume.name}: table bake failed: {error}")
+            return {"CANCELLED"}
+        finally:
+            window_manager.progress_end()
+        volume.piv.last_bake_ms = elapsed
+        self.report({"INFO"}, f"Baked {table.shape[0]}² {volume.piv.table_method.lower()} table "
+                              f"(segment {length:.4g}) in {elapsed:.0f} ms")
+        return {"FINISHED"}
+
+
+class PIV_OT_table_export(VolumeOperator, ExportHelper, bpy.types.Operator):
+    """Write the pre-integration table (and the isosurface table) as EXR lookup textures with
+    their metadata, for game-engine shaders"""
+    bl_idname = "piv.table_export"
+    bl_label = "Export Table (EXR)"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".exr"
+    filter_glob: StringProperty(default="*.exr", options={"HIDDEN"})
+    half: BoolProperty(name="Half Float", default=False,
+                       description="16-bit channels (smaller files; float32 keeps faint "
+                                   "volumes exact)")
+
+    def execute(self, context):
+        from ..core.exr import write_table_exr
+        obj, volume = active_volume(context)
+        try:
+            table, iso, length, _elapsed, tf = bake_tables(obj)
+            common = dict(segment_length=length, colour_model=tf.colour_model,
+                          tf_digest=tf.digest(), half=self.half)
+            write_table_exr(self.filepath, table, method=volume.piv.table_method.lower(),
+                            **common)
+            written = [self.filepath]
+            if iso is not None:
+                iso_path = os.path.splitext(self.filepath)[0] + "_iso.exr"
+                write_table_exr(iso_path, iso.colour_opacity, method="isosurface",
+                                extra={"piv_content": "first isosurface: straight RGB, "
+                                                      "opacity"}, **common)
+                written.append(iso_path)
+        except (OSError, ValueError, RuntimeError) as error:  # OpenEXR raises RuntimeError
+            self.report({"ERROR"}, f"Export to {self.filepath} failed: {error}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, "Wrote " + ", ".join(written))
+        return {"FINISHED"}
+
+
+class PIV_OT_material_create(VolumeOperator, bpy.types.Operator):
+    """Create a Cycles/EEVEE material (emission + absorption) driven by this volume's ramp,
+    data range and extinction, and make its ColorRamp the volume's transfer function so the
+    viewport and the material share one ramp"""
+    bl_idname = "piv.material_create"
+    bl_label = "Create Matching Material"
+
+    def execute(self, context):
+        obj, volume = active_volume(context)
+        material = build_matching_material(volume)
+        if obj.data.materials:
+            obj.data.materials[0] = material
+        else:
+            obj.data.materials.append(material)
+        volume.piv.ramp_source = "MATERIAL"
+        volume.piv.ramp_material = material
+        self.report({"INFO"}, f"Material {material.name!r} shares the volume's ramp")
+        return {"FINISHED"}
+
+
+def build_matching_material(volume):
+    """Emission-absorption with the same ramp: emission density tau·c (or extinction·rgb for
+    the associated model) and absorption tau = extinction·alpha, black absorption colour so
+    Cycles' coefficient is exactly tau."""
+    piv = volume.piv
+    material = bpy.data.materials.new(f"PIV {volume.name}")
+    material.use_nodes = True
+    tree = material.node_tree
+    tree.nodes.clear()
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    attribute = tree.nodes.new("ShaderNodeAttribute")
+    attribute.attribute_name = piv.grid_name
+    attribute.attribute_type = "GEOMETRY"
+    mapping = tree.nodes.new("ShaderNodeMapRange")
+    mapping.clamp = True
+    mapping.inputs["From Min"].default_value = piv.value_min
+    mapping.inputs["From Max"].default_value = piv.value_max
+    ramp_node = tree.nodes.new("ShaderNodeValToRGB")
+    ramp_node.name = ramp_node.label = RAMP_NODE
+    source = volume_ramp(volume)
+    if source is not None:
+        copy_ramp(source, ramp_node.color_ramp)
+    extinction = tree.nodes.new("ShaderNodeMath")
+    extinction.operation = "MULTIPLY"
+    extinction.inputs[1].default_value = piv.extinction
+    emission = tree.nodes.new("ShaderNodeEmission")
+    absorption = tree.nodes.new("ShaderNodeVolumeAbsorption")
+    absorption.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    add = tree.nodes.new("ShaderNodeAddShader")
+    links = tree.links
+    links.new(attribute.outputs["Fac"], mapping.inputs["Value"])
+    links.new(mapping.outputs["Result"], ramp_node.inputs["Fac"])
+    links.new(ramp_node.outputs["Alpha"], extinction.inputs[0])
+    links.new(ramp_node.outputs["Color"], emission.inputs["Color"])
+    links.new(extinction.outputs["Value"], absorption.inputs["Density"])
+    if piv.colour_model == "tau_c":
+        links.new(extinction.outputs["Value"], emission.inputs["Strength"])
+    else:
+        emission.inputs["Strength"].default_value = piv.extinction
+    links.new(emission.outputs["Emission"], add.inputs[0])
+    links.new(absorption.outputs["Volume"], add.inputs[1])
+    links.new(add.outputs["Shader"], output.inputs["Volume"])
+    for index, node in enumerate((attribute, mapping, ramp_node, extinction, emission,
+                                  absorption, add, output)):
+        node.location = (index * 220 - 800, 0)
+    return material
+
+
+def copy_ramp(source, target):
+    set_ramp_stops(target, [e.position for e in source.elements],
+                   [tuple(e.color) for e in source.elements], source.interpolation)
+    target.color_mode = source.color_mode
+    target.hue_interpolation = source.hue_interpolation
+
+
+classes = (PIV_OT_volume_enable, PIV_OT_isosurface_add, PIV_OT_isosurface_remove,
+           PIV_OT_isosurface_move, PIV_OT_table_bake, PIV_OT_table_export,
+           PIV_OT_material_create)
+
+register, unregister = bpy.utils.register_classes_factory(classes)

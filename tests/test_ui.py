@@ -1,0 +1,212 @@
+"""N-panel and volume operators: the panel draws for every mode (property names checked
+against RNA), the operators change what they say and nothing else, bake/export match the
+core tables, and a saved .blend renders identically after reopening."""
+
+import numpy as np
+import pytest
+import bpy
+
+import render_helpers as rh
+
+
+class RecordingLayout:
+    """Stands in for UILayout (background mode has none): every prop/operator/template call
+    is checked against RNA so a typo fails the test instead of printing to the console."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = self.use_property_decorate = False
+        self.active = self.enabled = True
+
+    def _check_prop(self, data, name):
+        assert name in data.bl_rna.properties, f"{data.bl_rna.identifier} has no {name!r}"
+
+    def prop(self, data, name, **_kwargs):
+        self._check_prop(data, name)
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **_kwargs):
+        self._check_prop(data, name)
+        self._check_prop(search_data, search_name)
+        self.log.append(("prop_search", name))
+
+    def operator(self, idname, **_kwargs):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        assert getattr(getattr(bpy.ops, module), name).get_rna_type() is not None
+        self.log.append(("operator", idname))
+        return type("OperatorProperties", (), {})()
+
+    def template_list(self, list_type, _id, data, name, active_data, active_name, **_kwargs):
+        assert hasattr(bpy.types, list_type), list_type
+        self._check_prop(data, name)
+        self._check_prop(active_data, active_name)
+        self.log.append(("template_list", name))
+
+    def template_color_ramp(self, data, name, **_kwargs):
+        self._check_prop(data, name)
+        self.log.append(("template_color_ramp", name))
+
+    def label(self, **_kwargs):
+        self.log.append(("label", _kwargs.get("text", "")))
+
+    def separator(self, **_kwargs):
+        pass
+
+    def row(self, **_kwargs):
+        return RecordingLayout(self.log)
+
+    column = row
+
+
+def draw_all_panels(context):
+    from preintegrated_volumes.ui import panel
+    log = []
+    for cls in panel.classes:
+        if not issubclass(cls, bpy.types.Panel) or not cls.poll(context):
+            continue
+        fake = type("PanelSelf", (), {"layout": RecordingLayout(log)})()
+        if hasattr(cls, "draw_header"):
+            cls.draw_header(fake, context)
+        cls.draw(fake, context)
+    return log
+
+
+def _volume(**settings):
+    obj = rh.add_volume(np.linspace(0, 1, 512, dtype=np.float32).reshape(8, 8, 8),
+                        voxel_size=0.25, ramp=rh.linear_ramp(), extinction=1.0, **settings)
+    bpy.context.view_layer.objects.active = obj
+    return obj
+
+
+@pytest.mark.parametrize("mode", ("DVR", "ISOSURFACES", "MIXED"))
+@pytest.mark.parametrize("light_source", ("HEADLIGHT", "OBJECT"))
+def test_panel_draws_for_every_mode(addon, mode, light_source):
+    obj = _volume(mode=mode, light_source=light_source)
+    bpy.ops.piv.isosurface_add()
+    log = draw_all_panels(bpy.context)
+    drawn = {name for kind, name in log}
+    assert {"color_ramp", "isosurfaces", "technique", "classification", "sampling_rate",
+            "shininess", "piv.table_bake", "piv.table_export"} <= drawn
+    assert ("light_object" in drawn) == (light_source == "OBJECT")
+    assert obj.data.piv.mode == ("MIXED" if mode == "DVR" else mode)
+
+
+def test_panel_without_a_volume_says_what_to_do(addon):
+    log = draw_all_panels(bpy.context)
+    assert ("label", "Select a volume object") in log
+
+
+def test_every_property_has_a_tooltip(addon):
+    from preintegrated_volumes import properties
+    for cls in properties.classes:
+        for prop in cls.bl_rna.properties:
+            if prop.identifier in ("rna_type", "name"):
+                continue
+            assert prop.description, f"{cls.__name__}.{prop.identifier} has no tooltip"
+
+
+def test_isosurface_list_operators(addon):
+    obj = _volume()
+    piv = obj.data.piv
+    for value in (0.2, 0.5, 0.8):
+        bpy.ops.piv.isosurface_add()
+        piv.isosurfaces[-1].value = value
+    assert piv.active_isosurface == 2 and piv.mode == "MIXED"
+    bpy.ops.piv.isosurface_move(direction="UP")
+    assert [round(i.value, 3) for i in piv.isosurfaces] == [0.2, 0.8, 0.5]
+    assert piv.active_isosurface == 1
+    assert bpy.ops.piv.isosurface_move(direction="UP") == {"FINISHED"}
+    assert bpy.ops.piv.isosurface_move(direction="UP") == {"CANCELLED"}  # already at top
+    bpy.ops.piv.isosurface_remove()
+    assert [round(i.value, 3) for i in piv.isosurfaces] == [0.2, 0.5]
+
+
+def test_table_bake_stores_the_core_table_in_a_packed_float_image(addon):
+    from preintegrated_volumes.core.preintegration import build_table
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    obj = _volume(table_size="64")
+    bpy.ops.piv.isosurface_add()
+    assert bpy.ops.piv.table_bake() == {"FINISHED"}
+    image = bpy.data.images["PIV Table " + obj.data.name]
+    assert image.is_float and image.packed_file is not None and tuple(image.size) == (64, 64)
+    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
+    expected = build_table(volume_transfer_function(obj.data), segment_length=0.25, size=64)
+    np.testing.assert_array_equal(pixels, expected)   # row = front index, column = back
+    assert "PIV Iso Table " + obj.data.name in bpy.data.images
+    assert obj.data.piv.last_bake_ms > 0
+
+
+def test_table_export_writes_exr_with_metadata(addon, tmp_path):
+    from preintegrated_volumes.core.exr import read_table_exr
+    from preintegrated_volumes.core.preintegration import build_table
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    obj = _volume(table_size="64")
+    bpy.ops.piv.isosurface_add()
+    path = tmp_path / "lut.exr"
+    assert bpy.ops.piv.table_export(filepath=str(path)) == {"FINISHED"}
+    table, meta = read_table_exr(str(path))
+    tf = volume_transfer_function(obj.data)
+    np.testing.assert_array_equal(table, build_table(tf, segment_length=0.25, size=64))
+    assert meta["tf_digest"] == tf.digest() and meta["size"] == 64
+    assert meta["segment_length"] == pytest.approx(0.25) and meta["method"] == "exact"
+    assert (tmp_path / "lut_iso.exr").exists()
+    bad = tmp_path / "missing_dir" / "lut.exr"
+    with pytest.raises(RuntimeError, match="failed"):
+        bpy.ops.piv.table_export(filepath=str(bad))
+
+
+def test_material_shares_the_ramp_with_the_viewport(addon):
+    obj = _volume()
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    before, _ = rh.render(16, 16)
+    assert bpy.ops.piv.material_create() == {"FINISHED"}
+    piv = obj.data.piv
+    material = obj.data.materials[0]
+    assert piv.ramp_source == "MATERIAL" and piv.ramp_material == material
+    links = {(l.from_node.type, l.to_node.type) for l in material.node_tree.links}
+    assert ("VALTORGB", "EMISSION") in links and ("ADD_SHADER", "OUTPUT_MATERIAL") in links
+    same, _ = rh.render(16, 16)
+    np.testing.assert_array_equal(same, before)     # the copied ramp is the same function
+    ramp = material.node_tree.nodes["PIV Ramp"].color_ramp
+    for element in ramp.elements:
+        element.color = (0.0, 1.0, 0.0, 1.0)          # edit the material's ramp...
+    after, _ = rh.render(16, 16)
+    assert after[8, 8, 1] > 0.3 and after[8, 8, 0] == 0.0   # ...and the viewport follows
+
+
+def test_enable_existing_volume_reads_grid_and_range(addon):
+    from preintegrated_volumes import api
+    path = api.write_vdb(np.linspace(2.0, 10.0, 64, dtype=np.float32).reshape(4, 4, 4),
+                         str(rh.output_path("enable_test.vdb")), grid_name="heat")
+    volume = bpy.data.volumes.new("Sim")
+    volume.filepath = path
+    obj = bpy.data.objects.new("Sim", volume)
+    bpy.context.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    piv = volume.piv
+    assert piv.grid_name == "heat" and piv.ramp_tree is not None
+    assert (piv.value_min, piv.value_max) == pytest.approx((2.0, 10.0))
+    volume.filepath = "/nonexistent/file.vdb"
+    with pytest.raises(RuntimeError, match="not found"):
+        bpy.ops.piv.volume_enable()
+
+
+def test_save_and_reopen_renders_identically(addon, tmp_path):
+    obj = _volume(technique="OBJECT_SLABS", mode="MIXED", shading=True, sampling_rate=2.0)
+    bpy.ops.piv.isosurface_add()
+    obj.data.piv.isosurfaces[0].colour = (0.1, 0.9, 0.3)
+    obj.rotation_euler = (0.2, 0.4, 0.0)
+    rh.place_camera((2, -3, 2), lens=40)
+    before, _ = rh.render(24, 24)
+    path = tmp_path / "saved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon.unregister()
+    addon.register()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    reopened = bpy.data.objects["TestVolume"].data.piv
+    assert reopened.mode == "MIXED" and reopened.isosurfaces[0].colour[1] == pytest.approx(0.9)
+    after, _ = rh.render(24, 24)
+    np.testing.assert_array_equal(after, before)

@@ -1,0 +1,187 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""View3D > Sidebar > "Volumes": everything about the active volume, in the order an artist
+works: source, transfer function, rendering, isosurfaces, lighting, tables, statistics."""
+
+import bpy
+
+from ..blender.ramp import RAMP_NODE, material_ramp_node
+
+
+def _active_volume(context):
+    obj = context.active_object
+    return obj.data if obj is not None and obj.type == "VOLUME" else None
+
+
+class VolumePanel:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Volumes"
+
+    @classmethod
+    def poll(cls, context):
+        return _active_volume(context) is not None
+
+
+class PIV_PT_volume(VolumePanel, bpy.types.Panel):
+    bl_label = "Pre-Integrated Volume"
+
+    @classmethod
+    def poll(cls, context):
+        return True   # says what to do when no volume is active
+
+    def draw_header(self, context):
+        volume = _active_volume(context)
+        if volume is not None:
+            self.layout.prop(volume.piv, "enabled", text="")
+
+    def draw(self, context):
+        layout = self.layout
+        volume = _active_volume(context)
+        if volume is None:
+            layout.label(text="Select a volume object", icon="INFO")
+            if hasattr(bpy.types, "PIV_OT_import_volume"):
+                layout.operator("piv.import_volume", icon="IMPORT")
+            return
+        piv = volume.piv
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        column = layout.column()
+        column.prop(volume, "filepath", text="File")
+        column.prop_search(piv, "grid_name", volume, "grids", text="Grid")
+        row = column.row(align=True)
+        row.prop(piv, "value_min", text="Range")
+        row.prop(piv, "value_max", text="")
+        if piv.ramp_tree is None:
+            layout.operator("piv.volume_enable", icon="SHADING_RENDERED")
+
+
+class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
+    bl_label = "Transfer Function"
+    bl_parent_id = "PIV_PT_volume"
+
+    def draw(self, context):
+        layout = self.layout
+        volume = _active_volume(context)
+        piv = volume.piv
+        layout.prop(piv, "ramp_source", expand=True)
+        node = None
+        if piv.ramp_source == "MATERIAL":
+            layout.prop(piv, "ramp_material", text="")
+            node = material_ramp_node(piv.ramp_material)
+        elif piv.ramp_tree is not None:
+            node = piv.ramp_tree.nodes.get(RAMP_NODE)
+        if node is not None:
+            layout.template_color_ramp(node, "color_ramp", expand=True)
+        else:
+            layout.operator("piv.volume_enable", text="Add Ramp", icon="ADD")
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        column = layout.column()
+        column.prop(piv, "extinction")
+        column.prop(piv, "colour_model")
+        column.prop(piv, "table_size")
+        column.prop(piv, "table_method")
+        layout.operator("piv.material_create", icon="MATERIAL")
+
+
+class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
+    bl_label = "Rendering"
+    bl_parent_id = "PIV_PT_volume"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        piv = _active_volume(context).piv
+        column = layout.column()
+        column.prop(piv, "mode")
+        column.prop(piv, "technique")
+        column.prop(piv, "classification")
+        column.prop(piv, "sampling_rate")
+        row = column.row()
+        row.active = piv.technique == "RAYCAST"
+        row.prop(piv, "jitter")
+        row = column.row()
+        row.active = piv.mode != "ISOSURFACES"
+        row.prop(piv, "shading")
+
+
+class PIV_UL_isosurfaces(bpy.types.UIList):
+    def draw_item(self, _context, layout, _data, item, _icon, _active_data, _active_prop,
+                  _index=0):
+        row = layout.row(align=True)
+        row.prop(item, "enabled", text="")
+        row.prop(item, "value", text="")
+        row.prop(item, "colour", text="")
+        row.prop(item, "opacity", text="", slider=True)
+
+
+class PIV_PT_isosurfaces(VolumePanel, bpy.types.Panel):
+    bl_label = "Isosurfaces"
+    bl_parent_id = "PIV_PT_volume"
+
+    def draw(self, context):
+        layout = self.layout
+        piv = _active_volume(context).piv
+        row = layout.row()
+        row.template_list("PIV_UL_isosurfaces", "", piv, "isosurfaces", piv,
+                          "active_isosurface", rows=3)
+        buttons = row.column(align=True)
+        buttons.operator("piv.isosurface_add", icon="ADD", text="")
+        buttons.operator("piv.isosurface_remove", icon="REMOVE", text="")
+        buttons.separator()
+        buttons.operator("piv.isosurface_move", icon="TRIA_UP", text="").direction = "UP"
+        buttons.operator("piv.isosurface_move", icon="TRIA_DOWN", text="").direction = "DOWN"
+        if piv.isosurfaces and piv.mode == "DVR":
+            layout.label(text="Set Mode to Isosurfaces or Mixed to see them", icon="INFO")
+
+
+class PIV_PT_lighting(VolumePanel, bpy.types.Panel):
+    bl_label = "Lighting"
+    bl_parent_id = "PIV_PT_volume"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        piv = _active_volume(context).piv
+        layout.active = piv.shading or piv.mode != "DVR"
+        column = layout.column()
+        column.prop(piv, "ambient")
+        column.prop(piv, "diffuse")
+        column.prop(piv, "specular")
+        column.prop(piv, "shininess")
+        column.prop(piv, "light_source")
+        if piv.light_source == "OBJECT":
+            column.prop(piv, "light_object")
+        column.prop(piv, "two_sided")
+
+
+class PIV_PT_tables(VolumePanel, bpy.types.Panel):
+    bl_label = "Tables & Statistics"
+    bl_parent_id = "PIV_PT_volume"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        from ..renderer.engine import LastRender
+        from ..renderer.scene_draw import FrameStats
+        layout = self.layout
+        volume = _active_volume(context)
+        row = layout.row(align=True)
+        row.operator("piv.table_bake", icon="IMAGE_DATA")
+        row.operator("piv.table_export", icon="EXPORT")
+        column = layout.column(align=True)
+        column.label(text=f"Table bake: {volume.piv.last_bake_ms:.1f} ms (operator), "
+                          f"{FrameStats.table_bake_ms:.1f} ms (renderer)")
+        column.label(text=f"Last render frame: {LastRender.frame_ms:.1f} ms")
+        column.label(text=f"GPU memory: {FrameStats.gpu_bytes / 2 ** 20:.2f} MiB "
+                          f"for {FrameStats.volumes} volume(s)")
+        for warning in FrameStats.warnings:
+            column.label(text=warning, icon="ERROR")
+
+
+classes = (PIV_UL_isosurfaces, PIV_PT_volume, PIV_PT_transfer_function, PIV_PT_rendering,
+           PIV_PT_isosurfaces, PIV_PT_lighting, PIV_PT_tables)
+
+register, unregister = bpy.utils.register_classes_factory(classes)
