@@ -16,6 +16,35 @@ import gpu
 from ..core import preintegration
 from .textures import volume_texture
 
+# The exact table is baked once the ramp has not changed for this long (seconds).
+SETTLE_SECONDS = 0.3
+
+
+def clock():
+    return time.monotonic()
+
+
+def _redraw_after_settle():
+    from .viewport import tag_viewports_redraw
+    tag_viewports_redraw()
+    return None   # one shot
+
+
+def schedule_settle_redraw():
+    """Redraw the viewports once the edit has settled, so the exact table replaces the
+    provisional one without user action."""
+    import bpy
+    if bpy.app.timers.is_registered(_redraw_after_settle):
+        bpy.app.timers.unregister(_redraw_after_settle)
+    bpy.app.timers.register(_redraw_after_settle, first_interval=SETTLE_SECONDS + 0.05)
+
+
+def cancel_settle_redraw():
+    import bpy
+    if bpy.app.timers.is_registered(_redraw_after_settle):
+        bpy.app.timers.unregister(_redraw_after_settle)
+
+
 # Post-classification reads the transfer function from a 1D lookup this fine, so its error
 # is the sampling of the ray, not the resolution of the lookup.
 TRANSFER_FUNCTION_SAMPLES = 4096
@@ -144,6 +173,9 @@ class VolumeTextures:
     iso_table_size: int = 256
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
+    table_method: str = ""       # method of the table in use (INTEGRAL while editing)
+    last_digest: str = None
+    last_change: float = -1e9
     gpu_bytes: dict = field(default_factory=dict)
 
     def _refresh(self, name, key, build, nbytes):
@@ -152,8 +184,40 @@ class VolumeTextures:
             self.keys[name] = key
             self.gpu_bytes[name] = nbytes
 
-    def update(self, data, tf, settings, plan):
-        """Rebuild whatever the inputs changed; cheap when nothing did."""
+    def _update_table(self, tf, settings, plan, interactive):
+        """Bake the table stack when its inputs change. Interactively (the viewport), an
+        exact table is first replaced by the fast integral-function one while the transfer
+        function keeps changing, and baked exactly once it has been still for
+        SETTLE_SECONDS (paper §6); final renders always bake what the settings ask for."""
+        lengths = tuple(np.round(plan.table.lengths(), 9))
+        wanted = settings.table_method
+        digest = tf.digest()
+        now = clock()
+        if digest != self.last_digest:
+            if self.last_digest is not None:
+                self.last_change = now
+            self.last_digest = digest
+        method = wanted
+        if (interactive and wanted == "EXACT" and self.keys.get("table") is not None
+                and now - self.last_change < SETTLE_SECONDS):
+            method = "INTEGRAL"
+            schedule_settle_redraw()
+        key = (digest, self.table_size, method, lengths)
+        if self.keys.get("table") == key:
+            return
+
+        def bake():
+            start = time.perf_counter()
+            stack = table_stack(tf, lengths, self.table_size, method.lower())
+            self.table_bake_ms = (time.perf_counter() - start) * 1000.0
+            self.table_method = method
+            return array_texture(stack)
+
+        self._refresh("table", key, bake, len(lengths) * self.table_size ** 2 * 16)
+
+    def update(self, data, tf, settings, plan, interactive=False):
+        """Rebuild whatever the inputs changed; cheap when nothing did. ``interactive``:
+        drawing for the viewport, where a fast provisional table is fine while editing."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
         self.table_size = int(settings.table_size)
@@ -179,16 +243,7 @@ class VolumeTextures:
         if mode == "ISOSURFACES":
             return self
         if classification == "PRE_INTEGRATED":
-            lengths = tuple(np.round(plan.table.lengths(), 9))
-            key = (tf.digest(), self.table_size, settings.table_method, lengths)
-
-            def bake():
-                start = time.perf_counter()
-                stack = table_stack(tf, lengths, self.table_size, settings.table_method.lower())
-                self.table_bake_ms = (time.perf_counter() - start) * 1000.0
-                return array_texture(stack)
-
-            self._refresh("table", key, bake, len(lengths) * self.table_size ** 2 * 16)
+            self._update_table(tf, settings, plan, interactive)
         elif classification == "POST_CLASSIFIED":
             self._refresh("transfer_function", tf.digest(),
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)

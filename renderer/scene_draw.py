@@ -43,11 +43,14 @@ class FrameStats:
     volumes = 0
     gpu_bytes = 0
     table_bake_ms = 0.0
+    table_method = ""
     warnings = ()
 
 
-def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None):
-    """Draw every visible volume for ``camera`` into the bound target, farthest first."""
+def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
+                 interactive=False):
+    """Draw every visible volume for ``camera`` into the bound target, farthest first.
+    ``interactive``: the viewport, where tables may be provisional while a ramp is edited."""
     items = sorted(visible_volumes(depsgraph, view_layer),
                    key=lambda item: -_distance(camera, item[2]))
     warnings = []
@@ -67,11 +70,13 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None):
             continue  # isosurface mode with no enabled surface: nothing to draw
         plan = render_plan.plan_frame(settings.technique, camera, matrix, data.box_min,
                                       data.box_size, data.voxel_size, settings.sampling_rate)
-        textures = resources.cache.textures_for(volume.name_full).update(data, tf, settings, plan)
+        textures = resources.cache.textures_for(volume.name_full).update(
+            data, tf, settings, plan, interactive)
         volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,
                                 light_direction(settings, depsgraph, matrix))
         gpu_bytes += sum(textures.gpu_bytes.values())
-        bake_ms = max(bake_ms, textures.table_bake_ms)
+        if textures.table_bake_ms >= bake_ms:
+            bake_ms, FrameStats.table_method = textures.table_bake_ms, textures.table_method
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
     FrameStats.warnings = tuple(warnings)
     if report is not None:

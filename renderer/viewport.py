@@ -37,7 +37,7 @@ def draw_view(depsgraph, view_matrix, window_matrix, width, height, view_layer=N
     camera = Camera(scene_draw.numpy_matrix(view_matrix), scene_draw.numpy_matrix(window_matrix),
                     width, height)
     depth = _scene_depth_texture(width, height)
-    scene_draw.draw_volumes(depsgraph, camera, depth, view_layer=view_layer)
+    scene_draw.draw_volumes(depsgraph, camera, depth, view_layer=view_layer, interactive=True)
 
 
 def tag_viewports_redraw():
@@ -73,6 +73,7 @@ def unregister():
         _draw_handle = None
     if on_depsgraph_update in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
+    resources.cancel_settle_redraw()
     resources.cache.clear()
     volume_source.forget()
     gpu_shaders.clear_cache()

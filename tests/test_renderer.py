@@ -306,3 +306,44 @@ def test_viewport_path_matches_the_render_engine(addon, gpu_run):
     viewport_image = gpu_run(job)
     assert rendered[..., 1].max() > 0.5          # the mesh is there
     np.testing.assert_allclose(viewport_image, rendered, atol=1e-5)
+
+
+def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu_run,
+                                                                       monkeypatch):
+    """Interactive drawing: a ramp edit soon after the previous one bakes the integral-function
+    table (fast); once the ramp has been still for SETTLE_SECONDS the exact table replaces it.
+    Final renders always use the requested method."""
+    from preintegrated_volumes.renderer import resources, scene_draw
+    from preintegrated_volumes.renderer.offscreen import render_to_array
+    now = [100.0]
+    monkeypatch.setattr(resources, "clock", lambda: now[0])
+    obj = rh.add_volume(np.linspace(0, 1, 512, dtype=np.float32).reshape(8, 8, 8),
+                        voxel_size=0.25, ramp=rh.linear_ramp((1.0, 0.0, 0.0)), extinction=1.0)
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    _pixels, camera = rh.render(16, 16)
+    ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
+
+    def draw_interactive():
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+
+        def draw(targets):
+            with targets.transparent.bind():
+                scene_draw.draw_volumes(depsgraph, camera, targets.depth, interactive=True)
+        return render_to_array(16, 16, draw)
+
+    textures = resources.cache.textures_for(obj.data.name_full)
+    assert textures.table_method == "EXACT"
+    methods = []
+    for step, green in enumerate((0.2, 0.4, 0.6)):      # a drag: edits 50 ms apart
+        now[0] += 0.05
+        ramp.elements[1].color = (1.0, green, 0.0, 1.0)
+        gpu_run(draw_interactive)
+        methods.append(textures.table_method)
+    assert methods == ["INTEGRAL"] * 3
+    assert bpy.app.timers.is_registered(resources._redraw_after_settle)
+    now[0] += resources.SETTLE_SECONDS + 0.01            # the edit settles
+    gpu_run(draw_interactive)
+    assert textures.table_method == "EXACT"
+    ramp.elements[1].color = (1.0, 1.0, 0.0, 1.0)
+    rh.render(16, 16)                                    # a final render never settles for less
+    assert textures.table_method == "EXACT"

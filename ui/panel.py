@@ -172,8 +172,9 @@ class PIV_PT_tables(VolumePanel, bpy.types.Panel):
         row.operator("piv.table_bake", icon="IMAGE_DATA")
         row.operator("piv.table_export", icon="EXPORT")
         column = layout.column(align=True)
-        column.label(text=f"Table bake: {volume.piv.last_bake_ms:.1f} ms (operator), "
-                          f"{FrameStats.table_bake_ms:.1f} ms (renderer)")
+        column.label(text=f"Bake operator: {volume.piv.last_bake_ms:.1f} ms")
+        method = FrameStats.table_method.lower() or "none yet"
+        column.label(text=f"Drawn table: {method}, {FrameStats.table_bake_ms:.1f} ms")
         column.label(text=f"Last render frame: {LastRender.frame_ms:.1f} ms")
         column.label(text=f"GPU memory: {FrameStats.gpu_bytes / 2 ** 20:.2f} MiB "
                           f"for {FrameStats.volumes} volume(s)")
