@@ -41,8 +41,17 @@ Methods
       ``dT = 0``.  It is the exact homogeneous slab, keeps ``C <= alpha*max(c)`` (tau_c) and
       equals eq. 9/10 to first order for thin segments.
     * ``colour="eq9"``: the paper's ``C = d*dK/ds``.  It ignores attenuation of the emission,
-      so for dense TFs it exceeds alpha (measured: ~x3 too bright at optical depth 5 and
-      unbounded, ~tau*d times alpha, beyond) -- kept for comparison only.
+      so for dense TFs it exceeds alpha and is unbounded -- kept for comparison only.
+
+    Measured max abs colour error against "exact" (random 8-stop LINEAR ramps, colours <= 1,
+    d = 1; see tests)::
+
+        extinction*d          0.5      2        8        32
+        alpha_dk_dt (default) 9e-3     3.5e-2   0.41     0.55
+        eq9                   0.10     0.73     4.7      26   (C up to 1.3/1.8/5.6/27 x alpha)
+
+    Both neglect self-attenuation (in a dense segment the front part hides the back); use
+    "exact" when tau*d per segment is not small.
 
     Diagonal and near-diagonal guard: ``|sb - sf| < 1/(4N)`` uses the homogeneous slab at the
     midpoint scalar (on the table grid only the exact diagonal qualifies).
@@ -343,7 +352,7 @@ class _ExactGrid:
             acc_a[idx - r0, idx - c0] = ha
         return acc_c, acc_a
 
-    def rgba_block(self, r0, r1, c0, c1, chunk_entries=65536):
+    def rgba_block(self, r0, r1, c0, c1, chunk_entries=32768):
         """float32 block, computed in row chunks of about ``chunk_entries`` entries: keeps the
         temporaries small (fresh large allocations page-fault) and memory bounded at 1024^2.
         Entries do not depend on the chunking."""
@@ -417,29 +426,30 @@ class _IntegralGrid:
         self.n = n
         self.colour = colour
         self.s = s = np.arange(n, dtype=np.float64) / (n - 1)
-        g_tau = np.zeros(n - 1)
-        g_em = np.zeros((n - 1, 3))
-        for j in np.nonzero(k.width > 0.0)[0]:
-            # cells [s_m, s_m+1] that can overlap [x_j, x_j+1]
-            m_lo = max(int(math.floor(k.x[j] * (n - 1))) - 1, 0)
-            m_hi = min(int(math.ceil(k.x[j + 1] * (n - 1))) + 1, n - 1)
-            if m_hi <= m_lo:
-                continue
-            x0 = np.maximum(s[m_lo:m_hi], k.x[j])
-            x1 = np.minimum(s[m_lo + 1:m_hi + 1], k.x[j + 1])
-            w = np.maximum(x1 - x0, 0.0)
-            jj = np.full(w.shape, j)
-            t0, c0 = k.value_in(jj, x0)
-            t1, c1 = k.value_in(jj, x1)
-            g_tau[m_lo:m_hi] += w * 0.5 * (t0 + t1)
-            if k.model == "tau_c":
-                em = (t0[:, None] * c0 / 3.0 + (t0[:, None] * c1 + t1[:, None] * c0) / 6.0
-                      + t1[:, None] * c1 / 3.0)
-            else:
-                em = 0.5 * (c0 + c1)
-            g_em[m_lo:m_hi] += w[:, None] * em
-        # one array of the 4 cumulated quantities: (tau, e_r, e_g, e_b)
-        self.g = np.concatenate([g_tau[:, None], g_em], axis=1)
+        # All (knot interval j, grid cell m) pairs that can overlap, j-major, vectorised.
+        js = np.nonzero(k.width > 0.0)[0]
+        m_lo = np.clip(np.floor(k.x[js] * (n - 1)).astype(np.int64) - 1, 0, n - 2)
+        m_hi = np.clip(np.ceil(k.x[js + 1] * (n - 1)).astype(np.int64) + 1, 0, n - 1)
+        counts = np.maximum(m_hi - m_lo, 0)
+        jj = np.repeat(js, counts)
+        starts = np.cumsum(counts) - counts
+        mm = np.repeat(m_lo - starts, counts) + np.arange(int(counts.sum()))
+        x0 = np.maximum(s[mm], k.x[jj])
+        x1 = np.minimum(s[mm + 1], k.x[jj + 1])
+        w = np.maximum(x1 - x0, 0.0)  # exact 0 for pairs that only touch
+        t0, c0 = k.value_in(jj, x0)
+        t1, c1 = k.value_in(jj, x1)
+        if k.model == "tau_c":  # exact integral of the product of two linear functions
+            em = (t0[:, None] * c0 / 3.0 + (t0[:, None] * c1 + t1[:, None] * c0) / 6.0
+                  + t1[:, None] * c1 / 3.0)
+        else:
+            em = 0.5 * (c0 + c1)
+        contrib = np.concatenate([(w * 0.5 * (t0 + t1))[:, None], w[:, None] * em], axis=1)
+        # bincount adds in input order, i.e. per cell in ascending j: a cell's integral only
+        # depends on the knots inside it (adding exact zeros changes nothing), which keeps
+        # local updates bit-identical.  Columns: (tau, e_r, e_g, e_b).
+        self.g = np.stack([np.bincount(mm, weights=contrib[:, q], minlength=n - 1)
+                           for q in range(4)], axis=1)
 
     def _running_sums(self, lo_min, lo_max):
         """sums[i - lo_min, q] = sum_{m=i}^{i+q} g[m] for i in lo_min..lo_max, shape
@@ -670,6 +680,8 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
     ``sf``/``sb``).  ``guard``: near-diagonal threshold of the integral method
     (``|sb - sf| < guard`` -> homogeneous slab at the midpoint; ``1/(4N)`` for an N table).
     The exact method needs no guard: piece lengths are ratios <= 1 of ``d``.
+    Cost grows with (segments x knot intervals crossed); for millions of segments on ramps
+    with many knots, a table lookup is the fast path.
     """
     _check_tf(tf)
     d = _check_length(segment_length)
@@ -850,7 +862,20 @@ def partial_segment(rgba, r):
     ``alpha' = -expm1(r * log1p(-alpha))``, ``C' = C * alpha'/alpha`` with the limit
     ``alpha'/alpha -> r`` for alpha -> 0 (so emission without absorption scales by r).
     Exact for opacity (optical depth is proportional to length for fixed sf, sb) and for the
-    colour of homogeneous segments; for others the colour ratio C/alpha is kept.
+    colour of homogeneous segments; for others the colour ratio C/alpha is kept, which is the
+    error (a dense segment's colour comes mostly from its front part, weighted differently at
+    another length).  Measured max abs colour error, random 8-stop ramps, colours <= 1::
+
+        extinction*d   r = 0.25   0.5      0.9      1.5
+        0.5            2.6e-3     3.3e-3   1.1e-3   8.2e-3
+        2              3.6e-2     4.0e-2   1.1e-2   6.1e-2
+        8              0.25       0.17     3.0e-2   0.12
+
+    For the last partial segment of dense volumes prefer :func:`lookup_length` on a stack that
+    reaches down to short lengths (~1e-4..1.5e-3).
+    Precision caveat: ``1 - alpha`` below the float resolution (6e-8 in float32, 1.1e-16 in
+    float64) is lost, so shrinking (``r < 1``) a nearly opaque entry has an opacity error up
+    to ``eps**r`` (float32: 0.016 at r = 0.25, 2.4e-4 at r = 0.5); otherwise opacity is exact.
     Returns the dtype of ``rgba`` (float32 stays float32).
     """
     arr = np.asarray(rgba)
@@ -928,12 +953,16 @@ def lookup_length(stack, lengths, d, rule="ratio"):
     (:func:`length_bracket`), rescale each to length ``d`` with :func:`partial_segment`
     (``r = d/lengths[k]`` and ``d/lengths[k+1]``), then blend linearly with weight ``w``.
     Opacity is exact for any ``d`` (optical depth is linear in d); colour is exact for
-    homogeneous segments and second order in the bracket spacing otherwise.  Outside the
-    range the nearest table is rescaled (this is also the rule for a ray's last, partial
-    segment).  Per fragment: two fetches, one log1p and one expm1 each.
+    homogeneous segments and second order in the bracket spacing otherwise.  Measured with
+    :func:`stack_lengths` (4 tables d..sqrt(3) d) on random 8-stop ramps: max abs colour error
+    4e-6..1e-5 at extinction*d = 0.5, ~1e-4 at 2, ~1.5e-3 at 8-32; opacity to float32
+    rounding.  Outside the range the nearest table is rescaled (the rule for a ray's last,
+    partial segment; see :func:`partial_segment` for its error -- bake a stack that reaches
+    down to short lengths if that matters).  Per fragment: two fetches, one log1p and one
+    expm1 each.
     ``rule="linear"``: blend the two bracketing premultiplied RGBA linearly (plain hardware
-    filtering along the length axis of a 3D texture), rescaling only outside the range; cheaper,
-    first-order accurate, opacity no longer exact.
+    filtering along the length axis of a 3D texture), rescaling only outside the range;
+    cheaper, first order: measured ~1e-3..2e-3 abs error in colour and opacity.
     """
     stack = np.asarray(stack)
     lengths = _check_lengths(lengths)

@@ -39,8 +39,9 @@ from the second-derivative bound ``h^2/8 * max|f''|`` and then *verified* on a d
 (refined until it holds): the max abs deviation from Blender's curve is at most
 ``curve_tolerance`` (default 2e-4, in ramp units, i.e. 2e-4 of alpha or of a colour channel;
 the extinction error is ``extinction * that``).  The measured value is kept in
-``tf.sampling_error``.  For comparison, Blender itself renders non-linear ramps through a
-257-entry linearly interpolated table, an error of up to ~1e-5..3e-3 depending on the ramp.
+``tf.sampling_error``.  For comparison, Blender's renderers evaluate ramps through ~256-entry
+linearly interpolated lookup tables (an EASE step over a stop interval of width w is then
+off by ~0.75*(w*256)^-2: 1e-3 at w = 0.1).  Knot counts: ~60 per full 0->1 EASE step.
 HSV/HSL ramps are out of scope here: the bpy-side converter samples ``ColorRamp.evaluate``
 and calls :meth:`TransferFunction.from_knots`.
 """
@@ -261,7 +262,12 @@ class TransferFunction:
     """A piecewise-linear RGBA transfer function of the scalar s in [0, 1].
 
     Build it with :meth:`from_ramp` (ColorRamp stops) or :meth:`from_knots` (already
-    piecewise linear, e.g. a sampled HSV ramp).  Instances are immutable; arrays are read-only.
+    piecewise linear, e.g. a sampled HSV ramp); the constructor itself does not validate.
+    Instances are immutable (arrays are read-only), hashable and compare by :meth:`digest`.
+
+    Attributes: ``knots`` (M,), ``knot_rgba`` (M, 4), ``knot_tau`` (M,), ``extinction``,
+    ``colour_model``, ``interpolation``, ``stop_positions``/``stop_rgba`` (the source stops),
+    ``sampling_error`` (max abs deviation from Blender's curve, ramp units).
     """
 
     __slots__ = ("knots", "knot_rgba", "knot_tau", "extinction", "colour_model",
@@ -525,8 +531,8 @@ class TransferFunction:
 
 
 def _drop_redundant_knots(x, v):
-    """Remove interior knots that are collinear with their neighbours (exactly) and repeated
-    identical knots; keeps 0 and 1."""
+    """Remove repeated identical knots and the middle ones of 3+ knots at one position (their
+    value is a single point, which no integral sees); keeps 0 and 1."""
     keep = np.ones(x.size, dtype=bool)
     # identical consecutive knots (same position and value)
     dup = (x[1:] == x[:-1]) & np.all(v[1:] == v[:-1], axis=1)

@@ -110,7 +110,6 @@ def test_surface_on_a_sample_is_hit_once():
 
 def test_first_in_ray_order_and_duplicates():
     table = build_iso_table([0.6, 0.2, 0.6, 0.4], np.eye(4)[:, :3], [0.1, 0.2, 0.3, 0.4], 11)
-    s = grid(11)
     i0, i1 = 0, 10                  # 0 -> 1: first is 0.2
     assert table.surface[i0, i1] == 1
     assert table.surface[i1, i0] == 0  # 1 -> 0: first is 0.6, the first listed of the two
@@ -118,7 +117,6 @@ def test_first_in_ray_order_and_duplicates():
     assert abs(table.weight[i1, i0] - 0.4) < 1e-7
     idx, ip = first_crossing([0.6, 0.2, 0.6, 0.4], np.array([0.5]), np.array([0.7]))
     assert idx[0] == 0 and abs(ip[0] - 0.5) < 1e-12
-    del s
 
 
 def test_no_isovalues_and_many_isovalues():

@@ -1,6 +1,7 @@
 """Tests for core.preintegration: exact and integral tables, hard cases, local updates and
 varying segment lengths (bpy-free).  Tolerances are stated at each assertion."""
 
+import functools
 import time
 
 import numpy as np
@@ -346,14 +347,18 @@ def test_narrow_spike_keeps_its_integrated_opacity(method):
         assert not np.any(table[missing])
 
 
+@functools.lru_cache(maxsize=None)
+def faint_case():
+    tf = ramp(8, extinction=1.0, seed=12, alpha_scale=1e-3)
+    # many sub-steps: this ramp has a knot interval of width 7e-4
+    return tf, build_table_reference(tf, 1.0, 16, substeps=16384)
+
+
 @pytest.mark.parametrize("method", ["exact", "integral"])
 def test_faint_ramp_relative_error(method):
     """alpha <= 1e-3 (optical depth per segment <= 1e-3): relative error <= 1e-3."""
-    tf = ramp(8, extinction=1.0, seed=12, alpha_scale=1e-3)
-    n = 16
-    table = build_table(tf, 1.0, n, method).astype(np.float64)
-    # many sub-steps: this ramp has a knot interval of width 7e-4
-    ref = build_table_reference(tf, 1.0, n, substeps=16384)
+    tf, ref = faint_case()
+    table = build_table(tf, 1.0, 16, method).astype(np.float64)
     assert np.all(np.abs(table - ref) <= 1e-3 * np.abs(ref) + 1e-12)
     if method == "exact":  # the exact table is float32-exact here
         assert np.all(np.abs(table - ref) <= 1e-5 * np.abs(ref) + 1e-12)
@@ -428,7 +433,8 @@ def test_local_update_is_identical_to_full_rebuild(method, colour, stop):
     np.testing.assert_array_equal(table[far], untouched[far])
 
 
-def test_local_update_with_moved_stop():
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_local_update_with_moved_stop(method):
     rng = np.random.default_rng(4)
     pos = np.sort(rng.random(8))
     rgba = rng.random((8, 4))
@@ -437,9 +443,10 @@ def test_local_update_with_moved_stop():
     pos2[4] = 0.5 * (pos[3] + pos[4])
     after = TransferFunction.from_ramp(pos2, rgba, "EASE", 5.0)
     lo, hi = before.changed_range(after)
-    table = build_table(before, 1.0, 64)
-    update_table(table, after, 1.0, lo, hi)
-    np.testing.assert_array_equal(table, build_table(after, 1.0, 64))
+    table = build_table(before, 1.0, 64, method)
+    update_table(table, after, 1.0, lo, hi, method)
+    np.testing.assert_array_equal(table.view(np.uint32),
+                                  build_table(after, 1.0, 64, method).view(np.uint32))
 
 
 @pytest.mark.parametrize("s_lo, s_hi", [(0.0, 0.0), (0.0, 0.1), (0.45, 0.55), (0.9, 1.0),
@@ -577,7 +584,6 @@ def test_length_bracket_and_validation():
 
 # ------------------------------------------------------------------ speed (smoke only)
 
-@pytest.mark.slow
 def test_exact_1024_is_finite_and_agrees_with_256():
     tf = ramp(8)
     big = build_table(tf, 1.0, 1025)
