@@ -124,6 +124,14 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     table_method: EnumProperty(
         name="Table Method", items=TABLE_METHOD_ITEMS, default="EXACT", update=_tag_redraw,
         description="How the pre-integration table is computed")
+    ray_samples: EnumProperty(
+        name="Ray Samples", default="VOXEL_PLANES", update=_tag_redraw,
+        items=(("RAY", "Fixed Steps", "Segments of fixed length from where the ray enters"),
+               ("VOXEL_PLANES", "Voxel Planes",
+                "Segments end on the planes through voxel centres of the axis facing the "
+                "view: trilinear data is linear between them, as pre-integration assumes "
+                "(more accurate for sharp transfer functions; no jitter)")),
+        description="Where the ray caster places its samples")
     jitter: BoolProperty(
         name="Jitter", default=False, update=_tag_redraw,
         description="Offset each pixel's first ray segment to turn wood-grain banding into "

@@ -117,11 +117,15 @@ def _slab_range(plane, corners_object, spacing, anchor):
 
 
 def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
-               sampling_rate=1.0):
+               sampling_rate=1.0, ray_samples="RAY"):
     """Everything the shaders need besides textures, for one volume and one camera.
 
     ``camera`` is a :class:`core.camera.Camera`; ``object_matrix`` maps object to world;
-    ``box_min``/``box_size``/``voxel_size`` are in object space.
+    ``box_min``/``box_size``/``voxel_size`` are in object space. ``ray_samples`` (ray
+    caster only): ``"RAY"`` fixed steps from the box entry, or ``"VOXEL_PLANES"`` samples
+    where the ray crosses the planes through voxel centres of the object-aligned stack
+    facing the view: trilinear reconstruction is bilinear there and linear between planes
+    along the stack axis, which is what pre-integration assumes.
     """
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
@@ -132,9 +136,11 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     centre_world = world_corners.mean(axis=0)
     diagonal = float(np.linalg.norm(world_corners.max(axis=0) - world_corners.min(axis=0)))
 
-    if technique == "RAYCAST":
+    if technique == "RAYCAST" and ray_samples == "RAY":
         return FramePlan(technique, d, TableLengths(d, 0.0, 1),
                          max_segments=int(math.ceil(diagonal / d)) + 2)
+    if ray_samples not in ("RAY", "VOXEL_PLANES"):
+        raise ValueError(f"unknown ray_samples {ray_samples!r}")
 
     world_to_object = np.linalg.inv(object_matrix)
     if technique == "VIEW_SLABS":
@@ -161,6 +167,12 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     far_front, count = _slab_range(plane, corners, spacing, anchor)
     stretch = min(OBJECT_SLAB_MAX_STRETCH * _max_off_axis_stretch(camera), 3.0)
     table = _stretch_layers(spacing, stretch)
+    if technique == "RAYCAST":
+        # Same planes, marched per pixel: slab_count 0, segments capped at the stack's
+        # longest length where a ray runs nearly parallel to the planes.
+        return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, 0,
+                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4,
+                         stack_axis=axis)
     return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, count,
                      stack_axis=axis)
 

@@ -1,5 +1,22 @@
-/* Pre-integrated ray caster: fixed-length segments front to back from the box entry, the
- * last one shortened to the exit (or the scene depth), early termination. */
+/* Pre-integrated ray caster: segments front to back from the box entry, the last one
+ * shortened to the exit (or the scene depth), early termination. Segments are either a fixed
+ * length d, or end where the ray crosses the voxel-centre planes of one object axis
+ * (slab_range.y > 0: the planes q = slab_range.x + k * slab_range.y). */
+
+/* Distance to the next voxel-centre plane beyond t (capped at the table stack's longest
+ * length, for rays nearly parallel to the planes). */
+float next_plane_distance(Ray ray, float t, float q_origin, float q_rate)
+{
+  float spacing = params.slab_range.y;
+  float q = q_origin + t * q_rate;
+  float k = (q - params.slab_range.x) / spacing;
+  /* strictly beyond the current position, robust when t sits on a plane */
+  float next = (q_rate > 0.0) ? floor(k + 1e-4) + 1.0 : ceil(k - 1e-4) - 1.0;
+  float q_next = params.slab_range.x + next * spacing;
+  float longest = params.table_lengths.x + (params.segment.z - 1.0) * params.table_lengths.y;
+  return min((q_next - q) / q_rate, longest);
+}
+
 void main()
 {
   Ray ray = pixel_ray();
@@ -9,9 +26,21 @@ void main()
     discard;
   }
   float step = params.segment.x;
+  bool on_planes = params.slab_range.y > 0.0;
+  vec3 origin_object = (params.world_to_object * vec4(ray.origin, 1.0)).xyz;
+  float q_origin = dot(params.slab_plane.xyz, origin_object) + params.slab_plane.w;
+  float q_rate = dot(params.slab_plane.xyz, mat3(params.world_to_object) * ray.direction);
+  on_planes = on_planes && abs(q_rate) > 1e-6;
   float t_front = interval.x;
-  /* Jitter shortens the first segment by a per-pixel fraction: banding becomes noise. */
-  float t_back = t_front + step * ((params.segment.y > 0.5) ? 1.0 - pixel_hash(gl_FragCoord.xy) : 1.0);
+  float t_back;
+  if (on_planes) {
+    t_back = t_front + next_plane_distance(ray, t_front, q_origin, q_rate);
+  }
+  else {
+    /* Jitter shortens the first segment by a per-pixel fraction: banding becomes noise. */
+    t_back = t_front +
+             step * ((params.segment.y > 0.5) ? 1.0 - pixel_hash(gl_FragCoord.xy) : 1.0);
+  }
   vec3 p_front = object_point(ray, t_front);
   float s_front = scalar_at(p_front); /* each sample is fetched once and shared */
   vec4 result = vec4(0.0);
@@ -28,7 +57,7 @@ void main()
     t_front = t_back;
     p_front = p_back;
     s_front = s_back;
-    t_back = t_front + step;
+    t_back = t_front + (on_planes ? next_plane_distance(ray, t_front, q_origin, q_rate) : step);
   }
   out_colour = result;
 }

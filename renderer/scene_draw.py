@@ -69,7 +69,8 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
         if mode is None:
             continue  # isosurface mode with no enabled surface: nothing to draw
         plan = render_plan.plan_frame(settings.technique, camera, matrix, data.box_min,
-                                      data.box_size, data.voxel_size, settings.sampling_rate)
+                                      data.box_size, data.voxel_size, settings.sampling_rate,
+                                      settings.ray_samples)
         textures = resources.cache.textures_for(volume.name_full).update(
             data, tf, settings, plan, interactive)
         volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,

@@ -179,15 +179,22 @@ def test_transparent_film_alpha_and_world_background(addon):
     np.testing.assert_allclose(opaque, expected, atol=1e-5)
 
 
+FIG10_VARIANTS = (("RAYCAST", "VOXEL_PLANES"), ("RAYCAST", "RAY"), ("VIEW_SLABS", "RAY"),
+                  ("OBJECT_SLABS", "RAY"))
+
+
 def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
     """The paper's Fig. 10 case: a spherical-harmonic field on 16³ voxels, a random 24-stop
-    ramp, about 15 slabs across. Object-aligned slabs (the paper's setting): pre-integrated at
-    1 slab per voxel is at least as close to the reference as post-classified at 4 per voxel
-    (RMSE measured 2.7e-3 vs 3.4e-3). The view-aligned stack and the ray caster sample off the
-    voxel-centre planes, where trilinear reconstruction is not linear between samples; there
-    pre-integration at 1 per voxel halves the error of post-classification at 1 per voxel
-    (measured 1.2e-2 vs 2.4e-2) and matches post-classification at 4 per voxel from 2 per
-    voxel on (measured 2.9e-3 vs 3.1e-3). Saves the image grid to out/fig10_grid.png."""
+    ramp, about 15 slabs across. Where samples lie on the planes through voxel centres —
+    object-aligned slabs (the paper's setting) and the ray caster's default voxel-plane
+    sampling — pre-integrated at 1 sample per voxel is at least as close to the reference as
+    post-classified at 4 per voxel (RMSE measured 2.70e-3 vs 3.43e-3). Samples off those
+    planes (view-aligned slabs, fixed-step rays) meet trilinear kinks between samples, which
+    pre-integration's linear-scalar assumption cannot see: there pre-integration at 1 per
+    voxel halves the error of post-classification at 1 per voxel (measured 1.2e-2 vs 2.4e-2)
+    and matches post-classification at 4 per voxel from 2 per voxel on (measured 2.9e-3 vs
+    3.1e-3). Saves the image grid (rows: variants; columns: pre-classified 1, post 1, post 4,
+    pre-integrated 1, pre-integrated 2, reference) to out/fig10_grid.png."""
     from preintegrated_volumes.core import fields
     metrics = _metrics()
     positions, rgba = fields.random_high_frequency_ramp(seed=0, stops=24)
@@ -195,7 +202,8 @@ def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
                         ramp=(positions, rgba), extinction=4.0)
     rh.place_camera((0.3, -4.5, 0.8), lens=50)
     rows, reference = [], None
-    for technique in TECHNIQUES:
+    for technique, ray_samples in FIG10_VARIANTS:
+        obj.data.piv.ray_samples = ray_samples
         errors, images = {}, []
         for classification, rate in (("PRE_CLASSIFIED", 1.0), ("POST_CLASSIFIED", 1.0),
                                      ("POST_CLASSIFIED", 4.0), ("PRE_INTEGRATED", 1.0),
@@ -210,13 +218,14 @@ def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
         pre1 = errors["PRE_INTEGRATED", 1.0]
         post1 = errors["POST_CLASSIFIED", 1.0]
         post4 = errors["POST_CLASSIFIED", 4.0]
-        assert pre1 < errors["PRE_CLASSIFIED", 1.0] / 2, (technique, errors)
-        if technique == "OBJECT_SLABS":
-            assert pre1 <= post4, (technique, errors)
+        variant = (technique, ray_samples, errors)
+        assert pre1 < errors["PRE_CLASSIFIED", 1.0] / 2, variant
+        if technique == "OBJECT_SLABS" or ray_samples == "VOXEL_PLANES":
+            assert pre1 <= post4, variant
         else:
-            assert pre1 < 0.6 * post1, (technique, errors)
-            assert errors["PRE_INTEGRATED", 2.0] <= 1.1 * post4, (technique, errors)
-    grid = np.concatenate(rows[::-1], axis=0)   # row 0 is the bottom: first technique on top
+            assert pre1 < 0.6 * post1, variant
+            assert errors["PRE_INTEGRATED", 2.0] <= 1.1 * post4, variant
+    grid = np.concatenate(rows[::-1], axis=0)   # row 0 is the bottom: first variant on top
     _save_png(grid, rh.output_path("fig10_grid.png"))
 
 
@@ -347,3 +356,20 @@ def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu
     ramp.elements[1].color = (1.0, 1.0, 0.0, 1.0)
     rh.render(16, 16)                                    # a final render never settles for less
     assert textures.table_method == "EXACT"
+
+
+def test_voxel_plane_ray_caster_cuts_rays_like_the_object_aligned_stack(addon):
+    """Same planes, same segments: the single-pass ray caster with voxel-plane samples gives
+    the object-aligned slab image (to 1e-4; measured ~1e-6) with early termination."""
+    from preintegrated_volumes.core import fields
+    positions, rgba = fields.random_high_frequency_ramp(seed=3, stops=12)
+    obj = rh.add_volume(fields.spherical_harmonic(16), voxel_size=1 / 8,
+                        ramp=(positions, rgba), extinction=4.0)
+    obj.rotation_euler = (0.3, 0.1, 0.6)
+    rh.place_camera((0.3, -4.5, 0.8), lens=50)
+    images = {}
+    for technique in ("OBJECT_SLABS", "RAYCAST"):
+        _set(obj, technique, "PRE_INTEGRATED", 1.0)
+        obj.data.piv.ray_samples = "VOXEL_PLANES"
+        images[technique] = rh.render(48, 48)[0]
+    assert _metrics().max_abs(images["OBJECT_SLABS"], images["RAYCAST"]) < 1e-4

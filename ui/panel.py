@@ -98,9 +98,13 @@ class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
         column.prop(piv, "technique")
         column.prop(piv, "classification")
         column.prop(piv, "sampling_rate")
+        column = column.column()
+        column.active = piv.technique == "RAYCAST"
+        column.prop(piv, "ray_samples")
         row = column.row()
-        row.active = piv.technique == "RAYCAST"
+        row.active = piv.ray_samples == "RAY"
         row.prop(piv, "jitter")
+        column = layout.column()
         row = column.row()
         row.active = piv.mode != "ISOSURFACES"
         row.prop(piv, "shading")
