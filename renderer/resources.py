@@ -14,7 +14,7 @@ import numpy as np
 import gpu
 
 from ..core import preintegration
-from .textures import volume_texture
+from .textures import float_texture, table_stack_texture, table_texture, volume_texture
 
 # The exact table is baked once the ramp has not changed for this long (seconds).
 SETTLE_SECONDS = 0.3
@@ -80,56 +80,26 @@ def table_stack(tf, lengths, size, method):
                                                 method=method) for length in lengths])
 
 
-def array_texture(stack):
-    """2D array texture from (layers, N_front, N_back, 4): x = back, y = front."""
-    layers, size_f, size_b, _ = stack.shape
-    flat = np.ascontiguousarray(stack, dtype=np.float32).ravel()
-    texture = gpu.types.GPUTexture((size_b, size_f), layers=layers, format="RGBA32F",
-                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
-    return texture
-
-
 def transfer_function_texture(tf, samples=TRANSFER_FUNCTION_SAMPLES):
+    """(emission density, extinction) sampled finely: a 1-row texture for post-classification."""
     s = np.linspace(0.0, 1.0, samples)
     rgba = np.concatenate([tf.emission_at(s), tf.extinction_at(s)[:, None]], axis=1)
-    flat = np.ascontiguousarray(rgba, dtype=np.float32).ravel()
-    texture = gpu.types.GPUTexture((samples, 1), format="RGBA32F",
-                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
-    return texture
+    return float_texture((samples, 1), rgba, "RGBA32F")
 
 
 def classified_texture(scalar, tf):
     """Pre-classification: (emission density, extinction) per voxel, interpolated later."""
     rgba = np.concatenate([tf.emission_at(scalar), tf.extinction_at(scalar)[..., None]], axis=-1)
-    nx, ny, nz = scalar.shape
-    flat = np.ascontiguousarray(rgba.transpose(2, 1, 0, 3), dtype=np.float32).ravel()
-    texture = gpu.types.GPUTexture((nx, ny, nz), format="RGBA32F",
-                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
-    return texture
+    return volume_texture(rgba, format="RGBA32F")
 
 
 def gradient_texture(scalar, voxel_size):
     """Object-space gradient per voxel (central differences, one-sided at the borders),
     RGBA16F: normals need direction, not precision."""
-    try:
-        from ..core.shading import gradient_grid
-        gradient = gradient_grid(scalar, voxel_size)
-    except ImportError:  # TEMPORARY until core.shading lands
-        gradient = np.stack(np.gradient(scalar.astype(np.float64), *voxel_size), axis=-1)
+    from ..core.shading import gradient_grid
+    gradient = gradient_grid(scalar, voxel_size)
     rgba = np.concatenate([gradient, np.zeros(gradient.shape[:3] + (1,), np.float32)], axis=-1)
-    nx, ny, nz = scalar.shape
-    flat = np.ascontiguousarray(rgba.transpose(2, 1, 0, 3), dtype=np.float32).ravel()
-    texture = gpu.types.GPUTexture((nx, ny, nz), format="RGBA16F",
-                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
-    return texture
+    return volume_texture(rgba, format="RGBA16F")
 
 
 def iso_textures(isosurfaces, size):
@@ -141,15 +111,8 @@ def iso_textures(isosurfaces, size):
     opacities = [iso[2] for iso in isosurfaces]
     table = build_iso_table(values, colours, opacities, size)
     colour_opacity, weight = table.packed()
-    textures = []
-    for array, fmt in ((colour_opacity, "RGBA32F"), (weight, "R32F")):
-        flat = np.ascontiguousarray(array, dtype=np.float32).ravel()
-        texture = gpu.types.GPUTexture((size, size), format=fmt,
-                                       data=gpu.types.Buffer("FLOAT", flat.size, flat))
-        texture.filter_mode(False)
-        texture.extend_mode("EXTEND")
-        textures.append(texture)
-    return tuple(textures)
+    return (table_texture(colour_opacity, "RGBA32F", filtered=False),
+            table_texture(weight, "R32F", filtered=False))
 
 
 def isosurface_key(settings):
@@ -211,7 +174,7 @@ class VolumeTextures:
             stack = table_stack(tf, lengths, self.table_size, method.lower())
             self.table_bake_ms = (time.perf_counter() - start) * 1000.0
             self.table_method = method
-            return array_texture(stack)
+            return table_stack_texture(stack)
 
         self._refresh("table", key, bake, len(lengths) * self.table_size ** 2 * 16)
 
