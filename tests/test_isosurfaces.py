@@ -134,3 +134,78 @@ def test_no_enabled_isosurface_draws_nothing_or_falls_back_to_dvr(addon):
     piv.mode = "DVR"
     dvr, _ = rh.render(16, 16)
     np.testing.assert_array_equal(mixed, dvr)
+
+
+SOFT_RAMP = ([0.0, 0.3, 0.6, 1.0],
+             [(0, 0, 0, 0), (0.2, 0.4, 1.0, 0.3), (1.0, 0.5, 0.1, 0.8), (1, 1, 1, 1)])
+
+
+def _reference_scene(count, mode, shading, technique, rate=4.0):
+    obj = sphere_volume(n=16, ramp=SOFT_RAMP, extinction=1.5)
+    obj.rotation_euler = (0.3, 0.5, 0.2)
+    rh.place_camera((3, -4, 2.5), lens=50)
+    surfaces = [(float(v), (1.0, float(v), 0.3), 0.9 if count == 1 else 0.25)
+                for v in np.linspace(0.15, 0.85, count)]
+    piv = add_isosurfaces(obj, surfaces, mode=mode)
+    piv.shading, piv.technique, piv.sampling_rate = shading, technique, rate
+    pixels, camera = rh.render(40, 40)
+    return pixels, rh.reference(obj, camera)
+
+
+def _silhouette_misses(pixels, reference):
+    """Fraction of covered pixels more than 0.05 off: rays grazing a surface over less than
+    one segment cross it in the reference (1/32 voxel steps) but not between two samples."""
+    covered = reference[..., 3] > 0
+    return (np.abs(pixels - reference).max(axis=-1) > 0.05)[covered].mean()
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+@pytest.mark.parametrize("count", (1, 4, 32))
+def test_isosurface_counts_match_the_reference(addon, technique, count):
+    """1, 4 and 32 semi-transparent spheres, rotated volume, perspective, 4 samples per
+    voxel: RMSE below 1e-2 (measured 3e-3 to 7.6e-3) and few covered pixels more than 0.05
+    off (grazing rays): at most 3% with 1 or 4 surfaces (measured <= 2%), 6% with 32 thin
+    shells 0.023 apart in s (measured 4.8%). 32 surfaces need the 4 samples per voxel: at 1
+    per voxel several fall in one segment and only the first is drawn (RMSE 2.9e-2)."""
+    from preintegrated_volumes.core import metrics
+    pixels, reference = _reference_scene(count, "ISOSURFACES", False, technique)
+    assert metrics.rmse(pixels, reference) < 1e-2
+    assert _silhouette_misses(pixels, reference) <= (0.06 if count == 32 else 0.03)
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+def test_mixed_mode_with_shading_matches_the_reference(addon, technique):
+    """DVR (shaded) and four transparent isosurfaces ordered along each ray: RMSE below 5e-3
+    at 4 samples per voxel (measured 2.7e-3 to 3.0e-3)."""
+    from preintegrated_volumes.core import metrics
+    pixels, reference = _reference_scene(4, "MIXED", True, technique)
+    assert metrics.rmse(pixels, reference) < 5e-3
+    assert _silhouette_misses(pixels, reference) <= 0.03
+
+
+@pytest.mark.parametrize("technique", TECHNIQUES)
+def test_shaded_dvr_matches_the_reference(addon, technique):
+    """Volume shading of the pre-integrated colour: max abs error below 3e-3 at 4 samples
+    per voxel (measured 0.7e-3 to 1.4e-3) and below 3e-2 at 1 per voxel (measured 2.3e-2)."""
+    from preintegrated_volumes.core import metrics
+    for rate, bound in ((4.0, 3e-3), (1.0, 3e-2)):
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        pixels, reference = _reference_scene(0, "DVR", True, technique, rate)
+        assert metrics.max_abs(pixels, reference) < bound, rate
+
+
+def test_scene_light_direction_is_used(addon):
+    """A sun lighting the sphere from +X: the +X side is lit, the -X side gets ambient only."""
+    obj = sphere_volume()
+    piv = add_isosurfaces(obj, [(0.5, (1.0, 1.0, 1.0), 1.0)])
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    bpy.context.collection.objects.link(sun)
+    sun.rotation_euler = (0.0, np.pi / 2, 0.0)     # its -Z points along -X: light from +X
+    piv.light_source, piv.light_object, piv.specular = "OBJECT", sun, 0.0
+    rh.place_camera((0, 0, 5), ortho_scale=2.4)
+    pixels, camera = rh.render(49, 49)
+    right, left = pixels[24, 24 + 7, 0], pixels[24, 24 - 7, 0]
+    n_dot_l = 7 * 2.4 / 49 / 0.5                    # x-component of the normal there
+    assert right == pytest.approx(AMBIENT + DIFFUSE * n_dot_l, abs=0.03)
+    assert left == pytest.approx(AMBIENT, abs=0.01)
+    np.testing.assert_allclose(pixels, rh.reference(obj, camera), atol=0.05)

@@ -76,17 +76,30 @@ def render(width=48, height=48, transparent=True, world=(0.0, 0.0, 0.0)):
 
 
 def reference(obj, camera, step=None, depth=None):
-    """The converged CPU image of the same volume, transfer function and camera."""
+    """The converged CPU image of the same volume, transfer function, mode, isosurfaces,
+    lighting and camera."""
     from preintegrated_volumes.core.reference import render_reference
+    from preintegrated_volumes.core.shading import Isosurface, Lighting
     from preintegrated_volumes.core.volume import VolumeGrid
     from preintegrated_volumes.blender.ramp import volume_transfer_function
+    from preintegrated_volumes.renderer.resources import effective_mode
+    from preintegrated_volumes.renderer.scene_draw import light_direction
     from preintegrated_volumes.renderer.volume_source import load_volume_data
     volume = obj.data
+    piv = volume.piv
     data = load_volume_data(volume)
     matrix = np.array(obj.matrix_world, dtype=np.float64)
     grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=matrix)
+    mode = effective_mode(piv) or "ISOSURFACES"
+    lighting = Lighting(ambient=piv.ambient, diffuse=piv.diffuse, specular=piv.specular,
+                        shininess=piv.shininess, two_sided=piv.two_sided,
+                        light_direction=light_direction(
+                            piv, bpy.context.evaluated_depsgraph_get(), matrix))
+    surfaces = [Isosurface(iso.value, tuple(iso.colour), iso.opacity)
+                for iso in piv.enabled_isosurfaces()]
     return render_reference(grid, volume_transfer_function(volume), camera, step=step,
-                            depth=depth)
+                            depth=depth, mode=mode, shading=piv.shading, lighting=lighting,
+                            isosurfaces=surfaces)
 
 
 def output_path(name):
