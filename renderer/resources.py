@@ -50,6 +50,11 @@ def cancel_settle_redraw():
 TRANSFER_FUNCTION_SAMPLES = 4096
 
 
+class TextureAllocationError(RuntimeError):
+    """The GPU refused a texture (too large for this GPU: there is no size query for 3D
+    textures, so this is how the limit is found)."""
+
+
 @dataclass
 class VolumeData:
     """Scalar field in [0,1] indexed [x, y, z], with its object-space box."""
@@ -143,7 +148,13 @@ class VolumeTextures:
 
     def _refresh(self, name, key, build, nbytes):
         if self.keys.get(name) != key:
-            setattr(self, name, build())
+            try:
+                value = build()
+            except MemoryError:
+                raise
+            except Exception as error:  # the gpu module reports allocation failures so
+                raise TextureAllocationError(f"{name} texture: {error}") from error
+            setattr(self, name, value)
             self.keys[name] = key
             self.gpu_bytes[name] = nbytes
 

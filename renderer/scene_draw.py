@@ -47,6 +47,32 @@ class FrameStats:
     warnings = ()
 
 
+def _prepare(volume, camera, matrix, interactive, warnings):
+    """Voxel data, plan and up-to-date textures of one volume, or None (reason appended to
+    ``warnings``). A texture the GPU refuses is retried at half resolution."""
+    settings = volume.piv
+    while True:
+        try:
+            data = volume_source.load_volume_data(volume)
+            plan = render_plan.plan_frame(
+                settings.technique, camera, matrix, data.box_min, data.box_size,
+                data.voxel_size, settings.sampling_rate, settings.ray_samples)
+            textures = resources.cache.textures_for(volume.name_full).update(
+                data, volume_transfer_function(volume), settings, plan, interactive)
+        except ValueError as error:
+            warnings.append(str(error))
+            return None
+        except resources.TextureAllocationError as error:
+            if not volume_source.reduce_edge_limit(volume, data.scalar.shape):
+                warnings.append(f"{volume.name}: not drawn, the GPU refused its textures")
+                return None
+            warnings.append(f"{volume.name}: the GPU refused a {data.scalar.shape} texture "
+                            f"({error}); drawn at half resolution")
+            continue
+        warnings.extend(data.warnings)
+        return textures
+
+
 def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
                  interactive=False):
     """Draw every visible volume for ``camera`` into the bound target, farthest first.
@@ -58,21 +84,12 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     bake_ms = 0.0
     for _obj, volume, matrix in items:
         settings = volume.piv
-        try:
-            data = volume_source.load_volume_data(volume)
-            tf = volume_transfer_function(volume)
-        except ValueError as error:
-            warnings.append(str(error))
-            continue
-        warnings.extend(data.warnings)
         mode = resources.effective_mode(settings)
         if mode is None:
             continue  # isosurface mode with no enabled surface: nothing to draw
-        plan = render_plan.plan_frame(settings.technique, camera, matrix, data.box_min,
-                                      data.box_size, data.voxel_size, settings.sampling_rate,
-                                      settings.ray_samples)
-        textures = resources.cache.textures_for(volume.name_full).update(
-            data, tf, settings, plan, interactive)
+        textures = _prepare(volume, camera, matrix, interactive, warnings)
+        if textures is None:
+            continue
         volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,
                                 light_direction(settings, depsgraph, matrix))
         gpu_bytes += sum(textures.gpu_bytes.values())

@@ -16,6 +16,8 @@ SHAPE_METADATA = "piv_shape"
 MAX_TEXTURE_EDGE = 1024
 
 _cache = {}
+# Per-volume edge limits learned from refused texture allocations (see reduce_edge_limit).
+_edge_limits = {}
 
 
 def openvdb_module():
@@ -93,16 +95,17 @@ def load_volume_data(volume):
     path = volume_file(volume)
     if not path or not os.path.exists(path):
         raise ValueError(f"volume {volume.name!r}: file not found: {path or '(none)'}")
+    limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(volume.name_full, MAX_TEXTURE_EDGE))
     key = (path, os.path.getmtime(path), settings.grid_name,
-           float(settings.value_min), float(settings.value_max))
+           float(settings.value_min), float(settings.value_max), limit)
     data = _cache.get(volume.name_full)
     if data is not None and data.key == key:
         return data
     dense, voxel, box_min = _read_dense(path, settings.grid_name)
     warnings = []
-    factor = downsample_factor(dense.shape)
+    factor = downsample_factor(dense.shape, limit)
     if factor > 1:
-        warnings.append(f"{volume.name}: {dense.shape} voxels exceed the {MAX_TEXTURE_EDGE}³ "
+        warnings.append(f"{volume.name}: {dense.shape} voxels exceed the {limit}³ "
                         f"texture limit, drawn at 1/{factor} resolution")
         box_size = np.asarray(dense.shape) * voxel
         dense = _downsample(dense, factor)
@@ -118,8 +121,19 @@ def load_volume_data(volume):
     return data
 
 
+def reduce_edge_limit(volume, shape):
+    """After the GPU refused a texture of ``shape``: halve the volume's largest edge next
+    time. Returns False when there is nothing left to halve."""
+    edge = max(shape) // 2
+    if edge < 8:
+        return False
+    _edge_limits[volume.name_full] = edge
+    return True
+
+
 def forget(live_names=None):
     """Drop cached voxel data (all, or of volumes no longer in ``live_names``)."""
-    for name in list(_cache):
-        if live_names is None or name not in live_names:
-            del _cache[name]
+    for store in (_cache, _edge_limits):
+        for name in list(store):
+            if live_names is None or name not in live_names:
+                del store[name]

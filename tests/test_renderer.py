@@ -373,3 +373,24 @@ def test_voxel_plane_ray_caster_cuts_rays_like_the_object_aligned_stack(addon):
         obj.data.piv.ray_samples = "VOXEL_PLANES"
         images[technique] = rh.render(48, 48)[0]
     assert _metrics().max_abs(images["OBJECT_SLABS"], images["RAYCAST"]) < 1e-4
+
+
+def test_refused_texture_is_retried_at_half_resolution(addon, monkeypatch):
+    """There is no 3D-texture size query: a texture the GPU refuses makes the volume drop to
+    half resolution with a warning, never a crash."""
+    from preintegrated_volumes.renderer import resources, scene_draw, volume_source
+    real = resources.volume_texture
+
+    def small_gpu(data, **kwargs):
+        if max(data.shape[:3]) > 8:
+            raise SystemError("GPUTexture: could not allocate")   # what the gpu module does
+        return real(data, **kwargs)
+
+    monkeypatch.setattr(resources, "volume_texture", small_gpu)
+    obj = rh.add_volume(np.full((32, 16, 16), 0.5, np.float32), voxel_size=0.125,
+                        ramp=rh.linear_ramp(), extinction=0.3)
+    rh.place_camera((0, 0, 5), ortho_scale=6.0)
+    pixels, _ = rh.render(32, 32)
+    assert any("refused" in w for w in scene_draw.FrameStats.warnings)
+    assert volume_source.load_volume_data(obj.data).scalar.shape == (8, 4, 4)
+    np.testing.assert_allclose(pixels[16, 16, 3], 1 - math.exp(-0.3 * 2.0), atol=1e-4)
