@@ -3,21 +3,15 @@
 material, table bake into Images and EXR export. Thin wrappers over api/core."""
 
 import os
-import time
 
-import numpy as np
 import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..blender.ramp import (RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp,
                             volume_transfer_function)
-from ..core import render_plan
-from ..core.preintegration import build_table
+from ..blender.tables import ISO_IMAGE_PREFIX, TABLE_IMAGE_PREFIX, bake_tables, store_image
 from ..renderer import volume_source
-
-TABLE_IMAGE_PREFIX = "PIV Table "
-ISO_IMAGE_PREFIX = "PIV Iso Table "
 
 
 def active_volume(context):
@@ -113,48 +107,6 @@ class PIV_OT_isosurface_move(VolumeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-def nominal_segment_length(obj, data):
-    """The length the renderer's ray caster uses: one world voxel over the sampling rate."""
-    return render_plan.nominal_segment_length(np.array(obj.matrix_world), data.voxel_size,
-                                              obj.data.piv.sampling_rate)
-
-
-def bake_tables(obj):
-    """(table, iso_table or None, segment length, bake ms) for the volume's current settings."""
-    volume = obj.data
-    piv = volume.piv
-    data = volume_source.load_volume_data(volume)
-    tf = volume_transfer_function(volume)
-    length = nominal_segment_length(obj, data)
-    size = int(piv.table_size)
-    start = time.perf_counter()
-    table = build_table(tf, segment_length=length, size=size, method=piv.table_method.lower())
-    elapsed = (time.perf_counter() - start) * 1000.0
-    iso = None
-    surfaces = piv.enabled_isosurfaces()
-    if surfaces:
-        from ..core.isotable import build_iso_table
-        iso = build_iso_table([s.value for s in surfaces], [tuple(s.colour) for s in surfaces],
-                              [s.opacity for s in surfaces], size)
-    return table, iso, length, elapsed, tf
-
-
-def store_image(name, rgba):
-    """A packed float Image holding ``rgba[i_f, i_b]`` at pixel (x = i_b, y = i_f)."""
-    height, width = rgba.shape[:2]
-    image = bpy.data.images.get(name)
-    if image is not None and (tuple(image.size) != (width, height) or not image.is_float):
-        bpy.data.images.remove(image)
-        image = None
-    if image is None:
-        image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
-    image.colorspace_settings.name = "Non-Color"   # table values, not a picture
-    image.alpha_mode = "PREMUL"
-    image.pixels.foreach_set(np.ascontiguousarray(rgba, dtype=np.float32).ravel())
-    image.pack()
-    return image
-
-
 class PIV_OT_table_bake(VolumeOperator, bpy.types.Operator):
     """Bake the pre-integration table (and the isosurface table, when isosurfaces are used)
     into float Images packed with the .blend (Image Editor: front scalar up, back across)"""
@@ -170,8 +122,7 @@ class PIV_OT_table_bake(VolumeOperator, bpy.types.Operator):
             window_manager.progress_update(1)
             store_image(TABLE_IMAGE_PREFIX + volume.name, table)
             if iso is not None:
-                iso_rgba = iso.colour_opacity.copy()
-                store_image(ISO_IMAGE_PREFIX + volume.name, iso_rgba)
+                store_image(ISO_IMAGE_PREFIX + volume.name, iso.colour_opacity)
         except (ValueError, MemoryError) as error:
             self.report({"ERROR"}, f"{volume.name}: table bake failed: {error}")
             return {"CANCELLED"}

@@ -48,12 +48,26 @@ def tag_viewports_redraw():
                 area.tag_redraw()
 
 
+def _ramp_owners(volume):
+    """The datablocks whose update means the volume's ramp may have changed."""
+    piv = volume.piv
+    owners = [piv.ramp_tree]
+    if piv.ramp_source == "MATERIAL" and piv.ramp_material is not None:
+        owners += [piv.ramp_material, piv.ramp_material.node_tree]
+    return [owner for owner in owners if owner is not None]
+
+
 @bpy.app.handlers.persistent
 def on_depsgraph_update(_scene, depsgraph):
-    ramp_trees = {v.piv.ramp_tree for v in bpy.data.volumes if v.piv.ramp_tree is not None}
-    if any(update.id.original in ramp_trees for update in depsgraph.updates
-           if isinstance(update.id, bpy.types.NodeTree)):
-        tag_viewports_redraw()
+    from ..blender import tables
+    updated = {update.id.original for update in depsgraph.updates
+               if isinstance(update.id, (bpy.types.NodeTree, bpy.types.Material))}
+    if updated:
+        changed = [v for v in bpy.data.volumes if any(o in updated for o in _ramp_owners(v))]
+        if changed:
+            tag_viewports_redraw()
+        for volume in changed:
+            tables.ramp_changed(volume)
     live = {volume.name_full for volume in bpy.data.volumes}
     if not resources.cache.keys() <= live:
         scene_draw.forget_deleted(live)
@@ -73,6 +87,8 @@ def unregister():
         _draw_handle = None
     if on_depsgraph_update in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
+    from ..blender import tables
+    tables.cancel_pending()
     resources.cancel_settle_redraw()
     resources.cache.clear()
     volume_source.forget()

@@ -210,3 +210,50 @@ def test_save_and_reopen_renders_identically(addon, tmp_path):
     assert reopened.mode == "MIXED" and reopened.isosurfaces[0].colour[1] == pytest.approx(0.9)
     after, _ = rh.render(24, 24)
     np.testing.assert_array_equal(after, before)
+
+
+def test_editing_the_ramp_rebakes_the_baked_images(addon, monkeypatch):
+    """Once a table Image exists, ramp edits update it: integral-function table at once, the
+    exact one when the settle timer fires."""
+    from preintegrated_volumes.blender import tables
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    from preintegrated_volumes.core.preintegration import build_table
+    obj = _volume(table_size="64")
+    bpy.ops.piv.table_bake()
+    ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
+    ramp.elements[1].color = (0.0, 0.3, 1.0, 0.7)
+    bpy.context.view_layer.update()                   # the depsgraph handler sees the edit
+    image = bpy.data.images["PIV Table " + obj.data.name]
+    tf = volume_transfer_function(obj.data)
+    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
+    np.testing.assert_array_equal(
+        pixels, build_table(tf, segment_length=0.25, size=64, method="integral"))
+    assert bpy.app.timers.is_registered(tables._bake_settled)
+    tables._bake_settled()                            # what the timer runs
+    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
+    np.testing.assert_array_equal(pixels, build_table(tf, segment_length=0.25, size=64))
+    tables.cancel_pending()
+
+
+def test_register_unregister_twice_with_volumes_leaves_nothing_behind(addon):
+    _volume()
+    bpy.ops.piv.isosurface_add()
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    rh.render(16, 16)
+    handlers = {name: len(getattr(bpy.app.handlers, name)) for name in
+                ("depsgraph_update_post", "load_post", "frame_change_post")}
+    for _ in range(2):
+        addon.unregister()
+        assert not hasattr(bpy.types.Volume, "piv")
+        assert bpy.app.handlers.depsgraph_update_post.count(
+            addon.renderer.viewport.on_depsgraph_update) == 0
+        from preintegrated_volumes.blender import tables
+        from preintegrated_volumes.renderer import resources
+        assert not bpy.app.timers.is_registered(tables._bake_settled)
+        assert not bpy.app.timers.is_registered(resources._redraw_after_settle)
+        assert len(resources.cache) == 0
+        addon.register()
+    now = {name: len(getattr(bpy.app.handlers, name)) for name in handlers}
+    assert now == handlers
+    assert bpy.data.objects["TestVolume"].data.piv.isosurfaces[0].value == 0.5  # data kept
+    rh.render(16, 16)
