@@ -2,8 +2,9 @@
 """Operators: import, bake, export, add effect, isosurface list (bpy layer, kept thin)."""
 
 from . import volume_ops
+from . import import_volume
 
-_modules = [volume_ops]
+_modules = [volume_ops, import_volume]
 
 
 def register():

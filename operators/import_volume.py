@@ -1,0 +1,841 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""File > Import > Volume for Pre-Integrated Rendering, and drag-and-drop into the viewport.
+
+What each kind of file becomes (DESIGN.md §6):
+
+* ``.vdb`` is linked as it is: a new Volume datablock pointing at the file (no copy, spacing
+  and transform kept). A file name ending in a frame number (``smoke_0042.vdb``) with
+  neighbours of the same pattern becomes a sequence that follows the scene frame, with
+  Blender's own convention (the first file plays at frame 1). The data range comes from the
+  chosen grid of the selected file (``evalMinMax``, or sampled slices for percentiles).
+* ``.npy``, ``.raw``, ``.nrrd`` / ``.nhdr`` are read by :mod:`core.readers`, optionally
+  downsampled, and written to a VDB through :func:`api.add_volume`.
+* TIFF stacks (one multi-page file), several selected image slices, one numbered slice (its
+  neighbours are found), or a folder of images are read with Blender's bundled OpenImageIO,
+  one image per z slice (the first image is z = 0, image rows run top to bottom so row 0 is
+  the largest y), greyscale / the first channel / luminance, then written like the above.
+
+An import either completes or changes nothing: on any error the objects, volumes, ramp node
+trees and VDB files it created are removed again, the error names the file at fault and the
+operator returns ``{'CANCELLED'}``. Several files in one call are one transaction.
+"""
+
+import math
+import os
+import re
+import traceback
+
+import numpy as np
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
+                       FloatVectorProperty, IntProperty, IntVectorProperty, StringProperty)
+from bpy_extras.io_utils import ImportHelper
+
+from .. import api
+from ..blender.ramp import ensure_ramp_node
+from ..core.readers import (VolumeFile, VolumeReadError, data_range, downsample_factor_for,
+                            read_volume)
+from ..renderer.volume_source import MAX_TEXTURE_EDGE, SHAPE_METADATA, openvdb_module
+
+VDB_EXTENSIONS = (".vdb",)
+READER_EXTENSIONS = (".nrrd", ".nhdr", ".npy", ".raw")
+STACK_EXTENSIONS = (".tif", ".tiff")
+# Slices of an image sequence may be any format OpenImageIO reads in Blender's build.
+IMAGE_EXTENSIONS = (".tif", ".tiff", ".png", ".exr", ".jpg", ".jpeg", ".bmp", ".tga", ".webp")
+# What the FileHandler accepts (dropping a single PNG/JPEG is left to Blender's image drop).
+HANDLER_EXTENSIONS = VDB_EXTENSIONS + READER_EXTENSIONS + STACK_EXTENSIONS
+FILTER_GLOB = ";".join("*" + e for e in HANDLER_EXTENSIONS + IMAGE_EXTENSIONS[2:])
+
+# VDB value types the renderer can turn into a scalar field.
+SCALAR_GRID_TYPES = ("float", "double")
+# Percentiles of a VDB grid are estimated from whole z slices holding at most this many voxels.
+_PERCENTILE_VOXELS = 1 << 24
+_LUMINANCE = (0.2126, 0.7152, 0.0722)  # Rec. 709 / scene-linear sRGB primaries
+_AUTO_GRID = "__AUTO__"
+
+
+# ------------------------------------------------------------------------------------------
+# file names: kinds, frame numbers, natural order
+
+
+def file_kind(path):
+    """'VDB', 'READER', 'IMAGE', 'FOLDER' or None (unknown / nothing selected)."""
+    if not path:
+        return None
+    if path.endswith(("/", "\\")) or os.path.isdir(path):
+        return "FOLDER"
+    ext = os.path.splitext(path)[1].lower()
+    if ext in VDB_EXTENSIONS:
+        return "VDB"
+    if ext in READER_EXTENSIONS:
+        return "READER"
+    if ext in IMAGE_EXTENSIONS:
+        return "IMAGE"
+    return None
+
+
+def natural_key(name):
+    """Sort key that orders ``slice_2`` before ``slice_10``."""
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t.lower())
+            for t in re.split(r"(\d+)", os.path.basename(name)) if t]
+
+
+def _frame_parts(path):
+    """(directory, prefix, digits, suffix, ext) when the file stem contains a number (the last
+    one is the frame), else None."""
+    directory, base = os.path.split(path)
+    stem, ext = os.path.splitext(base)
+    m = re.fullmatch(r"(.*?)(\d+)(\D*)", stem)
+    if not m:
+        return None
+    return directory, m.group(1), m.group(2), m.group(3), ext
+
+
+def frame_sequence(path):
+    """The numbered files next to ``path`` that form a contiguous run with it.
+
+    Returns ``(first_frame, [paths in frame order])``; a file without a frame number, or one
+    without neighbours, gives ``(None, [path])``. Neighbours have the same prefix, suffix,
+    extension (case-insensitive) and number of digits.
+    """
+    parts = _frame_parts(path)
+    if parts is None:
+        return None, [path]
+    directory, prefix, digits, suffix, ext = parts
+    pattern = re.compile(re.escape(prefix) + r"(\d{%d})" % len(digits) + re.escape(suffix)
+                         + re.escape(ext), re.IGNORECASE)
+    frames = {}
+    try:
+        names = os.listdir(directory or ".")
+    except OSError:
+        return None, [path]
+    for name in names:
+        m = pattern.fullmatch(name)
+        if m:
+            frames[int(m.group(1))] = os.path.join(directory, name)
+    frame = int(digits)
+    if frame not in frames:
+        return None, [path]
+    first = last = frame
+    while first - 1 in frames:
+        first -= 1
+    while last + 1 in frames:
+        last += 1
+    if first == last:
+        return None, [path]
+    return first, [frames[f] for f in range(first, last + 1)]
+
+
+def _display_name(path, strip_frame=False):
+    """Object name from a file or folder name, without extension (and frame number)."""
+    base = os.path.basename(os.path.normpath(path))
+    if not os.path.isdir(path):
+        base = os.path.splitext(base)[0]
+    parts = _frame_parts(path) if strip_frame else None
+    if parts is not None:
+        trimmed = parts[1].rstrip("_.- ")
+        if trimmed:
+            base = trimmed
+    return base or "Volume"
+
+
+# ------------------------------------------------------------------------------------------
+# OpenVDB grids
+
+
+_grid_items_cache = {}
+
+
+def vdb_grids(path):
+    """[(name, value type)] of the grids in a VDB file, in file order. Raises
+    :class:`VolumeReadError` naming the file when it is not a readable VDB file."""
+    vdb = openvdb_module()
+    try:
+        metas = vdb.readAllGridMetadata(path)
+    except Exception as error:  # OSError, LookupError (truncated), RuntimeError
+        raise VolumeReadError(path, f"not a readable OpenVDB file, truncated or corrupt "
+                                    f"({error})") from None
+    return [(str(m.name), str(m.valueTypeName)) for m in metas]
+
+
+def default_grid(grids):
+    """The grid used when none is named: ``density`` if present, else the first scalar grid."""
+    scalar = [name for name, kind in grids if kind in SCALAR_GRID_TYPES]
+    if "density" in scalar:
+        return "density"
+    return scalar[0] if scalar else None
+
+
+def grid_enum_items(path):
+    """EnumProperty items: 'Automatic' (see :func:`default_grid`) then the scalar grids of
+    ``path`` in file order (only 'Automatic' when it cannot be read). Cached: Blender needs
+    the strings kept alive."""
+    key = None
+    if path and os.path.isfile(path) and file_kind(path) == "VDB":
+        try:
+            st = os.stat(path)
+            key = (path, st.st_mtime_ns, st.st_size)
+        except OSError:
+            key = None
+    if key in _grid_items_cache:
+        return _grid_items_cache[key]
+    scalar = []
+    if key is not None:
+        try:
+            grids = vdb_grids(path)
+        except VolumeReadError:
+            grids = []
+        scalar = [(n, k) for n, k in grids if k in SCALAR_GRID_TYPES]
+        auto = default_grid(grids)
+    else:
+        auto = None
+    items = [(_AUTO_GRID, "Automatic",
+              "The 'density' grid, else the first scalar grid of the file"
+              + (f" (here: '{auto}')" if auto else ""))]
+    items += [(n, n, f"Grid '{n}' ({k} values)") for n, k in scalar]
+    if len(_grid_items_cache) > 32:
+        _grid_items_cache.clear()
+    _grid_items_cache[key] = items
+    return items
+
+
+def _grid_items(self, _context):
+    return grid_enum_items(_operator_first_path(self))
+
+
+def vdb_value_range(grid, mode="minmax", low=0.5, high=99.5):
+    """Data range of a scalar grid over the dense box the renderer reads: active values plus
+    the background where the box has inactive voxels."""
+    lo, hi = (float(v) for v in grid.evalMinMax())
+    if SHAPE_METADATA in grid.metadata:
+        shape = tuple(int(round(v)) for v in grid[SHAPE_METADATA])
+        origin = (0, 0, 0)
+    else:
+        bmin, bmax = grid.evalActiveVoxelBoundingBox()
+        origin = tuple(int(v) for v in bmin)
+        shape = tuple(int(b) - int(a) + 1 for a, b in zip(bmin, bmax))
+    if int(grid.activeVoxelCount()) < math.prod(shape):
+        background = float(grid.background)
+        lo, hi = min(lo, background), max(hi, background)
+    if mode == "percentile" and lo < hi:
+        # Whole z slices, evenly spaced, bounded in memory.
+        nz = shape[2]
+        stride = max(1, math.ceil(math.prod(shape) / _PERCENTILE_VOXELS))
+        zs = list(range(0, nz, stride))
+        sample = np.zeros((shape[0], shape[1], len(zs)), dtype=np.float32)
+        plane = np.zeros((shape[0], shape[1], 1), dtype=np.float32)
+        for k, z in enumerate(zs):
+            plane.fill(grid.background)
+            grid.copyToArray(plane, ijk=(origin[0], origin[1], origin[2] + z))
+            sample[:, :, k] = plane[:, :, 0]
+        lo, hi = data_range(sample, "percentile", low, high)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError("grid contains non-finite values")
+    if not lo < hi:
+        hi = lo + max(1.0, abs(lo) * 2.0 ** -20)
+    return (lo, hi), shape
+
+
+# ------------------------------------------------------------------------------------------
+# image stacks through OpenImageIO
+
+
+def _oiio():
+    bpy.utils.expose_bundled_modules()
+    import OpenImageIO
+    return OpenImageIO
+
+
+def _open_image(oiio, path):
+    if not os.path.isfile(path):
+        raise VolumeReadError(path, "file not found")
+    inp = oiio.ImageInput.open(path)
+    if not inp:
+        raise VolumeReadError(path, f"cannot open image ({oiio.geterror() or 'unknown error'})")
+    return inp
+
+
+def _image_slices(oiio, paths):
+    """[(path, subimage, width, height, nchannels, channel names)] for every page of every
+    file, in order; all pages must have the same size and channel count."""
+    slices = []
+    for path in paths:
+        inp = _open_image(oiio, path)
+        try:
+            sub = 0
+            while inp.seek_subimage(sub, 0):
+                spec = inp.spec()
+                slices.append((path, sub, spec.width, spec.height, spec.nchannels,
+                               tuple(spec.channelnames)))
+                sub += 1
+        finally:
+            inp.close()
+        if not sub:
+            raise VolumeReadError(path, "image has no readable pages")
+    first = slices[0]
+    for path, sub, w, h, c, _names in slices[1:]:
+        if (w, h, c) != first[2:5]:
+            page = f" (page {sub + 1})" if sub else ""
+            raise VolumeReadError(
+                path, f"slice{page} is {w}x{h} with {c} channel(s), but "
+                      f"{os.path.basename(first[0])} is {first[2]}x{first[3]} with "
+                      f"{first[4]} channel(s): all slices must match")
+    return slices
+
+
+def _channel_plan(nchannels, names, channel):
+    """(chbegin, chend, weights or None) for reading one scalar from a pixel."""
+    upper = [n.upper() for n in names]
+    if channel == "LUMINANCE":
+        if "Y" in upper:  # a luminance channel stored as such
+            i = upper.index("Y")
+            return i, i + 1, None
+        if nchannels >= 3:
+            return 0, 3, np.asarray(_LUMINANCE, dtype=np.float32)
+    return 0, 1, None
+
+
+def read_image_stack(paths, spacing=(1.0, 1.0, 1.0), channel="LUMINANCE", progress=None):
+    """A :class:`VolumeFile` from image slices: every page of every file in ``paths`` is one
+    z slice, in order. ``data[x, y, z] = image_z[height - 1 - y, x]`` (image rows run top
+    to bottom, Blender's y up). Integer images keep their stored values (0..255 for 8 bit);
+    ``channel`` is 'LUMINANCE' (Rec. 709 weights of RGB, or a Y channel) or 'FIRST'."""
+    oiio = _oiio()
+    paths = [os.fspath(p) for p in paths]
+    if not paths:
+        raise ValueError("no image slices given")
+    slices = _image_slices(oiio, paths)
+    _, _, w, h, c, names = slices[0]
+    chbegin, chend, weights = _channel_plan(c, names, channel)
+    data = np.empty((w, h, len(slices)), dtype=np.float32)
+    dtype = None
+    inp, current = None, None
+    try:
+        for z, (path, sub, *_rest) in enumerate(slices):
+            if path != current:
+                if inp is not None:
+                    inp.close()
+                inp, current = _open_image(oiio, path), path
+            if not inp.seek_subimage(sub, 0):
+                raise VolumeReadError(path, f"cannot read page {sub + 1} ({inp.geterror()})")
+            pixels = inp.read_image(sub, 0, chbegin, chend, oiio.UNKNOWN)
+            error = inp.geterror()
+            if pixels is None or error:
+                raise VolumeReadError(path, f"cannot read image data, truncated or corrupt file "
+                                            f"({error or 'no pixels'})")
+            pixels = np.asarray(pixels)
+            dtype = dtype or pixels.dtype.str
+            pixels = pixels.reshape(h, w, chend - chbegin).astype(np.float32, copy=False)
+            plane = pixels[..., 0] if weights is None else pixels @ weights
+            if not np.isfinite(plane).all():
+                raise VolumeReadError(path, "image contains non-finite values (NaN or inf)")
+            data[:, :, z] = plane[::-1, :].T
+            if progress is not None:
+                progress(z + 1, len(slices))
+    finally:
+        if inp is not None:
+            inp.close()
+    voxel = tuple(float(s) for s in spacing)
+    meta = {"format": "image_stack", "dtype": dtype, "shape": data.shape,
+            "files": paths, "channels": list(names[chbegin:chend])}
+    return VolumeFile(data, voxel, paths[0], (float(data.min()), float(data.max())), meta)
+
+
+def image_stack_paths(path):
+    """The slices an image selection stands for: a folder -> all images in it (natural
+    order); a multi-page TIFF -> itself; a numbered slice -> its contiguous run."""
+    if file_kind(path) == "FOLDER":
+        folder = path
+        try:
+            names = [n for n in os.listdir(folder) if not n.startswith(".")
+                     and os.path.splitext(n)[1].lower() in IMAGE_EXTENSIONS
+                     and os.path.isfile(os.path.join(folder, n))]
+        except OSError as error:
+            raise VolumeReadError(folder, f"cannot list folder ({error})") from None
+        if not names:
+            raise VolumeReadError(folder, "folder holds no image slices "
+                                          f"({', '.join(IMAGE_EXTENSIONS)})")
+        return [os.path.join(folder, n) for n in sorted(names, key=natural_key)]
+    oiio = _oiio()
+    inp = _open_image(oiio, path)
+    try:
+        pages = 1 if not inp.seek_subimage(1, 0) else 2
+    finally:
+        inp.close()
+    if pages > 1:
+        return [path]
+    _first, run = frame_sequence(path)
+    if len(run) < 2:
+        raise VolumeReadError(path, "a single 2D image is not a volume: choose a multi-page "
+                                    "TIFF, several slices, a numbered slice or a folder")
+    return run
+
+
+# ------------------------------------------------------------------------------------------
+# the operator
+
+
+def _operator_first_path(op):
+    names = [f.name for f in op.files if f.name] if hasattr(op, "files") else []
+    if names:
+        return os.path.join(op.directory or os.path.dirname(op.filepath), names[0])
+    return op.filepath or op.directory
+
+
+class _Cancel(Exception):
+    """Import aborted with a message naming the file."""
+
+
+class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
+    """Import a volume (OpenVDB, NRRD, NumPy, RAW, TIFF stack or image folder) for
+    pre-integrated rendering"""
+    bl_idname = "piv.import_volume"
+    bl_label = "Volume for Pre-Integrated Rendering"
+    bl_options = {'REGISTER', 'UNDO', 'PRESET'}
+
+    filename_ext = ".vdb"
+    # SKIP_SAVE: a path remembered from the last run must not look like a dropped file.
+    filepath: StringProperty(
+        name="File Path", subtype='FILE_PATH', options={'HIDDEN', 'SKIP_SAVE', 'SKIP_PRESET'},
+        description="Volume file, numbered slice or folder of image slices to import")
+    filter_glob: StringProperty(default=FILTER_GLOB, options={'HIDDEN', 'SKIP_PRESET'})
+    filter_folder: BoolProperty(default=True, options={'HIDDEN', 'SKIP_PRESET'})
+    directory: StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE', 'SKIP_PRESET'})
+    files: CollectionProperty(type=bpy.types.OperatorFileListElement,
+                              options={'HIDDEN', 'SKIP_SAVE', 'SKIP_PRESET'})
+
+    # OpenVDB
+    grid_name: StringProperty(
+        name="Grid Name", default="", options={'SKIP_SAVE', 'SKIP_PRESET'},
+        description="Grid to render, by name (overrides Grid; empty: the Grid choice, else "
+                    "'density' or the first scalar grid)")
+    use_sequence: BoolProperty(
+        name="Detect Sequence", default=True,
+        description="A VDB file name ending in a frame number, with numbered neighbours, "
+                    "becomes a sequence that follows the scene frame")
+    use_relative_path: BoolProperty(
+        name="Relative Path", default=True,
+        description="Link VDB files with a path relative to the saved .blend file")
+
+    # RAW
+    raw_dimensions: IntVectorProperty(
+        name="Dimensions", size=3, default=(64, 64, 64), min=1, soft_max=4096,
+        description="Voxels along x, y and z of a RAW file")
+    raw_dtype: EnumProperty(
+        name="Data Type", default="uint8",
+        items=(("uint8", "8-bit Unsigned", "unsigned char"),
+               ("int8", "8-bit Signed", "signed char"),
+               ("uint16", "16-bit Unsigned", "unsigned short"),
+               ("int16", "16-bit Signed", "short"),
+               ("uint32", "32-bit Unsigned", "unsigned int"),
+               ("int32", "32-bit Signed", "int"),
+               ("float32", "32-bit Float", "float"),
+               ("float64", "64-bit Float", "double")),
+        description="Element type of a RAW file")
+    raw_endianness: EnumProperty(
+        name="Byte Order", default="little",
+        items=(("little", "Little Endian", "Least significant byte first (x86, ARM)"),
+               ("big", "Big Endian", "Most significant byte first")),
+        description="Byte order of multi-byte RAW values")
+    raw_header_bytes: IntProperty(
+        name="Header Offset", default=0, min=-1,
+        description="Bytes to skip at the start of a RAW file (-1: the data is the last "
+                    "x·y·z·size bytes of the file)")
+    raw_axis_order: EnumProperty(
+        name="Axis Order", default="C",
+        items=(("C", "X fastest", "x varies fastest in the file, then y, then z (most "
+                                  "RAW dumps, VTK, NRRD)"),
+               ("F", "Z fastest", "z varies fastest in the file, then y, then x")),
+        description="Order of the voxels in a RAW file")
+
+    # geometry and data
+    spacing: FloatVectorProperty(
+        name="Spacing", size=3, default=(1.0, 1.0, 1.0), min=1e-9, soft_min=1e-4,
+        precision=4, subtype='XYZ',
+        description="Voxel size in Blender units (RAW, NumPy and image slices; NRRD and "
+                    "OpenVDB files keep their own)")
+    image_channel: EnumProperty(
+        name="Channel", default="LUMINANCE",
+        items=(("LUMINANCE", "Luminance", "Greyscale images as they are; RGB images by "
+                                          "Rec. 709 luminance"),
+               ("FIRST", "First Channel", "The first channel (red of RGB)")),
+        description="Which value of a slice pixel becomes the scalar")
+    range_mode: EnumProperty(
+        name="Data Range", default="MINMAX",
+        items=(("MINMAX", "Min / Max", "Map the data minimum to 0 and the maximum to 1"),
+               ("PERCENTILE", "Percentile", "Map the low and high percentiles to 0 and 1 "
+                                            "(ignores outliers)")),
+        description="Which data values map to the ends of the transfer function")
+    percentile_low: FloatProperty(
+        name="Low", default=0.5, min=0.0, max=100.0, precision=2, subtype='PERCENTAGE',
+        description="Percentile mapped to scalar 0")
+    percentile_high: FloatProperty(
+        name="High", default=99.5, min=0.0, max=100.0, precision=2, subtype='PERCENTAGE',
+        description="Percentile mapped to scalar 1")
+    downsample_auto: BoolProperty(
+        name="Auto Downsample", default=False,
+        description=f"Downsample just enough to fit the {MAX_TEXTURE_EDGE}³ texture limit")
+    downsample: IntProperty(
+        name="Downsample", default=1, min=1, max=64,
+        description="Box-filter by this factor per axis before writing the VDB (1: full "
+                    "resolution); OpenVDB files are linked as they are")
+
+    # Items come from the selected file. EnumProperty takes no 'SKIP_PRESET', but SKIP_SAVE
+    # also keeps a property out of operator presets (is_skip_preset), so a preset never names
+    # a grid that another file lacks.
+    grid: EnumProperty(
+        name="Grid", items=_grid_items, options={'SKIP_SAVE'},
+        description="Scalar grid of the VDB file to render")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    # -- UI -----------------------------------------------------------------------------
+
+    def invoke(self, context, event):
+        props = self.properties
+        dropped = props.is_property_set("filepath") or (
+            props.is_property_set("directory") and any(f.name for f in self.files))
+        if dropped:  # drag and drop (FileHandler) or a script: options in a popup
+            names = [f.name for f in self.files if f.name]
+            title = (f"Import {len(names)} files" if len(names) > 1
+                     else os.path.basename(_operator_first_path(self)) or self.bl_label)
+            return context.window_manager.invoke_props_dialog(
+                self, confirm_text="Import", title=title, translate=False)
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def draw(self, context):
+        draw_options(self.layout, self)
+
+    # -- import ---------------------------------------------------------------------------
+
+    def execute(self, context):
+        snapshot = _Snapshot()
+        created, warnings = [], []
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        current = _operator_first_path(self)
+        try:
+            jobs = self._jobs()
+            for index, (kind, path, extra) in enumerate(jobs):
+                current = path
+
+                def progress(done, total, _i=index):
+                    wm.progress_update(int(100 * (_i + done / max(total, 1)) / len(jobs)))
+
+                if kind == "VDB":
+                    obj = self._link_vdb(context, path, extra, warnings)
+                else:
+                    obj = self._write_volume(kind, path, extra, warnings, snapshot, progress)
+                created.append(obj)
+                progress(1, 1)
+            self._place(context, created)
+        except MemoryError:
+            snapshot.rollback()
+            self.report({'ERROR'}, f"{current}: not enough memory to import this volume; "
+                                   "set a Downsample factor (or Auto Downsample)")
+            return {'CANCELLED'}
+        except (VolumeReadError, _Cancel) as error:
+            snapshot.rollback()
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        except Exception as error:  # a library error we did not foresee: still no changes
+            snapshot.rollback()
+            traceback.print_exc()
+            self.report({'ERROR'}, f"{current}: import failed ({type(error).__name__}: {error})")
+            return {'CANCELLED'}
+        finally:
+            wm.progress_end()
+        for message in warnings:
+            self.report({'WARNING'}, message)
+        self.report({'INFO'}, "Imported " + ", ".join(obj.name for obj in created))
+        return {'FINISHED'}
+
+    def _jobs(self):
+        """[(kind, path, extra)] for everything selected; one image stack at most."""
+        directory = self.directory
+        names = [f.name for f in self.files if f.name]
+        if names:
+            base = directory or os.path.dirname(self.filepath)
+            paths = [os.path.join(base, n) for n in names]
+        elif self.filepath:
+            paths = [self.filepath]
+        elif directory:
+            paths = [directory]
+        else:
+            raise _Cancel("No file selected")
+        # A folder accepted in the file browser arrives as a filepath ending in a separator.
+        paths = [bpy.path.abspath(p) for p in paths]
+        jobs, images, seen = [], [], set()
+        for path in paths:
+            kind = file_kind(path)
+            if kind is None:
+                raise VolumeReadError(path, "unsupported file type; supported: "
+                                            + ", ".join(HANDLER_EXTENSIONS + IMAGE_EXTENSIONS[2:])
+                                            + " or a folder of images")
+            if kind not in ("FOLDER",) and not os.path.isfile(path):
+                raise VolumeReadError(path, "file not found")
+            if kind == "VDB":
+                if path in seen:
+                    continue
+                first, run = frame_sequence(path) if self.use_sequence else (None, [path])
+                seen.update(run)
+                jobs.append(("VDB", path, (first, run)))
+            elif kind == "READER":
+                jobs.append(("READER", path, None))
+            elif kind == "FOLDER":
+                jobs.append(("IMAGES", path, image_stack_paths(path)))
+            else:
+                images.append(path)
+        if len(images) == 1:
+            jobs.append(("IMAGES", images[0], image_stack_paths(images[0])))
+        elif images:
+            images.sort(key=natural_key)
+            jobs.append(("IMAGES", images[0], images))
+        return jobs
+
+    def _range_options(self):
+        mode = "percentile" if self.range_mode == "PERCENTILE" else "minmax"
+        if mode == "percentile" and not self.percentile_low < self.percentile_high:
+            raise _Cancel(f"percentile low ({self.percentile_low}) must be below high "
+                          f"({self.percentile_high})")
+        return mode, self.percentile_low, self.percentile_high
+
+    def _read(self, kind, path, extra, progress):
+        spacing = tuple(self.spacing)
+        if kind == "IMAGES":
+            return read_image_stack(extra, spacing, self.image_channel, progress)
+        ext = os.path.splitext(path)[1].lower()
+        if ext == ".raw":
+            return read_volume(path, shape=tuple(self.raw_dimensions), dtype=self.raw_dtype,
+                               endianness=self.raw_endianness,
+                               header_bytes=self.raw_header_bytes, spacing=spacing,
+                               order=self.raw_axis_order)
+        if ext == ".npy":
+            return read_volume(path, spacing=spacing)
+        return read_volume(path)
+
+    def _write_volume(self, kind, path, extra, warnings, snapshot, progress):
+        mode, low, high = self._range_options()
+        volume_file = self._read(kind, path, extra, lambda d, t: progress(0.6 * d / t, 1))
+        progress(0.6, 1)
+        factor = int(self.downsample)
+        if self.downsample_auto:
+            factor = max(factor, downsample_factor_for(volume_file.shape, MAX_TEXTURE_EDGE))
+        if factor > 1:
+            volume_file = volume_file.downsampled(factor)
+        progress(0.7, 1)
+        shape = volume_file.shape
+        if max(shape) > MAX_TEXTURE_EDGE:
+            suggest = factor * downsample_factor_for(shape, MAX_TEXTURE_EDGE)
+            warnings.append(
+                f"{path}: {'x'.join(map(str, shape))} voxels exceed the {MAX_TEXTURE_EDGE}³ "
+                f"texture limit and will be drawn at reduced resolution; import with "
+                f"Downsample {suggest} (or Auto Downsample) to control the filtering")
+        lo, hi = data_range(volume_file.data, mode, low, high)
+        progress(0.8, 1)
+        if kind == "IMAGES" and file_kind(path) != "FOLDER" and len(extra) > 1:
+            name = _display_name(extra[0], strip_frame=True)
+        else:
+            name = _display_name(path)
+        snapshot.watch_cache()
+        obj = api.add_volume(volume_file.data, name=name, voxel_size=volume_file.voxel_size,
+                             value_range=(lo, hi))
+        snapshot.files.append(bpy.path.abspath(obj.data.filepath))
+        return obj
+
+    def _link_vdb(self, context, path, extra, warnings):
+        first, run = extra
+        mode, low, high = self._range_options()
+        grids = vdb_grids(path)
+        if not grids:
+            raise VolumeReadError(path, "OpenVDB file holds no grids")
+        names = [n for n, _k in grids]
+        name = self.grid_name.strip()
+        if not name:
+            choice = self.grid
+            name = choice if choice != _AUTO_GRID and choice in names else default_grid(grids)
+        if name is None:
+            listing = ", ".join(f"{n} ({k})" for n, k in grids)
+            raise VolumeReadError(path, f"no scalar (float) grid to render; grids: {listing}")
+        if name not in names:
+            raise VolumeReadError(path, f"no grid named {name!r}; grids: {', '.join(names)}")
+        value_type = dict(grids)[name]
+        if value_type not in SCALAR_GRID_TYPES:
+            raise VolumeReadError(path, f"grid {name!r} holds {value_type} values; choose a "
+                                        "scalar (float) grid")
+        vdb = openvdb_module()
+        try:
+            grid = vdb.read(path, name)
+        except MemoryError:
+            raise
+        except Exception as error:
+            raise VolumeReadError(path, f"cannot read grid {name!r}, truncated or corrupt file "
+                                        f"({error})") from None
+        if SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0:
+            raise VolumeReadError(path, f"grid {name!r} has no active voxels")
+        try:
+            (lo, hi), shape = vdb_value_range(grid, mode, low, high)
+        except MemoryError:
+            raise
+        except Exception as error:
+            raise VolumeReadError(path, f"cannot evaluate grid {name!r} ({error})") from None
+        del grid
+        if max(shape) > MAX_TEXTURE_EDGE:
+            suggest = downsample_factor_for(shape, MAX_TEXTURE_EDGE)
+            warnings.append(
+                f"{path}: grid {name!r} ({'x'.join(map(str, shape))} voxels) exceeds the "
+                f"{MAX_TEXTURE_EDGE}³ texture limit and is drawn at 1/{suggest} resolution")
+
+        display = _display_name(path, strip_frame=first is not None)
+        volume = bpy.data.volumes.new(display)
+        filepath = run[0] if first is not None else path
+        if self.use_relative_path and bpy.data.filepath:
+            try:
+                filepath = bpy.path.relpath(filepath)
+            except ValueError:  # another drive on Windows
+                pass
+        volume.filepath = filepath
+        if first is not None:
+            volume.is_sequence = True
+            volume.frame_start = 1
+            volume.frame_duration = len(run)
+            volume.frame_offset = first - 1
+            volume.sequence_mode = 'CLIP'
+        volume.piv.grid_name = name
+        volume.piv.value_min, volume.piv.value_max = lo, hi
+        ensure_ramp_node(volume)
+        obj = bpy.data.objects.new(display, volume)
+        context.collection.objects.link(obj)
+        return obj
+
+    def _place(self, context, objects):
+        if not objects:
+            return
+        cursor = context.scene.cursor.location
+        view_layer = context.view_layer
+        for obj in list(view_layer.objects.selected):
+            obj.select_set(False)
+        for obj in objects:
+            obj.location = cursor
+            obj.select_set(True)
+        view_layer.objects.active = objects[-1]
+
+
+# ------------------------------------------------------------------------------------------
+# rollback
+
+
+class _Snapshot:
+    """What existed before an import, so a failed one can remove everything it made: new
+    objects, volumes and node trees (ramps) in bpy.data, and new files in the VDB cache."""
+
+    def __init__(self):
+        self.ids = {name: {block.session_uid for block in getattr(bpy.data, name)}
+                    for name in ("objects", "volumes", "node_groups")}
+        self.files = []
+        self.cache = None  # (directory, names before) once a VDB is about to be written
+
+    def watch_cache(self):
+        if self.cache is None:
+            directory = api.cache_directory()
+            self.cache = (directory, set(os.listdir(directory)))
+
+    def rollback(self):
+        for name in ("objects", "volumes", "node_groups"):
+            collection = getattr(bpy.data, name)
+            for block in [b for b in collection if b.session_uid not in self.ids[name]]:
+                collection.remove(block)
+        files = list(self.files)
+        if self.cache is not None and os.path.isdir(self.cache[0]):
+            directory, before = self.cache
+            files += [os.path.join(directory, n) for n in set(os.listdir(directory)) - before]
+        for path in set(files):
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+        self.files.clear()
+
+
+# ------------------------------------------------------------------------------------------
+# UI
+
+
+def draw_options(layout, op):
+    """The operator's options, showing only what the selected file type uses."""
+    kind = file_kind(_operator_first_path(op))
+    ext = os.path.splitext(_operator_first_path(op) or "")[1].lower()
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+
+    if kind in (None, "VDB"):
+        header, body = layout.panel("PIV_import_vdb", default_closed=False)
+        header.label(text="OpenVDB")
+        if body:
+            body.prop(op, "grid")
+            body.prop(op, "grid_name")
+            body.prop(op, "use_sequence")
+            body.prop(op, "use_relative_path")
+    if kind is None or ext == ".raw":
+        header, body = layout.panel("PIV_import_raw", default_closed=False)
+        header.label(text="RAW")
+        if body:
+            body.prop(op, "raw_dimensions")
+            body.prop(op, "raw_dtype")
+            body.prop(op, "raw_endianness")
+            body.prop(op, "raw_header_bytes")
+            body.prop(op, "raw_axis_order")
+    if kind in (None, "IMAGE", "FOLDER"):
+        header, body = layout.panel("PIV_import_images", default_closed=False)
+        header.label(text="Image Slices")
+        if body:
+            body.prop(op, "image_channel")
+    header, body = layout.panel("PIV_import_data", default_closed=False)
+    header.label(text="Data")
+    if body:
+        if kind != "VDB" and ext not in (".nrrd", ".nhdr"):
+            body.prop(op, "spacing")
+        body.prop(op, "range_mode")
+        if op.range_mode == "PERCENTILE":
+            col = body.column(align=True)
+            col.prop(op, "percentile_low")
+            col.prop(op, "percentile_high")
+        if kind != "VDB":
+            body.prop(op, "downsample_auto")
+            row = body.row()
+            row.enabled = not op.downsample_auto
+            row.prop(op, "downsample")
+
+
+def menu_func_import(self, context):
+    self.layout.operator(PIV_OT_import_volume.bl_idname, text=PIV_OT_import_volume.bl_label)
+
+
+class PIV_FH_volume(bpy.types.FileHandler):
+    bl_idname = "PIV_FH_volume"
+    bl_label = "Volume for Pre-Integrated Rendering"
+    bl_import_operator = "piv.import_volume"
+    bl_file_extensions = ";".join(HANDLER_EXTENSIONS)
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == 'VIEW_3D'
+
+
+classes = (PIV_OT_import_volume, PIV_FH_volume)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.TOPBAR_MT_file_import.append(menu_func_import)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_file_import.remove(menu_func_import)
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
+    _grid_items_cache.clear()
