@@ -257,3 +257,20 @@ def test_register_unregister_twice_with_volumes_leaves_nothing_behind(addon):
     assert now == handlers
     assert bpy.data.objects["TestVolume"].data.piv.isosurfaces[0].value == 0.5  # data kept
     rh.render(16, 16)
+
+
+def test_undo_of_bake_and_isosurface_edits(addon):
+    """Blender's undo stack in background mode: operators called with undo=True push their
+    step as they do from the UI (a plain Python call does not)."""
+    obj = _volume(table_size="64")
+    bpy.ops.ed.undo_push(message="volume")
+    bpy.data.meshes.new("marker")                  # tells the two steps apart
+    bpy.ops.ed.undo_push(message="marker")
+    assert bpy.ops.piv.table_bake("EXEC_DEFAULT", True) == {"FINISHED"}
+    assert "PIV Table TestVolume" in bpy.data.images
+    bpy.ops.ed.undo()
+    assert "PIV Table TestVolume" not in bpy.data.images and "marker" in bpy.data.meshes
+    assert bpy.ops.piv.isosurface_add("EXEC_DEFAULT", True) == {"FINISHED"}
+    assert len(bpy.data.objects["TestVolume"].data.piv.isosurfaces) == 1
+    bpy.ops.ed.undo()
+    assert len(bpy.data.objects["TestVolume"].data.piv.isosurfaces) == 0
