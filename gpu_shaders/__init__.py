@@ -58,8 +58,8 @@ CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
 
 MODES = ("DVR", "ISOSURFACES", "MIXED")
 
-# Mirrors the struct in volume_params.glsl: 2 mat4 + 12 vec4, all std140-aligned.
-PARAMS_FLOATS = 2 * 16 + 12 * 4
+# Mirrors the struct in volume_params.glsl: 2 mat4 + 11 vec4, all std140-aligned.
+PARAMS_FLOATS = 2 * 16 + 11 * 4
 
 
 def volume_shader(technique, classification, mode="DVR", shading=False):

@@ -11,7 +11,6 @@ struct VolumeParams {
   vec4 table_lengths;    /* x first layer length; y layer spacing; z table size N */
   vec4 slab_plane;       /* object-space plane function q(p) = dot(xyz, p) + w, |grad q| = 1 world */
   vec4 slab_range;       /* x q of the farthest slab's front plane; y slab spacing (q units) */
-  vec4 mapping;          /* x,y: data range mapped to scalar [0,1] (for raw textures) */
   vec4 lighting;         /* ambient, diffuse, specular, shininess */
   vec4 light;            /* xyz world direction toward the light; w = 1 headlight */
   vec4 flags;            /* x two-sided; y iso table size */

@@ -33,7 +33,6 @@ def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitt
         [plan.table.first, plan.table.spacing or 1.0, table_size, 0.0],
         list(plan.slab_plane),
         [plan.farthest_front, plan.slab_spacing, plan.slab_count, 0.0],
-        [0.0, 1.0, 0.0, 0.0],
         list(lighting),
         [0.0, 0.0, 1.0, 1.0] if light_direction is None else [*light_direction, 0.0],
         [1.0 if two_sided else 0.0, iso_table_size, 0.0, 0.0],
