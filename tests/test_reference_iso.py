@@ -19,47 +19,10 @@ from core.reference import (
 )
 from core.shading import Isosurface, Lighting, blinn_phong_factor
 from core.volume import VolumeGrid
+from core_helpers import ConstantTF, RampTF, SOFT_RAMP, rotation as _rotation
 
 
-class ConstantTF:
-    def __init__(self, tau, colour):
-        self.tau = float(tau)
-        self.colour = np.asarray(colour, dtype=np.float64)
-
-    def extinction_at(self, s):
-        return np.full(np.shape(s), self.tau)
-
-    def emission_at(self, s):
-        return np.broadcast_to(self.tau * self.colour, np.shape(s) + (3,)).copy()
-
-
-class RampTF:
-    def __init__(self, positions, rgba, extinction=1.0):
-        self.positions = np.asarray(positions, dtype=np.float64)
-        self.rgba = np.asarray(rgba, dtype=np.float64)
-        self.extinction = extinction
-
-    def extinction_at(self, s):
-        return self.extinction * np.interp(np.asarray(s, dtype=np.float64), self.positions, self.rgba[:, 3])
-
-    def emission_at(self, s):
-        s = np.asarray(s, dtype=np.float64)
-        rgb = np.stack([np.interp(s, self.positions, self.rgba[:, c]) for c in range(3)], axis=-1)
-        return self.extinction_at(s)[..., None] * rgb
-
-
-SOFT_RAMP = ([0.0, 0.3, 0.7, 1.0], [[0, 0, 0, 0], [0.2, 0.4, 1, 0.1], [1, 0.5, 0.1, 0.3], [1, 1, 1, 0.5]])
 HEAD_ON = 0.2 + 0.7 + 0.3  # default Lighting, n.L = n.H = 1
-
-
-def _rotation(axis, angle_deg):
-    axis = np.asarray(axis, dtype=np.float64)
-    axis /= np.linalg.norm(axis)
-    a = np.radians(angle_deg)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    m = np.eye(4)
-    m[:3, :3] = np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k)
-    return m
 
 
 def _sphere_volume(n=32):

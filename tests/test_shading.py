@@ -20,16 +20,7 @@ from core.shading import (
     surface_normals,
 )
 from core.volume import VolumeGrid, trilinear_clamped
-
-
-def _rotation(axis, angle_deg):
-    axis = np.asarray(axis, dtype=np.float64)
-    axis /= np.linalg.norm(axis)
-    a = np.radians(angle_deg)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    m = np.eye(4)
-    m[:3, :3] = np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k)
-    return m
+from core_helpers import rotation as _rotation
 
 
 # --- dataclasses --------------------------------------------------------------------------
