@@ -22,8 +22,11 @@ CLASSIFICATION_ITEMS = (
     ("PRE_INTEGRATED", "Pre-Integrated",
      "Segments looked up in a pre-integrated table: sharp ramps at few samples"),
 )
-TABLE_SIZE_ITEMS = tuple((str(n), f"{n}²", f"Pre-integration table of {n}×{n} entries")
-                         for n in (64, 128, 256, 512, 1024))
+TABLE_SIZE_ITEMS = (("AUTO", "Auto",
+                     "Power of two giving at least 4 cells across the narrowest ramp "
+                     "interval (128² to 1024²)"),) + tuple(
+    (str(n), f"{n}²", f"Pre-integration table of {n}×{n} entries")
+    for n in (64, 128, 256, 512, 1024))
 TABLE_METHOD_ITEMS = (
     ("EXACT", "Exact", "Self-attenuated, closed form per ramp segment (reference quality)"),
     ("INTEGRAL", "Integral Functions",
@@ -119,7 +122,7 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         update=_tag_redraw,
         description="Slabs or ray segments per voxel along the view")
     table_size: EnumProperty(
-        name="Table Size", items=TABLE_SIZE_ITEMS, default="256", update=_tag_redraw,
+        name="Table Size", items=TABLE_SIZE_ITEMS, default="AUTO", update=_tag_redraw,
         description="Resolution of the pre-integration table over front and back scalar")
     table_method: EnumProperty(
         name="Table Method", items=TABLE_METHOD_ITEMS, default="EXACT", update=_tag_redraw,

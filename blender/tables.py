@@ -11,7 +11,7 @@ import bpy
 from ..core import render_plan
 from ..core.preintegration import build_table
 from ..renderer import volume_source
-from .ramp import volume_transfer_function
+from .ramp import resolved_table_size, volume_transfer_function
 
 TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
@@ -32,7 +32,7 @@ def bake_tables(obj, method=None):
     data = volume_source.load_volume_data(volume)
     tf = volume_transfer_function(volume)
     length = nominal_segment_length(obj, data)
-    size = int(piv.table_size)
+    size = resolved_table_size(volume)
     start = time.perf_counter()
     method = (method or piv.table_method).lower()
     table = build_table(tf, segment_length=length, size=size, method=method)

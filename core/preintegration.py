@@ -980,3 +980,25 @@ def lookup_length(stack, lengths, d, rule="ratio"):
         lo = partial_segment(stack[k].astype(np.float64), d / lengths[k])
         hi = partial_segment(stack[k + 1].astype(np.float64), d / lengths[k + 1])
     return ((1.0 - w) * lo + w * hi).astype(stack.dtype)
+
+
+def recommended_table_size(stop_positions, cells_per_gap=4, minimum=128, maximum=1024):
+    """Table size for a ramp: at least ``cells_per_gap`` table cells across its narrowest
+    interval between distinct stops, as a power of two in [minimum, maximum].
+
+    The bilinear interpolation between table entries is what limits a pre-integrated image
+    once the sampling rate is high: on the Fig. 10 ramp (24 random stops) at 256³ voxels the
+    RMSE floor is 2.6e-4 with 256², 6.7e-5 with 512² and 2.4e-5 with 1024² (second order),
+    whatever the sampling rate. Curved interpolations count their stops, not their sampled
+    knots: a table cell only has to be as fine as the features the artist placed.
+    """
+    positions = np.unique(np.asarray(stop_positions, dtype=np.float64).ravel())
+    if positions.size and not np.all(np.isfinite(positions)):
+        raise ValueError("stop positions must be finite")
+    gaps = np.diff(positions)
+    gaps = gaps[gaps > 1e-9]
+    if gaps.size == 0:
+        return int(minimum)
+    wanted = cells_per_gap / gaps.min() + 1
+    size = 2 ** int(math.ceil(math.log2(wanted)))
+    return int(min(max(size, minimum), maximum))

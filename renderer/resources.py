@@ -189,12 +189,12 @@ class VolumeTextures:
 
         self._refresh("table", key, bake, len(lengths) * self.table_size ** 2 * 16)
 
-    def update(self, data, tf, settings, plan, interactive=False):
+    def update(self, data, tf, settings, plan, table_size, interactive=False):
         """Rebuild whatever the inputs changed; cheap when nothing did. ``interactive``:
         drawing for the viewport, where a fast provisional table is fine while editing."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
-        self.table_size = int(settings.table_size)
+        self.table_size = int(table_size)
         classification = settings.classification
         mode = effective_mode(settings)
         voxels = data.scalar.size

@@ -10,7 +10,7 @@ from mathutils import Matrix
 
 from ..core import render_plan
 from ..core.camera import Camera
-from ..blender.ramp import volume_transfer_function
+from ..blender.ramp import resolved_table_size, volume_transfer_function
 from . import resources, volume_draw, volume_source
 
 
@@ -58,7 +58,8 @@ def _prepare(volume, camera, matrix, interactive, warnings):
                 settings.technique, camera, matrix, data.box_min, data.box_size,
                 data.voxel_size, settings.sampling_rate, settings.ray_samples)
             textures = resources.cache.textures_for(volume.name_full).update(
-                data, volume_transfer_function(volume), settings, plan, interactive)
+                data, volume_transfer_function(volume), settings, plan,
+                resolved_table_size(volume), interactive)
         except ValueError as error:
             warnings.append(str(error))
             return None

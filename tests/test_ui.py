@@ -274,3 +274,19 @@ def test_undo_of_bake_and_isosurface_edits(addon):
     assert len(bpy.data.objects["TestVolume"].data.piv.isosurfaces) == 1
     bpy.ops.ed.undo()
     assert len(bpy.data.objects["TestVolume"].data.piv.isosurfaces) == 0
+
+
+def test_auto_table_size_follows_the_ramp(addon):
+    from preintegrated_volumes.blender.ramp import resolved_table_size
+    from preintegrated_volumes.renderer import resources
+    from preintegrated_volumes import api
+    obj = _volume()
+    assert obj.data.piv.table_size == "AUTO" and resolved_table_size(obj.data) == 128
+    api.set_ramp(obj, [0.0, 0.5, 0.51, 1.0], [(1, 1, 1, 0), (1, 1, 1, 1), (1, 1, 1, 0),
+                                             (1, 1, 1, 0)])
+    assert resolved_table_size(obj.data) == 512
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    rh.render(8, 8)
+    assert resources.cache.textures_for(obj.data.name_full).table_size == 512
+    obj.data.piv.table_size = "64"
+    assert resolved_table_size(obj.data) == 64

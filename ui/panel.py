@@ -4,7 +4,7 @@ works: source, transfer function, rendering, isosurfaces, lighting, tables, stat
 
 import bpy
 
-from ..blender.ramp import RAMP_NODE, material_ramp_node
+from ..blender.ramp import RAMP_NODE, material_ramp_node, resolved_table_size
 
 
 def _active_volume(context):
@@ -80,6 +80,8 @@ class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
         column.prop(piv, "extinction")
         column.prop(piv, "colour_model")
         column.prop(piv, "table_size")
+        if piv.table_size == "AUTO":
+            column.label(text=f"{resolved_table_size(volume)}² for this ramp")
         column.prop(piv, "table_method")
         layout.operator("piv.material_create", icon="MATERIAL")
 
