@@ -77,6 +77,7 @@ def add_volume(array, name="Volume", voxel_size=1.0, value_range=(0.0, 1.0)):
     volume.filepath = bpy.path.relpath(path) if bpy.data.filepath else path
     volume.piv.value_min, volume.piv.value_max = lo, hi
     volume.piv.grid_name = "density"
+    volume.piv.enabled = True
     ensure_ramp_node(volume)
     obj = bpy.data.objects.new(name, volume)
     bpy.context.collection.objects.link(obj)

@@ -76,9 +76,10 @@ def _poll_light(_self, obj):
 
 class PIV_VolumeSettings(bpy.types.PropertyGroup):
     enabled: BoolProperty(
-        name="Pre-Integrated Display", default=True, update=_tag_redraw,
+        name="Pre-Integrated Display", default=False, update=_tag_redraw,
         description="Draw this volume with pre-integrated rendering in the viewport and "
-                    "in Pre-Integrated Volumes renders")
+                    "in Pre-Integrated Volumes renders (on for imported volumes; existing "
+                    "volumes opt in from the panel)")
     grid_name: StringProperty(
         name="Grid", default="density", update=_tag_redraw,
         description="Name of the VDB grid holding the scalar field")

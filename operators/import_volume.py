@@ -707,6 +707,7 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
         volume.piv.grid_name = name
         volume.piv.value_min, volume.piv.value_max = lo, hi
         ensure_ramp_node(volume)
+        volume.piv.enabled = True
         obj = bpy.data.objects.new(display, volume)
         context.collection.objects.link(obj)
         return obj

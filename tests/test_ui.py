@@ -184,7 +184,11 @@ def test_enable_existing_volume_reads_grid_and_range(addon):
     obj = bpy.data.objects.new("Sim", volume)
     bpy.context.collection.objects.link(obj)
     bpy.context.view_layer.objects.active = obj
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    assert not volume.piv.enabled                     # other volumes are left alone...
+    assert rh.render(8, 8)[0].max() == 0.0
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    assert rh.render(8, 8)[0][..., 3].max() > 0.0     # ...until they opt in
     piv = volume.piv
     assert piv.grid_name == "heat" and piv.ramp_tree is not None
     assert (piv.value_min, piv.value_max) == pytest.approx((2.0, 10.0))

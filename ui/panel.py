@@ -51,7 +51,7 @@ class PIV_PT_volume(VolumePanel, bpy.types.Panel):
         row = column.row(align=True)
         row.prop(piv, "value_min", text="Range")
         row.prop(piv, "value_max", text="")
-        if piv.ramp_tree is None:
+        if not piv.enabled or piv.ramp_tree is None:
             layout.operator("piv.volume_enable", icon="SHADING_RENDERED")
 
 
