@@ -52,6 +52,8 @@ class PIV_RENDER(bpy.types.RenderEngine):
     bl_label = "Pre-Integrated Volumes"
     bl_use_gpu_context = True
     bl_use_preview = False
+    # Rendered viewport shading shows EEVEE for the scene; the draw handler adds the volumes.
+    bl_use_eevee_viewport = True
 
     def render(self, depsgraph):
         scene = depsgraph.scene
