@@ -35,7 +35,8 @@ from .. import api
 from ..blender.ramp import ensure_ramp_node
 from ..core.readers import (VolumeFile, VolumeReadError, data_range, downsample_factor_for,
                             read_volume)
-from ..renderer.volume_source import MAX_TEXTURE_EDGE, SHAPE_METADATA, openvdb_module
+from ..renderer.volume_source import (MAX_TEXTURE_EDGE, SHAPE_METADATA, dense_box,
+                                      openvdb_module)
 
 VDB_EXTENSIONS = (".vdb",)
 READER_EXTENSIONS = (".nrrd", ".nhdr", ".npy", ".raw")
@@ -207,13 +208,7 @@ def vdb_value_range(grid, mode="minmax", low=0.5, high=99.5):
     """Data range of a scalar grid over the dense box the renderer reads: active values plus
     the background where the box has inactive voxels."""
     lo, hi = (float(v) for v in grid.evalMinMax())
-    if SHAPE_METADATA in grid.metadata:
-        shape = tuple(int(round(v)) for v in grid[SHAPE_METADATA])
-        origin = (0, 0, 0)
-    else:
-        bmin, bmax = grid.evalActiveVoxelBoundingBox()
-        origin = tuple(int(v) for v in bmin)
-        shape = tuple(int(b) - int(a) + 1 for a, b in zip(bmin, bmax))
+    origin, shape = dense_box(grid)
     if int(grid.activeVoxelCount()) < math.prod(shape):
         background = float(grid.background)
         lo, hi = min(lo, background), max(hi, background)

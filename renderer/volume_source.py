@@ -32,6 +32,15 @@ def volume_file(volume):
     return bpy.path.abspath(path, library=volume.library) if path else ""
 
 
+def dense_box(grid):
+    """(origin index, shape) of the dense box a grid covers: its recorded shape when written
+    by api.add_volume (zero borders are not stored by VDB), else its active bounding box."""
+    if SHAPE_METADATA in grid.metadata:
+        return (0, 0, 0), tuple(int(round(v)) for v in grid[SHAPE_METADATA])
+    lo, hi = grid.evalActiveVoxelBoundingBox()
+    return tuple(int(v) for v in lo), tuple(int(h) - int(l) + 1 for l, h in zip(lo, hi))
+
+
 def _read_dense(path, grid_name):
     vdb = openvdb_module()
     try:
@@ -39,15 +48,9 @@ def _read_dense(path, grid_name):
     except Exception as error:
         raise ValueError(f"cannot read grid {grid_name!r} from {path}: {error}") from None
     voxel = np.asarray(grid.transform.voxelSize(), dtype=np.float64)
-    if SHAPE_METADATA in grid.metadata:
-        shape = tuple(int(round(v)) for v in grid[SHAPE_METADATA])
-        origin = (0, 0, 0)
-    else:
-        lo, hi = grid.evalActiveVoxelBoundingBox()
-        origin = tuple(int(v) for v in lo)
-        shape = tuple(int(h) - int(l) + 1 for l, h in zip(lo, hi))
-        if min(shape) < 1:
-            raise ValueError(f"grid {grid_name!r} in {path} has no active voxels")
+    origin, shape = dense_box(grid)
+    if min(shape) < 1:
+        raise ValueError(f"grid {grid_name!r} in {path} has no active voxels")
     dense = np.zeros(shape, dtype=np.float32)
     grid.copyToArray(dense, ijk=origin)
     first_centre = np.asarray(grid.transform.indexToWorld(origin), dtype=np.float64)

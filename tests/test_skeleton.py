@@ -14,7 +14,7 @@ import bpy
 
 from addon_loader import REPO_ROOT
 from extension_tools import run_blender_python
-from render_helpers import ensure_camera
+from render_helpers import ensure_camera, set_world_colour
 
 PYTHON = sys.executable
 
@@ -98,13 +98,7 @@ def test_engine_renders_world_colour_exactly(addon):
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 64, 32
     scene.render.resolution_percentage = 50
-    scene.world = bpy.data.worlds.new("World")
-    scene.world.color = (0.25, 0.5, 0.125)
-    tree = scene.world.node_tree
-    if tree is not None:  # node worlds: the Background node is what counts
-        background = next(n for n in tree.nodes if n.type == "BACKGROUND")
-        background.inputs["Color"].default_value = (0.25, 0.5, 0.125, 1.0)
-        background.inputs["Strength"].default_value = 1.0
+    set_world_colour(scene, (0.25, 0.5, 0.125))
     scene.render.film_transparent = False
     pixels = _render(scene)
     assert pixels.shape == (16, 32, 4)  # resolution percentage respected
@@ -121,12 +115,7 @@ def test_engine_writes_combined_pass_to_file(addon, tmp_path):
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 8, 4
     scene.render.resolution_percentage = 100
-    scene.world = bpy.data.worlds.new("World")
-    scene.world.color = (0.5, 0.25, 1.0)
-    tree = scene.world.node_tree
-    if tree is not None:
-        background = next(n for n in tree.nodes if n.type == "BACKGROUND")
-        background.inputs["Color"].default_value = (0.5, 0.25, 1.0, 1.0)
+    set_world_colour(scene, (0.5, 0.25, 1.0))
     scene.render.engine = "PIV_RENDER"
     ensure_camera(scene)
     scene.render.image_settings.file_format = "OPEN_EXR"

@@ -10,6 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bpy  # noqa: E402
 
 from addon_loader import load_addon  # noqa: E402
+from render_helpers import set_world_colour  # noqa: E402
 
 
 # A fireball: thin smoke at the rim, two sharp glowing shells (features narrower than a
@@ -35,12 +36,7 @@ def build_scene(addon, size, resolution):
     scene.render.engine = "PIV_RENDER"
     scene.render.film_transparent = False
     scene.view_settings.view_transform = "Standard"  # keep the ramp's colours as authored
-    scene.world = bpy.data.worlds.new("World")
-    scene.world.color = (0.01, 0.012, 0.02)
-    tree = scene.world.node_tree
-    if tree is not None:
-        background = next(n for n in tree.nodes if n.type == "BACKGROUND")
-        background.inputs["Color"].default_value = (0.01, 0.012, 0.02, 1.0)
+    set_world_colour(scene, (0.01, 0.012, 0.02))
 
     volume = api.add_volume(fields.demo_field(resolution), name="Fireball",
                             voxel_size=2.0 / resolution)

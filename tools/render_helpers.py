@@ -10,6 +10,18 @@ from mathutils import Matrix, Vector
 
 
 
+def set_world_colour(scene, rgb):
+    """A world of one colour (the Background node too, where the world has nodes)."""
+    if scene.world is None:
+        scene.world = bpy.data.worlds.new("World")
+    scene.world.color = rgb
+    tree = scene.world.node_tree
+    if tree is not None:
+        node = next(n for n in tree.nodes if n.type == "BACKGROUND")
+        node.inputs["Color"].default_value = (*rgb, 1.0)
+        node.inputs["Strength"].default_value = 1.0
+
+
 def ensure_camera(scene):
     """Blender refuses to render without a camera; add a plain one when the scene has none."""
     if scene.camera is None:
@@ -61,14 +73,7 @@ def render(width=48, height=48, transparent=True, world=(0.0, 0.0, 0.0)):
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = transparent
     if not transparent:
-        if scene.world is None:
-            scene.world = bpy.data.worlds.new("World")
-        scene.world.color = world
-        tree = scene.world.node_tree
-        if tree is not None:
-            node = next(n for n in tree.nodes if n.type == "BACKGROUND")
-            node.inputs["Color"].default_value = (*world, 1.0)
-            node.inputs["Strength"].default_value = 1.0
+        set_world_colour(scene, world)
     LastRender.pixels = None
     bpy.ops.render.render()
     assert LastRender.pixels is not None
