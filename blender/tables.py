@@ -10,12 +10,11 @@ import bpy
 
 from ..core import render_plan
 from ..core.preintegration import build_table
-from ..renderer import volume_source
+from ..renderer import resources, volume_source
 from .ramp import resolved_table_size, volume_transfer_function
 
 TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
-SETTLE_SECONDS = 0.3
 
 
 def nominal_segment_length(obj, data):
@@ -110,7 +109,7 @@ def ramp_changed(volume):
     _pending.add(volume.name)
     if bpy.app.timers.is_registered(_bake_settled):
         bpy.app.timers.unregister(_bake_settled)
-    bpy.app.timers.register(_bake_settled, first_interval=SETTLE_SECONDS)
+    bpy.app.timers.register(_bake_settled, first_interval=resources.SETTLE_SECONDS)
 
 
 def cancel_pending():

@@ -56,7 +56,6 @@ class FramePlan:
     slab_spacing: float = 0.0    # in q units (world distance)
     slab_count: int = 0          # instances to draw (0 for the ray caster)
     max_segments: int = 0        # loop bound for the ray caster
-    stack_axis: int = -1         # object axis of the slab stack (OBJECT_SLABS)
 
 
 def box_corners(box_min, box_size):
@@ -173,10 +172,8 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
         # Same planes, marched per pixel: slab_count 0, segments capped at the stack's
         # longest length where a ray runs nearly parallel to the planes.
         return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, 0,
-                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4,
-                         stack_axis=axis)
-    return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, count,
-                     stack_axis=axis)
+                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4)
+    return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, count)
 
 
 def screen_rectangle(view_projection, object_matrix, box_min, box_size, margin_pixels,

@@ -20,8 +20,6 @@ class LastRender:
     pixels = None
     camera = None  # core.camera.Camera of the frame, so tests can render the same view
     frame_ms = 0.0
-    width = 0
-    height = 0
 
 
 def render_size(render_settings):
@@ -72,7 +70,6 @@ class PIV_RENDER(bpy.types.RenderEngine):
         LastRender.pixels = pixels
         LastRender.camera = frame.get("camera")
         LastRender.frame_ms = (time.perf_counter() - start) * 1000.0
-        LastRender.width, LastRender.height = width, height
 
         result = self.begin_result(0, 0, width, height)
         # foreach_set copies the buffer in ~1 ms; assigning .rect goes through Python

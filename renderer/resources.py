@@ -24,27 +24,6 @@ def clock():
     return time.monotonic()
 
 
-def _redraw_after_settle():
-    from .viewport import tag_viewports_redraw
-    tag_viewports_redraw()
-    return None   # one shot
-
-
-def schedule_settle_redraw():
-    """Redraw the viewports once the edit has settled, so the exact table replaces the
-    provisional one without user action."""
-    import bpy
-    if bpy.app.timers.is_registered(_redraw_after_settle):
-        bpy.app.timers.unregister(_redraw_after_settle)
-    bpy.app.timers.register(_redraw_after_settle, first_interval=SETTLE_SECONDS + 0.05)
-
-
-def cancel_settle_redraw():
-    import bpy
-    if bpy.app.timers.is_registered(_redraw_after_settle):
-        bpy.app.timers.unregister(_redraw_after_settle)
-
-
 # Post-classification reads the transfer function from a 1D lookup this fine, so its error
 # is the sampling of the ray, not the resolution of the lookup.
 TRANSFER_FUNCTION_SAMPLES = 4096
@@ -142,9 +121,15 @@ class VolumeTextures:
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
     table_method: str = ""       # method of the table in use (INTEGRAL while editing)
+    wanted_method: str = ""      # what the settings ask for; differs while provisional
     last_digest: str = None
     last_change: float = -1e9
     gpu_bytes: dict = field(default_factory=dict)
+
+    @property
+    def provisional(self):
+        """A fast table stands in for the exact one until the edit settles."""
+        return self.table is not None and self.table_method != self.wanted_method
 
     def _refresh(self, name, key, build, nbytes):
         if self.keys.get(name) != key:
@@ -164,7 +149,7 @@ class VolumeTextures:
         function keeps changing, and baked exactly once it has been still for
         SETTLE_SECONDS (paper §6); final renders always bake what the settings ask for."""
         lengths = tuple(np.round(plan.table.lengths(), 9))
-        wanted = settings.table_method
+        wanted = self.wanted_method = settings.table_method
         digest = tf.digest()
         now = clock()
         if digest != self.last_digest:
@@ -175,7 +160,6 @@ class VolumeTextures:
         if (interactive and wanted == "EXACT" and self.keys.get("table") is not None
                 and now - self.last_change < SETTLE_SECONDS):
             method = "INTEGRAL"
-            schedule_settle_redraw()
         key = (digest, self.table_size, method, lengths)
         if self.keys.get("table") == key:
             return

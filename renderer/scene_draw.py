@@ -44,6 +44,7 @@ class FrameStats:
     gpu_bytes = 0
     table_bake_ms = 0.0
     table_method = ""
+    provisional = False   # some volume shows a fast table until its ramp edit settles
     warnings = ()
 
 
@@ -83,6 +84,7 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     warnings = []
     gpu_bytes = 0
     bake_ms = 0.0
+    FrameStats.provisional = False
     for _obj, volume, matrix in items:
         settings = volume.piv
         mode = resources.effective_mode(settings)
@@ -94,6 +96,7 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
         volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,
                                 light_direction(settings, depsgraph, matrix))
         gpu_bytes += sum(textures.gpu_bytes.values())
+        FrameStats.provisional |= textures.provisional
         if textures.table_bake_ms >= bake_ms:
             bake_ms, FrameStats.table_method = textures.table_bake_ms, textures.table_method
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms

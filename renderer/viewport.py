@@ -38,6 +38,26 @@ def draw_view(depsgraph, view_matrix, window_matrix, width, height, view_layer=N
                     width, height)
     depth = _scene_depth_texture(width, height)
     scene_draw.draw_volumes(depsgraph, camera, depth, view_layer=view_layer, interactive=True)
+    if scene_draw.FrameStats.provisional:
+        schedule_settle_redraw()
+
+
+def _redraw_after_settle():
+    tag_viewports_redraw()
+    return None   # one shot
+
+
+def schedule_settle_redraw():
+    """Redraw once a ramp edit has settled, so the exact table replaces the provisional one
+    without user action."""
+    cancel_settle_redraw()
+    bpy.app.timers.register(_redraw_after_settle,
+                            first_interval=resources.SETTLE_SECONDS + 0.05)
+
+
+def cancel_settle_redraw():
+    if bpy.app.timers.is_registered(_redraw_after_settle):
+        bpy.app.timers.unregister(_redraw_after_settle)
 
 
 def tag_viewports_redraw():
@@ -89,7 +109,7 @@ def unregister():
         bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
     from ..blender import tables
     tables.cancel_pending()
-    resources.cancel_settle_redraw()
+    cancel_settle_redraw()
     resources.cache.clear()
     volume_source.forget()
     gpu_shaders.clear_cache()

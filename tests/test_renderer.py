@@ -322,8 +322,9 @@ def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu
     """Interactive drawing: a ramp edit soon after the previous one bakes the integral-function
     table (fast); once the ramp has been still for SETTLE_SECONDS the exact table replaces it.
     Final renders always use the requested method."""
-    from preintegrated_volumes.renderer import resources, scene_draw
+    from preintegrated_volumes.renderer import resources, viewport
     from preintegrated_volumes.renderer.offscreen import render_to_array
+    from mathutils import Matrix
     now = [100.0]
     monkeypatch.setattr(resources, "clock", lambda: now[0])
     obj = rh.add_volume(np.linspace(0, 1, 512, dtype=np.float32).reshape(8, 8, 8),
@@ -335,9 +336,10 @@ def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu
     def draw_interactive():
         depsgraph = bpy.context.evaluated_depsgraph_get()
 
-        def draw(targets):
-            with targets.transparent.bind():
-                scene_draw.draw_volumes(depsgraph, camera, targets.depth, interactive=True)
+        def draw(targets):   # the draw handler's own path
+            with targets.opaque.bind():
+                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
+                                   Matrix(camera.projection_matrix.tolist()), 16, 16)
         return render_to_array(16, 16, draw)
 
     textures = resources.cache.textures_for(obj.data.name_full)
@@ -349,10 +351,11 @@ def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu
         gpu_run(draw_interactive)
         methods.append(textures.table_method)
     assert methods == ["INTEGRAL"] * 3
-    assert bpy.app.timers.is_registered(resources._redraw_after_settle)
+    assert textures.provisional
+    assert bpy.app.timers.is_registered(viewport._redraw_after_settle)
     now[0] += resources.SETTLE_SECONDS + 0.01            # the edit settles
     gpu_run(draw_interactive)
-    assert textures.table_method == "EXACT"
+    assert textures.table_method == "EXACT" and not textures.provisional
     ramp.elements[1].color = (1.0, 1.0, 0.0, 1.0)
     rh.render(16, 16)                                    # a final render never settles for less
     assert textures.table_method == "EXACT"

@@ -254,7 +254,8 @@ def test_register_unregister_twice_with_volumes_leaves_nothing_behind(addon):
         from preintegrated_volumes.blender import tables
         from preintegrated_volumes.renderer import resources
         assert not bpy.app.timers.is_registered(tables._bake_settled)
-        assert not bpy.app.timers.is_registered(resources._redraw_after_settle)
+        assert not bpy.app.timers.is_registered(
+            addon.renderer.viewport._redraw_after_settle)
         assert len(resources.cache) == 0
         addon.register()
     now = {name: len(getattr(bpy.app.handlers, name)) for name in handlers}
