@@ -6,9 +6,9 @@ effects (test runners and tools may import it under another name)."""
 
 
 def _modules():
-    from . import properties, renderer, operators, ui
+    from . import blender, properties, renderer, operators, ui
     # Order matters: properties before the classes that point at them, UI last.
-    return (properties, renderer, operators, ui)
+    return (properties, blender, renderer, operators, ui)
 
 
 def register():

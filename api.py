@@ -9,31 +9,24 @@
 
 import os
 import re
-import tempfile
 import uuid
 
 import numpy as np
 import bpy
 
-from .renderer.volume_source import SHAPE_METADATA, openvdb_module
 from .blender.ramp import ensure_ramp_node, set_ramp_stops
+from .blender.vdb import constant_range, write_vdb
+from .blender.volume_files import link_path, output_directory
+from .core.readers import data_range
 
 PACKAGE = __package__
 
 
 def cache_directory():
-    """Where generated VDB files go: next to a saved .blend, else the extension's user
-    directory (never the extension folder itself), else a temporary directory."""
-    if bpy.data.filepath:
-        directory = os.path.join(os.path.dirname(bpy.data.filepath), "piv_volumes")
-    else:
-        try:
-            directory = os.path.join(bpy.utils.extension_path_user(PACKAGE, create=True),
-                                     "volumes")
-        except (ValueError, RuntimeError, KeyError):  # not loaded as an extension
-            directory = os.path.join(tempfile.gettempdir(), "preintegrated_volumes")
-    os.makedirs(directory, exist_ok=True)
-    return directory
+    """Where generated VDB files go: ``//piv_volumes`` beside a saved .blend, else a folder
+    of this session that moves beside the .blend on its first save (never the extension's
+    own or user folder, which the extension manager deletes)."""
+    return output_directory()
 
 
 def _file_name(name):
@@ -41,31 +34,25 @@ def _file_name(name):
     return f"{safe}_{uuid.uuid4().hex[:8]}.vdb"
 
 
-def write_vdb(array, path, voxel_size=1.0, grid_name="density"):
-    """Write ``array[x, y, z]`` as a float grid whose voxel centres sit at
-    ``(i + 0.5)·voxel_size - n·voxel_size/2``: the box is centred on the object origin."""
-    vdb = openvdb_module()
-    data = np.ascontiguousarray(array, dtype=np.float32)
-    voxel = np.broadcast_to(np.asarray(voxel_size, dtype=np.float64), (3,))
-    grid = vdb.FloatGrid()
-    grid.copyFromArray(data)
-    grid.name = grid_name
-    offset = 0.5 * voxel - 0.5 * np.asarray(data.shape) * voxel
-    grid.transform = vdb.createLinearTransform(
-        [[voxel[0], 0, 0, 0], [0, voxel[1], 0, 0], [0, 0, voxel[2], 0], [*offset, 1.0]])
-    grid[SHAPE_METADATA] = tuple(float(n) for n in data.shape)
-    vdb.write(path, grids=[grid])
-    return path
-
-
-def add_volume(array, name="Volume", voxel_size=1.0, value_range=(0.0, 1.0)):
-    """A new Volume object from a float array indexed ``[x, y, z]``, linked to the active
-    collection; ``value_range`` maps data values to the transfer-function scalar [0, 1]."""
+def add_volume(array, name="Volume", voxel_size=1.0, value_range=None):
+    """A new Volume object from a numeric array indexed ``[x, y, z]``, linked to the active
+    collection; ``value_range`` maps data values to the transfer-function scalar [0, 1].
+    Without one, float data maps (0, 1) and integer or boolean data its min-max range, as
+    File > Import does (a constant field maps to the end of the ramp, so it shows)."""
     array = np.asarray(array)
+    if array.dtype.kind not in "biuf":
+        raise ValueError(f"volume data must be real numbers (bool, int or float), got "
+                         f"dtype {array.dtype}")
     if array.ndim != 3 or min(array.shape) < 1:
         raise ValueError(f"volume data must be a non-empty 3D array, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
         raise ValueError("volume data contains NaN or infinite values")
+    if value_range is None:
+        if array.dtype.kind == "f":
+            value_range = (0.0, 1.0)
+        else:
+            low, high = float(array.min()), float(array.max())
+            value_range = data_range(array) if low < high else constant_range(low)
     lo, hi = (float(v) for v in value_range)
     if not hi > lo:
         raise ValueError(f"value_range must be increasing, got {value_range}")
@@ -74,7 +61,7 @@ def add_volume(array, name="Volume", voxel_size=1.0, value_range=(0.0, 1.0)):
 
     path = write_vdb(array, os.path.join(cache_directory(), _file_name(name)), voxel_size)
     volume = bpy.data.volumes.new(name)
-    volume.filepath = bpy.path.relpath(path) if bpy.data.filepath else path
+    volume.filepath = link_path(path)
     volume.piv.value_min, volume.piv.value_max = lo, hi
     volume.piv.grid_name = "density"
     volume.piv.enabled = True

@@ -57,6 +57,12 @@ def _tag_redraw(_self, context):
             area.tag_redraw()
 
 
+def _grid_changed(self, context):
+    from .blender.grid_choice import on_grid_changed
+    on_grid_changed(self, context)
+    _tag_redraw(self, context)
+
+
 class PIV_Isosurface(bpy.types.PropertyGroup):
     enabled: BoolProperty(name="Enabled", default=True, update=_tag_redraw,
                           description="Draw this isosurface")
@@ -81,8 +87,9 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
                     "in Pre-Integrated Volumes renders (on for imported volumes; existing "
                     "volumes opt in from the panel)")
     grid_name: StringProperty(
-        name="Grid", default="density", update=_tag_redraw,
-        description="Name of the VDB grid holding the scalar field")
+        name="Grid", default="density", update=_grid_changed,
+        description="Name of the VDB grid holding the scalar field (choosing another one "
+                    "reads its data range)")
     value_min: FloatProperty(
         name="Data Minimum", default=0.0, update=_tag_redraw,
         description="Data value mapped to scalar 0 (start of the ramp)")
@@ -102,6 +109,13 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         type=bpy.types.Material, name="Ramp Material", update=_tag_redraw,
         description="Material whose ColorRamp node (the one named 'PIV Ramp', else the "
                     "first) is the transfer function")
+    table_image: PointerProperty(
+        type=bpy.types.Image, name="Table Image",
+        description="Baked pre-integration table (packed float Image, kept up to date with "
+                    "the ramp)")
+    iso_table_image: PointerProperty(
+        type=bpy.types.Image, name="Isosurface Table Image",
+        description="Baked isosurface table (packed float Image)")
     last_bake_ms: FloatProperty(
         name="Table Bake", default=0.0, subtype="TIME_ABSOLUTE", options={"SKIP_SAVE"},
         description="Milliseconds the last pre-integration table bake took")
@@ -172,15 +186,43 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         return [iso for iso in self.isosurfaces if iso.enabled]
 
 
-classes = (PIV_Isosurface, PIV_VolumeSettings)
+class PIV_Preferences(bpy.types.AddonPreferences):
+    bl_idname = __package__
+
+    render_missing_volumes: BoolProperty(
+        name="Render Without Missing Volumes", default=False,
+        description="Write frames whose volume data is missing or unreadable (only a "
+                    "warning). Off: such a render fails naming the object and the file, "
+                    "and `blender -b` exits with status 1, so a farm never ships a frame "
+                    "without its volumes")
+
+    def draw(self, _context):
+        self.layout.prop(self, "render_missing_volumes")
+
+
+class _DefaultPreferences:
+    """Preference values when the add-on's preferences are not loaded (module use)."""
+    render_missing_volumes = False
+
+
+def preferences():
+    addon = bpy.context.preferences.addons.get(__package__)
+    prefs = getattr(addon, "preferences", None) if addon is not None else None
+    return prefs if prefs is not None else _DefaultPreferences
+
+
+classes = (PIV_Isosurface, PIV_VolumeSettings, PIV_Preferences)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 
 def register():
     _register_classes()
+    # Volumes, and the meshes of fluid gas domains (drawn from their cache).
     bpy.types.Volume.piv = PointerProperty(type=PIV_VolumeSettings)
+    bpy.types.Mesh.piv = PointerProperty(type=PIV_VolumeSettings)
 
 
 def unregister():
+    del bpy.types.Mesh.piv
     del bpy.types.Volume.piv
     _unregister_classes()

@@ -241,9 +241,9 @@ def reference_images(obj, camera, step, with_model=True):
     from preintegrated_volumes.core.reference import render_reference
     from preintegrated_volumes.core.volume import VolumeGrid
     from preintegrated_volumes.blender.ramp import volume_transfer_function
-    from preintegrated_volumes.renderer.volume_source import load_volume_data
+    from preintegrated_volumes.blender.volume_source import load_object_data
     from preintegrated_volumes.core import metrics
-    data = load_volume_data(obj.data)
+    data = load_object_data(obj)
     grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size,
                       object_matrix=np.array(obj.matrix_world, dtype=np.float64))
     tf = volume_transfer_function(obj.data)
@@ -377,7 +377,7 @@ def run_size(n, args, log):
     import render_helpers as rh
     from preintegrated_volumes.core import fields
     from preintegrated_volumes.renderer.engine import LastRender
-    from preintegrated_volumes.renderer import volume_source
+    from preintegrated_volumes.blender import volume_source
 
     size_start = time.perf_counter()
     positions, rgba = fields.random_high_frequency_ramp(seed=RAMP_SEED, stops=RAMP_STOPS)
@@ -430,7 +430,7 @@ def run_size(n, args, log):
                             f"{row['status'].upper()}: {row['reason']}")
     finally:
         volume = obj.data
-        path = volume_source.volume_file(volume)
+        path = volume_source.frame_file(obj)
         bpy.data.objects.remove(obj)
         bpy.data.volumes.remove(volume)
         bpy.context.view_layer.update()  # the depsgraph handler frees the GPU textures

@@ -1,2 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Conversions between Blender data and the bpy-free core."""
+"""Conversions between Blender data and the bpy-free core, and the extension's own files."""
+
+from . import volume_files
+
+
+def register():
+    volume_files.register()
+
+
+def unregister():
+    volume_files.unregister()

@@ -12,6 +12,8 @@ import bpy
 from ..core.transfer import TransferFunction
 
 RAMP_NODE = "PIV Ramp"
+# The hidden node tree owning a volume's ramp is named after the volume (kept on rename).
+RAMP_TREE_PREFIX = ".PIV Ramp "
 # Non-RGB ramps (HSV/HSL blending) are sampled through ColorRamp.evaluate this finely.
 EVALUATE_SAMPLES = 1025
 
@@ -20,7 +22,7 @@ def ensure_ramp_node(volume):
     """The ColorRamp node of ``volume`` (created on first use with a grey-to-white ramp)."""
     tree = volume.piv.ramp_tree
     if tree is None:
-        tree = bpy.data.node_groups.new(f".PIV Ramp {volume.name}", "ShaderNodeTree")
+        tree = bpy.data.node_groups.new(RAMP_TREE_PREFIX + volume.name, "ShaderNodeTree")
         tree.use_fake_user = False
         volume.piv.ramp_tree = tree
     node = tree.nodes.get(RAMP_NODE)

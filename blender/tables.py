@@ -10,17 +10,38 @@ import bpy
 
 from ..core import render_plan
 from ..core.preintegration import build_table
-from ..renderer import resources, volume_source
+from . import volume_source
 from .ramp import resolved_table_size, volume_transfer_function
+
+# The exact table is baked once the ramp has not changed for this long (seconds).
+SETTLE_SECONDS = 0.3
+# Without readable voxel data a table is baked for this many voxels across the object.
+FALLBACK_VOXELS = 64
 
 TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
 
 
-def nominal_segment_length(obj, data):
-    """The length the renderer's ray caster uses: one world voxel over the sampling rate."""
-    return render_plan.nominal_segment_length(np.array(obj.matrix_world), data.voxel_size,
-                                              obj.data.piv.sampling_rate)
+def nominal_segment_length(obj, data=None):
+    """The length the renderer's ray caster uses: one world voxel over the sampling rate.
+    A table depends only on the ramp and this length, so without readable voxel data (file
+    missing or not yet baked) the object's size over FALLBACK_VOXELS stands in."""
+    world = np.array(obj.matrix_world)
+    rate = obj.data.piv.sampling_rate
+    if data is not None:
+        return render_plan.nominal_segment_length(data.object_matrix(world), data.voxel_size,
+                                                  rate)
+    corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
+    extent = float((corners.max(axis=0) - corners.min(axis=0)).max()) or 1.0
+    voxel = (extent / FALLBACK_VOXELS,) * 3
+    return render_plan.nominal_segment_length(world, voxel, rate)
+
+
+def _object_data(obj):
+    try:
+        return volume_source.load_object_data(obj)
+    except ValueError:
+        return None
 
 
 def bake_tables(obj, method=None):
@@ -28,7 +49,7 @@ def bake_tables(obj, method=None):
     settings (``method`` overrides the volume's table method)."""
     volume = obj.data
     piv = volume.piv
-    data = volume_source.load_volume_data(volume)
+    data = _object_data(obj)
     tf = volume_transfer_function(volume)
     length = nominal_segment_length(obj, data)
     size = resolved_table_size(volume)
@@ -45,35 +66,57 @@ def bake_tables(obj, method=None):
     return table, iso, length, elapsed, tf
 
 
-def store_image(name, rgba):
-    """A packed float Image holding ``rgba[i_f, i_b]`` at pixel (x = i_b, y = i_f)."""
+def store_image(name, rgba, image=None):
+    """A packed float Image holding ``rgba[i_f, i_b]`` at pixel (x = i_b, y = i_f), reusing
+    ``image`` when given. It gets a fake user: packed data with no user is dropped on save."""
     height, width = rgba.shape[:2]
-    image = bpy.data.images.get(name)
+    image = image if image is not None else bpy.data.images.get(name)
     if image is not None and (tuple(image.size) != (width, height) or not image.is_float):
         bpy.data.images.remove(image)
         image = None
     if image is None:
         image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
+    elif image.name != name:
+        image.name = name
     image.colorspace_settings.name = "Non-Color"   # table values, not a picture
     image.alpha_mode = "PREMUL"
+    image.use_fake_user = True
     image.pixels.foreach_set(np.ascontiguousarray(rgba, dtype=np.float32).ravel())
     image.pack()
     return image
 
 
 def store_tables(obj, method=None):
-    """Bake and store the volume's table (and iso table) Images; returns bake ms."""
+    """Bake and store the volume's table (and iso table) Images; returns (table, iso table
+    or None, segment length, bake ms, tf)."""
     volume = obj.data
-    table, iso, _length, elapsed, _tf = bake_tables(obj, method)
-    store_image(TABLE_IMAGE_PREFIX + volume.name, table)
+    piv = volume.piv
+    baked = bake_tables(obj, method)
+    table, iso, _length, elapsed, _tf = baked
+    piv.table_image = store_image(TABLE_IMAGE_PREFIX + volume.name, table, piv.table_image)
     if iso is not None:
-        store_image(ISO_IMAGE_PREFIX + volume.name, iso.colour_opacity)
-    volume.piv.last_bake_ms = elapsed
-    return elapsed
+        piv.iso_table_image = store_image(ISO_IMAGE_PREFIX + volume.name,
+                                          iso.colour_opacity, piv.iso_table_image)
+    piv.last_bake_ms = elapsed
+    return baked
 
 
 def has_baked_image(volume):
-    return (TABLE_IMAGE_PREFIX + volume.name) in bpy.data.images
+    return volume.piv.table_image is not None
+
+
+def sync_names(owners):
+    """Keep the ramp tree and table Images named after their volume after a rename (they
+    are found by pointer; the names are for the artist). Renames only what differs."""
+    from .ramp import RAMP_TREE_PREFIX
+    for owner in owners:
+        piv = owner.piv
+        for block, prefix in ((piv.ramp_tree, RAMP_TREE_PREFIX),
+                              (piv.table_image, TABLE_IMAGE_PREFIX),
+                              (piv.iso_table_image, ISO_IMAGE_PREFIX)):
+            if (block is not None and block.name.startswith(prefix)
+                    and block.name != prefix + owner.name):
+                block.name = prefix + owner.name
 
 
 _pending = set()
@@ -109,7 +152,7 @@ def ramp_changed(volume):
     _pending.add(volume.name)
     if bpy.app.timers.is_registered(_bake_settled):
         bpy.app.timers.unregister(_bake_settled)
-    bpy.app.timers.register(_bake_settled, first_interval=resources.SETTLE_SECONDS)
+    bpy.app.timers.register(_bake_settled, first_interval=SETTLE_SECONDS)
 
 
 def cancel_pending():

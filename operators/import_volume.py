@@ -35,8 +35,9 @@ from .. import api
 from ..blender.ramp import ensure_ramp_node
 from ..core.readers import (VolumeFile, VolumeReadError, data_range, downsample_factor_for,
                             read_volume)
-from ..renderer.volume_source import (MAX_TEXTURE_EDGE, SHAPE_METADATA, dense_box,
-                                      openvdb_module)
+from ..core.file_sequence import frame_parts, frame_sequence, natural_key
+from ..blender import vdb
+from ..blender.volume_source import MAX_TEXTURE_EDGE
 
 VDB_EXTENSIONS = (".vdb",)
 READER_EXTENSIONS = (".nrrd", ".nhdr", ".npy", ".raw")
@@ -47,10 +48,6 @@ IMAGE_EXTENSIONS = (".tif", ".tiff", ".png", ".exr", ".jpg", ".jpeg", ".bmp", ".
 HANDLER_EXTENSIONS = VDB_EXTENSIONS + READER_EXTENSIONS + STACK_EXTENSIONS
 FILTER_GLOB = ";".join("*" + e for e in HANDLER_EXTENSIONS + IMAGE_EXTENSIONS[2:])
 
-# VDB value types the renderer can turn into a scalar field.
-SCALAR_GRID_TYPES = ("float", "double")
-# Percentiles of a VDB grid are estimated from whole z slices holding at most this many voxels.
-_PERCENTILE_VOXELS = 1 << 24
 _LUMINANCE = (0.2126, 0.7152, 0.0722)  # Rec. 709 / scene-linear sRGB primaries
 _AUTO_GRID = "__AUTO__"
 
@@ -75,64 +72,12 @@ def file_kind(path):
     return None
 
 
-def natural_key(name):
-    """Sort key that orders ``slice_2`` before ``slice_10``."""
-    return [(0, int(t), "") if t.isdigit() else (1, 0, t.lower())
-            for t in re.split(r"(\d+)", os.path.basename(name)) if t]
-
-
-def _frame_parts(path):
-    """(directory, prefix, digits, suffix, ext) when the file stem contains a number (the last
-    one is the frame), else None."""
-    directory, base = os.path.split(path)
-    stem, ext = os.path.splitext(base)
-    m = re.fullmatch(r"(.*?)(\d+)(\D*)", stem)
-    if not m:
-        return None
-    return directory, m.group(1), m.group(2), m.group(3), ext
-
-
-def frame_sequence(path):
-    """The numbered files next to ``path`` that form a contiguous run with it.
-
-    Returns ``(first_frame, [paths in frame order])``; a file without a frame number, or one
-    without neighbours, gives ``(None, [path])``. Neighbours have the same prefix, suffix,
-    extension (case-insensitive) and number of digits.
-    """
-    parts = _frame_parts(path)
-    if parts is None:
-        return None, [path]
-    directory, prefix, digits, suffix, ext = parts
-    pattern = re.compile(re.escape(prefix) + r"(\d{%d})" % len(digits) + re.escape(suffix)
-                         + re.escape(ext), re.IGNORECASE)
-    frames = {}
-    try:
-        names = os.listdir(directory or ".")
-    except OSError:
-        return None, [path]
-    for name in names:
-        m = pattern.fullmatch(name)
-        if m:
-            frames[int(m.group(1))] = os.path.join(directory, name)
-    frame = int(digits)
-    if frame not in frames:
-        return None, [path]
-    first = last = frame
-    while first - 1 in frames:
-        first -= 1
-    while last + 1 in frames:
-        last += 1
-    if first == last:
-        return None, [path]
-    return first, [frames[f] for f in range(first, last + 1)]
-
-
 def _display_name(path, strip_frame=False):
     """Object name from a file or folder name, without extension (and frame number)."""
     base = os.path.basename(os.path.normpath(path))
     if not os.path.isdir(path):
         base = os.path.splitext(base)[0]
-    parts = _frame_parts(path) if strip_frame else None
+    parts = frame_parts(path) if strip_frame else None
     if parts is not None:
         trimmed = parts[1].rstrip("_.- ")
         if trimmed:
@@ -145,26 +90,6 @@ def _display_name(path, strip_frame=False):
 
 
 _grid_items_cache = {}
-
-
-def vdb_grids(path):
-    """[(name, value type)] of the grids in a VDB file, in file order. Raises
-    :class:`VolumeReadError` naming the file when it is not a readable VDB file."""
-    vdb = openvdb_module()
-    try:
-        metas = vdb.readAllGridMetadata(path)
-    except Exception as error:  # OSError, LookupError (truncated), RuntimeError
-        raise VolumeReadError(path, f"not a readable OpenVDB file, truncated or corrupt "
-                                    f"({error})") from None
-    return [(str(m.name), str(m.valueTypeName)) for m in metas]
-
-
-def default_grid(grids):
-    """The grid used when none is named: ``density`` if present, else the first scalar grid."""
-    scalar = [name for name, kind in grids if kind in SCALAR_GRID_TYPES]
-    if "density" in scalar:
-        return "density"
-    return scalar[0] if scalar else None
 
 
 def grid_enum_items(path):
@@ -183,11 +108,11 @@ def grid_enum_items(path):
     scalar = []
     if key is not None:
         try:
-            grids = vdb_grids(path)
+            grids = vdb.list_grids(path)
         except VolumeReadError:
             grids = []
-        scalar = [(n, k) for n, k in grids if k in SCALAR_GRID_TYPES]
-        auto = default_grid(grids)
+        scalar = [(n, k) for n, k in grids if k in vdb.SCALAR_GRID_TYPES]
+        auto = vdb.default_grid(grids)
     else:
         auto = None
     items = [(_AUTO_GRID, "Automatic",
@@ -202,33 +127,6 @@ def grid_enum_items(path):
 
 def _grid_items(self, _context):
     return grid_enum_items(_operator_first_path(self))
-
-
-def vdb_value_range(grid, mode="minmax", low=0.5, high=99.5):
-    """Data range of a scalar grid over the dense box the renderer reads: active values plus
-    the background where the box has inactive voxels."""
-    lo, hi = (float(v) for v in grid.evalMinMax())
-    origin, shape = dense_box(grid)
-    if int(grid.activeVoxelCount()) < math.prod(shape):
-        background = float(grid.background)
-        lo, hi = min(lo, background), max(hi, background)
-    if mode == "percentile" and lo < hi:
-        # Whole z slices, evenly spaced, bounded in memory.
-        nz = shape[2]
-        stride = max(1, math.ceil(math.prod(shape) / _PERCENTILE_VOXELS))
-        zs = list(range(0, nz, stride))
-        sample = np.zeros((shape[0], shape[1], len(zs)), dtype=np.float32)
-        plane = np.zeros((shape[0], shape[1], 1), dtype=np.float32)
-        for k, z in enumerate(zs):
-            plane.fill(grid.background)
-            grid.copyToArray(plane, ijk=(origin[0], origin[1], origin[2] + z))
-            sample[:, :, k] = plane[:, :, 0]
-        lo, hi = data_range(sample, "percentile", low, high)
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError("grid contains non-finite values")
-    if not lo < hi:
-        hi = lo + max(1.0, abs(lo) * 2.0 ** -20)
-    return (lo, hi), shape
 
 
 # ------------------------------------------------------------------------------------------
@@ -644,40 +542,13 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
     def _link_vdb(self, context, path, extra, warnings):
         first, run = extra
         mode, low, high = self._range_options()
-        grids = vdb_grids(path)
-        if not grids:
-            raise VolumeReadError(path, "OpenVDB file holds no grids")
-        names = [n for n, _k in grids]
         name = self.grid_name.strip()
-        if not name:
-            choice = self.grid
-            name = choice if choice != _AUTO_GRID and choice in names else default_grid(grids)
-        if name is None:
-            listing = ", ".join(f"{n} ({k})" for n, k in grids)
-            raise VolumeReadError(path, f"no scalar (float) grid to render; grids: {listing}")
-        if name not in names:
-            raise VolumeReadError(path, f"no grid named {name!r}; grids: {', '.join(names)}")
-        value_type = dict(grids)[name]
-        if value_type not in SCALAR_GRID_TYPES:
-            raise VolumeReadError(path, f"grid {name!r} holds {value_type} values; choose a "
-                                        "scalar (float) grid")
-        vdb = openvdb_module()
-        try:
-            grid = vdb.read(path, name)
-        except MemoryError:
-            raise
-        except Exception as error:
-            raise VolumeReadError(path, f"cannot read grid {name!r}, truncated or corrupt file "
-                                        f"({error})") from None
-        if SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0:
-            raise VolumeReadError(path, f"grid {name!r} has no active voxels")
-        try:
-            (lo, hi), shape = vdb_value_range(grid, mode, low, high)
-        except MemoryError:
-            raise
-        except Exception as error:
-            raise VolumeReadError(path, f"cannot evaluate grid {name!r} ({error})") from None
-        del grid
+        if not name and self.grid != _AUTO_GRID:
+            name = self.grid
+        name = vdb.choose_grid(path, name or None)
+        files = run
+        # One range for the whole sequence, so the ramp means the same on every frame.
+        (lo, hi), shape = vdb.sequence_value_range(files, name, mode, low, high)
         if max(shape) > MAX_TEXTURE_EDGE:
             suggest = downsample_factor_for(shape, MAX_TEXTURE_EDGE)
             warnings.append(
@@ -686,7 +557,7 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
 
         display = _display_name(path, strip_frame=first is not None)
         volume = bpy.data.volumes.new(display)
-        filepath = run[0] if first is not None else path
+        filepath = files[0] if first is not None else path
         if self.use_relative_path and bpy.data.filepath:
             try:
                 filepath = bpy.path.relpath(filepath)
@@ -694,6 +565,7 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
                 pass
         volume.filepath = filepath
         if first is not None:
+            # Blender's convention: the file numbered `first` plays at frame 1.
             volume.is_sequence = True
             volume.frame_start = 1
             volume.frame_duration = len(run)

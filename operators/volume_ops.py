@@ -10,15 +10,17 @@ from bpy_extras.io_utils import ExportHelper
 
 from ..blender.ramp import (RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp,
                             volume_transfer_function)
-from ..blender.tables import ISO_IMAGE_PREFIX, TABLE_IMAGE_PREFIX, bake_tables, store_image
-from ..renderer import volume_source
+from ..blender.tables import bake_tables, store_tables
+from ..blender import grid_choice, volume_source
 
 
 def active_volume(context):
+    """(object, settings owner) of the active Volume object or fluid gas domain."""
     obj = context.active_object
-    if obj is None or obj.type != "VOLUME" or obj.data is None:
+    owner = volume_source.settings_owner(obj)
+    if owner is None:
         return None, None
-    return obj, obj.data
+    return obj, owner
 
 
 class VolumeOperator:
@@ -36,23 +38,39 @@ class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
     bl_label = "Use Pre-Integrated Display"
 
     def execute(self, context):
-        _obj, volume = active_volume(context)
-        path = volume_source.volume_file(volume)
-        if not path or not os.path.exists(path):
-            self.report({"ERROR"}, f"{volume.name}: VDB file not found: {path or '(none)'}")
-            return {"CANCELLED"}
+        obj, volume = active_volume(context)
         try:
-            grid_name, value_range = volume_source.grid_summary(path, volume.piv.grid_name)
+            grid_name, value_range, files = grid_choice.choose(obj, volume.piv.grid_name)
         except ValueError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         piv = volume.piv
-        piv.grid_name = grid_name
+        with grid_choice.quiet():
+            piv.grid_name = grid_name
         piv.value_min, piv.value_max = value_range
         ensure_ramp_node(volume)
         piv.enabled = True
+        frames = f" over {len(files)} frames" if len(files) > 1 else ""
         self.report({"INFO"}, f"{volume.name}: grid {grid_name!r}, range "
-                              f"{value_range[0]:.4g} … {value_range[1]:.4g}")
+                              f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}")
+        return {"FINISHED"}
+
+
+class PIV_OT_range_read(VolumeOperator, bpy.types.Operator):
+    """Read the data range of the chosen grid again (over every frame of a sequence or
+    fluid cache) and map it to the ramp"""
+    bl_idname = "piv.range_read"
+    bl_label = "Read Data Range"
+
+    def execute(self, context):
+        obj, volume = active_volume(context)
+        try:
+            lo, hi = grid_choice.read_range(obj, volume.piv.grid_name)
+        except ValueError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        volume.piv.value_min, volume.piv.value_max = lo, hi
+        self.report({"INFO"}, f"{volume.name}: range {lo:.4g} … {hi:.4g}")
         return {"FINISHED"}
 
 
@@ -118,17 +136,13 @@ class PIV_OT_table_bake(VolumeOperator, bpy.types.Operator):
         window_manager = context.window_manager
         window_manager.progress_begin(0, 2)
         try:
-            table, iso, length, elapsed, _tf = bake_tables(obj)
+            table, _iso, length, elapsed, _tf = store_tables(obj)
             window_manager.progress_update(1)
-            store_image(TABLE_IMAGE_PREFIX + volume.name, table)
-            if iso is not None:
-                store_image(ISO_IMAGE_PREFIX + volume.name, iso.colour_opacity)
         except (ValueError, MemoryError) as error:
             self.report({"ERROR"}, f"{volume.name}: table bake failed: {error}")
             return {"CANCELLED"}
         finally:
             window_manager.progress_end()
-        volume.piv.last_bake_ms = elapsed
         self.report({"INFO"}, f"Baked {table.shape[0]}² {volume.piv.table_method.lower()} table "
                               f"(segment {length:.4g}) in {elapsed:.0f} ms")
         return {"FINISHED"}
@@ -196,8 +210,10 @@ def build_matching_material(volume):
     Cycles' coefficient is exactly tau."""
     piv = volume.piv
     material = bpy.data.materials.new(f"PIV {volume.name}")
-    material.use_nodes = True
-    tree = material.node_tree
+    tree = material.node_tree   # node-based since Blender 5.0 (use_nodes is deprecated)
+    if tree is None:            # Blender 5.1 still creates the tree on request
+        material.use_nodes = True
+        tree = material.node_tree
     tree.nodes.clear()
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     attribute = tree.nodes.new("ShaderNodeAttribute")
@@ -245,7 +261,7 @@ def copy_ramp(source, target):
     target.hue_interpolation = source.hue_interpolation
 
 
-classes = (PIV_OT_volume_enable, PIV_OT_isosurface_add, PIV_OT_isosurface_remove,
+classes = (PIV_OT_volume_enable, PIV_OT_range_read, PIV_OT_isosurface_add, PIV_OT_isosurface_remove,
            PIV_OT_isosurface_move, PIV_OT_table_bake, PIV_OT_table_export,
            PIV_OT_material_create)
 

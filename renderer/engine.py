@@ -9,6 +9,8 @@ import time
 
 import bpy
 
+from ..properties import preferences
+
 from .offscreen import render_to_array
 from . import scene_draw
 
@@ -45,6 +47,29 @@ def world_background(scene):
     return (*colour[:3], 1.0)
 
 
+class MissingVolumeError(RuntimeError):
+    """A frame cannot show every volume the scene asks for."""
+
+
+def exits_on_render_error():
+    """True inside the Blender program in background mode (``blender -b … -f/-a``), where an
+    engine error would otherwise still end with exit status 0. The ``bpy`` module's
+    ``bpy.ops.render.render`` raises instead, which a script sees."""
+    return bpy.app.background and bool(bpy.app.binary_path)
+
+
+def fail_frame(engine, scene, missing):
+    """Report and abort: no frame is written, and a farm's ``blender -b`` exits with 1."""
+    message = (f"frame {scene.frame_current}: {len(missing)} volume(s) cannot be drawn: "
+               + "; ".join(missing) + " (Preferences > Add-ons > Pre-Integrated Volumes > "
+               "Render Without Missing Volumes allows such frames)")
+    engine.report({"ERROR"}, message)
+    if exits_on_render_error():
+        print(f"Pre-Integrated Volumes: {message}", flush=True)
+        raise SystemExit(1)   # Blender's error printer exits the process with this status
+    raise MissingVolumeError(message)
+
+
 class PIV_RENDER(bpy.types.RenderEngine):
     bl_idname = "PIV_RENDER"
     bl_label = "Pre-Integrated Volumes"
@@ -60,13 +85,20 @@ class PIV_RENDER(bpy.types.RenderEngine):
         frame = {}
 
         def draw(targets):
-            frame["camera"] = scene_draw.draw_for_render(self, depsgraph, targets)
+            frame["camera"], frame["missing"] = scene_draw.draw_for_render(self, depsgraph,
+                                                                           targets)
 
         try:
             pixels = render_to_array(width, height, draw, clear_colour=world_background(scene))
         except Exception as error:  # a failed frame must not take Blender down
             self.report({"ERROR"}, f"Pre-Integrated Volumes render failed: {error}")
             raise
+        missing = frame.get("missing", ())
+        if missing:
+            if not preferences().render_missing_volumes:
+                fail_frame(self, scene, missing)
+            for message in missing:
+                self.report({"WARNING"}, f"rendered without: {message}")
         LastRender.pixels = pixels
         LastRender.camera = frame.get("camera")
         LastRender.frame_ms = (time.perf_counter() - start) * 1000.0

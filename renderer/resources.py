@@ -14,10 +14,8 @@ import numpy as np
 import gpu
 
 from ..core import preintegration
+from ..blender.tables import SETTLE_SECONDS
 from .textures import float_texture, table_stack_texture, table_texture, volume_texture
-
-# The exact table is baked once the ramp has not changed for this long (seconds).
-SETTLE_SECONDS = 0.3
 
 
 def clock():
@@ -32,17 +30,6 @@ TRANSFER_FUNCTION_SAMPLES = 4096
 class TextureAllocationError(RuntimeError):
     """The GPU refused a texture (too large for this GPU: there is no size query for 3D
     textures, so this is how the limit is found)."""
-
-
-@dataclass
-class VolumeData:
-    """Scalar field in [0,1] indexed [x, y, z], with its object-space box."""
-    scalar: np.ndarray
-    voxel_size: tuple
-    box_min: tuple
-    box_size: tuple
-    key: tuple
-    warnings: tuple = ()
 
 
 def effective_mode(settings):

@@ -10,8 +10,9 @@ from mathutils import Matrix
 
 from ..core import render_plan
 from ..core.camera import Camera
+from ..blender import volume_source
 from ..blender.ramp import resolved_table_size, volume_transfer_function
-from . import resources, volume_draw, volume_source
+from . import resources, volume_draw
 
 
 def numpy_matrix(matrix):
@@ -19,19 +20,20 @@ def numpy_matrix(matrix):
 
 
 def visible_volumes(depsgraph, viewport_view_layer=None):
-    """(evaluated object, original Volume datablock, world matrix) of each drawn volume."""
+    """(evaluated object, original settings owner, world matrix) of each drawn volume: Volume
+    objects and fluid gas domains with pre-integrated display on."""
     for instance in depsgraph.object_instances:
         obj = instance.object
-        if obj.type != "VOLUME":
+        if obj.type not in ("VOLUME", "MESH"):
             continue
         original = obj.original
+        owner = volume_source.settings_owner(original)
+        if owner is None or not owner.piv.enabled:
+            continue
         if viewport_view_layer is not None and not original.visible_get(
                 view_layer=viewport_view_layer):
             continue
-        volume = original.data
-        if volume is None or not volume.piv.enabled:
-            continue
-        yield obj, volume, numpy_matrix(instance.matrix_world)
+        yield obj, owner, numpy_matrix(instance.matrix_world)
 
 
 def _distance(camera, matrix):
@@ -46,21 +48,29 @@ class FrameStats:
     table_method = ""
     provisional = False   # some volume shows a fast table until its ramp edit settles
     warnings = ()
+    missing = ()          # volumes not drawn because their data cannot be read
 
 
-def _prepare(volume, camera, matrix, interactive, warnings):
-    """Voxel data, plan and up-to-date textures of one volume, or None (reason appended to
-    ``warnings``). A texture the GPU refuses is retried at half resolution."""
+def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing):
+    """(textures, box-to-world matrix) of one volume, or None: nothing due this frame, or
+    the reason appended to ``missing`` (data that cannot be read) or ``warnings``. A texture
+    the GPU refuses is retried at half resolution."""
     settings = volume.piv
     while True:
         try:
-            data = volume_source.load_volume_data(volume)
+            data = volume_source.load_object_data(obj, depsgraph)
+            if data is None:
+                return None
+            matrix = data.object_matrix(world)
             plan = render_plan.plan_frame(
                 settings.technique, camera, matrix, data.box_min, data.box_size,
                 data.voxel_size, settings.sampling_rate, settings.ray_samples)
             textures = resources.cache.textures_for(volume.name_full).update(
                 data, volume_transfer_function(volume), settings, plan,
                 resolved_table_size(volume), interactive)
+        except volume_source.MissingVolumeData as error:
+            missing.append(str(error))
+            return None
         except ValueError as error:
             warnings.append(str(error))
             return None
@@ -72,7 +82,7 @@ def _prepare(volume, camera, matrix, interactive, warnings):
                             f"({error}); drawn at half resolution")
             continue
         warnings.extend(data.warnings)
-        return textures
+        return textures, matrix
 
 
 def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
@@ -81,18 +91,20 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     ``interactive``: the viewport, where tables may be provisional while a ramp is edited."""
     items = sorted(visible_volumes(depsgraph, view_layer),
                    key=lambda item: -_distance(camera, item[2]))
-    warnings = []
+    warnings, missing = [], []
     gpu_bytes = 0
     bake_ms = 0.0
     FrameStats.provisional = False
-    for _obj, volume, matrix in items:
+    for obj, volume, world in items:
         settings = volume.piv
         mode = resources.effective_mode(settings)
         if mode is None:
             continue  # isosurface mode with no enabled surface: nothing to draw
-        textures = _prepare(volume, camera, matrix, interactive, warnings)
-        if textures is None:
+        prepared = _prepare(obj, volume, camera, world, depsgraph, interactive, warnings,
+                            missing)
+        if prepared is None:
             continue
+        textures, matrix = prepared
         volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,
                                 light_direction(settings, depsgraph, matrix))
         gpu_bytes += sum(textures.gpu_bytes.values())
@@ -100,10 +112,12 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
         if textures.table_bake_ms >= bake_ms:
             bake_ms, FrameStats.table_method = textures.table_bake_ms, textures.table_method
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
-    FrameStats.warnings = tuple(warnings)
+    FrameStats.warnings = tuple(missing + warnings)
+    FrameStats.missing = tuple(missing)
     if report is not None:
         for warning in warnings:
             report({"WARNING"}, warning)
+    return tuple(missing)
 
 
 def light_direction(settings, depsgraph, volume_matrix):
@@ -123,6 +137,29 @@ def light_direction(settings, depsgraph, volume_matrix):
     return None if norm < 1e-12 else tuple(direction / norm)
 
 
+def _volume_only(material):
+    """A material whose output has a Volume input linked and no Surface: a fog box, not a
+    solid."""
+    tree = material.node_tree if material is not None else None
+    if tree is None:
+        return False
+    outputs = [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output]
+    outputs = outputs or [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL"]
+    if not outputs:
+        return False
+    output = outputs[0]
+    return output.inputs["Volume"].is_linked and not output.inputs["Surface"].is_linked
+
+
+def is_opaque_mesh(obj):
+    """Meshes drawn as solids: not fluid domains (their box holds the simulation) and not
+    meshes whose every material is volume-only."""
+    if volume_source.fluid_modifier(obj) is not None:
+        return False
+    materials = [slot.material for slot in obj.material_slots if slot.material is not None]
+    return not (materials and all(_volume_only(m) for m in materials))
+
+
 def draw_meshes(depsgraph, camera):
     """Opaque meshes in their viewport display colour with a headlight, so volumes are
     occluded by (and composited in front of) scene geometry in final renders."""
@@ -137,7 +174,7 @@ def draw_meshes(depsgraph, camera):
         gpu.matrix.load_projection_matrix(Matrix(view_projection.tolist()))
         for instance in depsgraph.object_instances:
             obj = instance.object
-            if obj.type != "MESH":
+            if obj.type != "MESH" or not is_opaque_mesh(obj.original):
                 continue
             mesh = obj.data
             mesh.calc_loop_triangles()
@@ -186,8 +223,8 @@ def draw_for_render(engine, depsgraph, targets):
     with targets.opaque.bind():
         draw_meshes(depsgraph, camera)
     with targets.transparent.bind():
-        draw_volumes(depsgraph, camera, targets.depth, report=engine.report)
-    return camera
+        missing = draw_volumes(depsgraph, camera, targets.depth, report=engine.report)
+    return camera, missing
 
 
 def forget_deleted(live_names):

@@ -8,7 +8,8 @@ import gpu
 
 from ..core.camera import Camera
 from .. import gpu_shaders
-from . import resources, scene_draw, volume_source
+from ..blender import tables, volume_source
+from . import resources, scene_draw
 
 _draw_handle = None
 
@@ -79,7 +80,6 @@ def _ramp_owners(volume):
 
 @bpy.app.handlers.persistent
 def on_depsgraph_update(_scene, depsgraph):
-    from ..blender import tables
     updated = {update.id.original for update in depsgraph.updates
                if isinstance(update.id, (bpy.types.NodeTree, bpy.types.Material))}
     if updated:
@@ -107,7 +107,6 @@ def unregister():
         _draw_handle = None
     if on_depsgraph_update in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
-    from ..blender import tables
     tables.cancel_pending()
     cancel_settle_redraw()
     resources.cache.clear()

@@ -77,11 +77,11 @@ def test_add_volume_box_is_centred_with_voxel_centres_as_documented(addon):
     """Voxel (i, j, k) sits at ((i+0.5)·vs - n·vs/2, ...): the VDB written by api.add_volume
     reads back as the same array on the same box."""
     from preintegrated_volumes import api
-    from preintegrated_volumes.renderer.volume_source import load_volume_data
+    from preintegrated_volumes.blender.volume_source import load_object_data
     data = np.random.default_rng(1).random((5, 4, 3)).astype(np.float32)
     data[0, 0, 0] = 0.0  # VDB does not store background voxels: the box must still hold
     obj = api.add_volume(data, voxel_size=0.5, value_range=(0.0, 2.0))
-    loaded = load_volume_data(obj.data)
+    loaded = load_object_data(obj)
     np.testing.assert_allclose(loaded.scalar, data / 2.0, atol=1e-7)
     np.testing.assert_allclose(loaded.box_min, (-1.25, -1.0, -0.75))
     np.testing.assert_allclose(loaded.box_size, (2.5, 2.0, 1.5))

@@ -1,7 +1,7 @@
 """File > Import > Volume for Pre-Integrated Rendering (operators/import_volume.py).
 
 Every importer on small generated files: the voxels that come back through the renderer's
-reader (``renderer.volume_source.load_volume_data``) equal the file's, mapped by the stored
+reader (``blender.volume_source.load_object_data``) equal the file's, mapped by the stored
 data range; spacing gives the box size. Broken, truncated and mismatched files report an
 error naming the file and change nothing: bpy.data and the VDB cache directory are as before.
 """
@@ -59,8 +59,8 @@ def _fails(path, cache_dir, match=None, **kwargs):
 
 
 def _scalar(volume):
-    from preintegrated_volumes.renderer.volume_source import load_volume_data
-    return load_volume_data(volume)
+    from preintegrated_volumes.blender.volume_source import load_object_data
+    return load_object_data(next(o for o in bpy.data.objects if o.data == volume))
 
 
 def _assert_volume(obj, expected, voxel):
@@ -133,7 +133,7 @@ def _write_nrrd(path, data, encoding="gzip", spacings=(1, 1, 1), detached=None):
 def _vdb_two_grids(path, density, temperature, voxel):
     """A VDB written by api.write_vdb, then a second grid added next to 'density'."""
     from preintegrated_volumes import api
-    from preintegrated_volumes.renderer.volume_source import openvdb_module
+    from preintegrated_volumes.blender.vdb import openvdb_module
     vdb = openvdb_module()
     api.write_vdb(density, str(path), voxel)
     first = vdb.read(str(path), "density")

@@ -63,7 +63,7 @@ def test_smooth_volume_matches_reference(addon, technique):
     from preintegrated_volumes.core.reference import render_reference
     from preintegrated_volumes.core.volume import VolumeGrid
     from preintegrated_volumes.blender.ramp import volume_transfer_function
-    from preintegrated_volumes.renderer.volume_source import load_volume_data
+    from preintegrated_volumes.blender.volume_source import load_object_data
     metrics = _metrics()
     obj = rh.add_volume(fields.sphere_distance(16, 0.45), voxel_size=0.125, ramp=SOFT_RAMP,
                         extinction=3.0)
@@ -76,7 +76,7 @@ def test_smooth_volume_matches_reference(addon, technique):
             pixels, camera = rh.render(40, 40)
             if reference is None:
                 reference = rh.reference(obj, camera)
-                grid = VolumeGrid(load_volume_data(obj.data).scalar, 0.125,
+                grid = VolumeGrid(load_object_data(obj).scalar, 0.125,
                                   np.array(obj.matrix_world))
                 pre_reference = render_reference(grid, volume_transfer_function(obj.data),
                                                  camera, classification="pre_classified")
@@ -243,7 +243,8 @@ def _save_png(pixels, path):
 
 
 def test_oversized_volume_is_downsampled_with_a_warning(addon, monkeypatch):
-    from preintegrated_volumes.renderer import volume_source, scene_draw
+    from preintegrated_volumes.renderer import scene_draw
+    from preintegrated_volumes.blender import volume_source
     monkeypatch.setattr(volume_source, "MAX_TEXTURE_EDGE", 8)
     obj = rh.add_volume(np.full((20, 8, 8), 0.5, np.float32), voxel_size=0.25,
                         ramp=rh.linear_ramp(), extinction=0.3)
@@ -251,8 +252,8 @@ def test_oversized_volume_is_downsampled_with_a_warning(addon, monkeypatch):
     volume_source.forget()
     pixels, _ = rh.render(32, 32)
     assert any("1/3 resolution" in w for w in scene_draw.FrameStats.warnings)
-    data = volume_source.load_volume_data(obj.data)
-    assert data.scalar.shape == (7, 3, 3)
+    data = volume_source.load_object_data(obj)
+    assert data.scalar.shape == (7, 8, 8)   # thin axes are not downsampled
     np.testing.assert_allclose(data.box_size, (5.0, 2.0, 2.0))   # the box keeps its size
     np.testing.assert_allclose(pixels[16, 16, 3], 1 - math.exp(-0.3 * 2.0), atol=1e-4)
 
@@ -381,7 +382,8 @@ def test_voxel_plane_ray_caster_cuts_rays_like_the_object_aligned_stack(addon):
 def test_refused_texture_is_retried_at_half_resolution(addon, monkeypatch):
     """There is no 3D-texture size query: a texture the GPU refuses makes the volume drop to
     half resolution with a warning, never a crash."""
-    from preintegrated_volumes.renderer import resources, scene_draw, volume_source
+    from preintegrated_volumes.renderer import resources, scene_draw
+    from preintegrated_volumes.blender import volume_source
     real = resources.volume_texture
 
     def small_gpu(data, **kwargs):
@@ -395,5 +397,5 @@ def test_refused_texture_is_retried_at_half_resolution(addon, monkeypatch):
     rh.place_camera((0, 0, 5), ortho_scale=6.0)
     pixels, _ = rh.render(32, 32)
     assert any("refused" in w for w in scene_draw.FrameStats.warnings)
-    assert volume_source.load_volume_data(obj.data).scalar.shape == (8, 4, 4)
+    assert volume_source.load_object_data(obj).scalar.shape == (8, 8, 8)
     np.testing.assert_allclose(pixels[16, 16, 3], 1 - math.exp(-0.3 * 2.0), atol=1e-4)

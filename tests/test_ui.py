@@ -94,14 +94,14 @@ def test_panel_draws_for_every_mode(addon, mode, light_source):
 
 def test_panel_without_a_volume_says_what_to_do(addon):
     log = draw_all_panels(bpy.context)
-    assert ("label", "Select a volume object") in log
+    assert ("label", "Select a volume object or a smoke/fire domain") in log
 
 
 def test_every_property_has_a_tooltip(addon):
     from preintegrated_volumes import properties
     for cls in properties.classes:
         for prop in cls.bl_rna.properties:
-            if prop.identifier in ("rna_type", "name"):
+            if prop.identifier in ("rna_type", "name", "bl_idname"):
                 continue
             assert prop.description, f"{cls.__name__}.{prop.identifier} has no tooltip"
 
@@ -193,7 +193,7 @@ def test_enable_existing_volume_reads_grid_and_range(addon):
     assert piv.grid_name == "heat" and piv.ramp_tree is not None
     assert (piv.value_min, piv.value_max) == pytest.approx((2.0, 10.0))
     volume.filepath = "/nonexistent/file.vdb"
-    with pytest.raises(RuntimeError, match="not found"):
+    with pytest.raises(RuntimeError, match="no volume data found"):
         bpy.ops.piv.volume_enable()
 
 

@@ -89,12 +89,13 @@ def reference(obj, camera, step=None, depth=None):
     from preintegrated_volumes.blender.ramp import volume_transfer_function
     from preintegrated_volumes.renderer.resources import effective_mode
     from preintegrated_volumes.renderer.scene_draw import light_direction
-    from preintegrated_volumes.renderer.volume_source import load_volume_data
+    from preintegrated_volumes.blender.volume_source import load_object_data
     volume = obj.data
     piv = volume.piv
-    data = load_volume_data(volume)
+    data = load_object_data(obj)
     matrix = np.array(obj.matrix_world, dtype=np.float64)
-    grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=matrix)
+    grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size,
+                      object_matrix=data.centred_matrix(matrix))
     mode = effective_mode(piv) or "ISOSURFACES"
     lighting = Lighting(ambient=piv.ambient, diffuse=piv.diffuse, specular=piv.specular,
                         shininess=piv.shininess, two_sided=piv.two_sided,

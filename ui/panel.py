@@ -5,11 +5,12 @@ works: source, transfer function, rendering, isosurfaces, lighting, tables, stat
 import bpy
 
 from ..blender.ramp import RAMP_NODE, material_ramp_node, resolved_table_size
+from ..blender.volume_source import fluid_modifier, settings_owner
 
 
 def _active_volume(context):
-    obj = context.active_object
-    return obj.data if obj is not None and obj.type == "VOLUME" else None
+    """The settings owner of the active Volume object or fluid gas domain."""
+    return settings_owner(context.active_object)
 
 
 class VolumePanel:
@@ -38,7 +39,7 @@ class PIV_PT_volume(VolumePanel, bpy.types.Panel):
         layout = self.layout
         volume = _active_volume(context)
         if volume is None:
-            layout.label(text="Select a volume object", icon="INFO")
+            layout.label(text="Select a volume object or a smoke/fire domain", icon="INFO")
             if hasattr(bpy.types, "PIV_OT_import_volume"):
                 layout.operator("piv.import_volume", icon="IMPORT")
             return
@@ -46,11 +47,17 @@ class PIV_PT_volume(VolumePanel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         column = layout.column()
-        column.prop(volume, "filepath", text="File")
-        column.prop_search(piv, "grid_name", volume, "grids", text="Grid")
+        domain = fluid_modifier(context.active_object)
+        if domain is not None:
+            column.prop(domain.domain_settings, "cache_directory", text="Fluid Cache")
+            column.prop(piv, "grid_name", text="Grid")
+        else:
+            column.prop(volume, "filepath", text="File")
+            column.prop_search(piv, "grid_name", volume, "grids", text="Grid")
         row = column.row(align=True)
         row.prop(piv, "value_min", text="Range")
         row.prop(piv, "value_max", text="")
+        row.operator("piv.range_read", text="", icon="FILE_REFRESH")
         if not piv.enabled or piv.ramp_tree is None:
             layout.operator("piv.volume_enable", icon="SHADING_RENDERED")
 

@@ -1,0 +1,109 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Which grid of an existing volume or fluid domain is drawn, and which data range maps to
+the ramp: the rule of :mod:`blender.vdb` (``density``, else the first scalar grid) with a
+range over every frame of the animation, so the ramp means the same on every frame."""
+
+from contextlib import contextmanager
+import os
+
+import bpy
+
+from ..core.file_sequence import frame_span
+from . import vdb
+from .volume_source import fluid_modifier, frame_file, settings_owner
+
+_quiet = False
+
+
+def animation_files(obj):
+    """Every existing file ``obj`` draws over its animation, in frame order."""
+    modifier = fluid_modifier(obj)
+    if modifier is not None:
+        settings = modifier.domain_settings
+        directory = os.path.join(bpy.path.abspath(settings.cache_directory,
+                                                  library=obj.library), "data")
+        files = [os.path.join(directory, f"fluid_data_{f:04d}.vdb")
+                 for f in range(settings.cache_frame_start, settings.cache_frame_end + 1)]
+        return [f for f in files if os.path.isfile(f)]
+    volume = obj.data
+    path = bpy.path.abspath(volume.filepath, library=volume.library) if volume.filepath else ""
+    if not volume.is_sequence:
+        return [path] if os.path.isfile(path) else []
+    span = frame_span(path)
+    if span is None:
+        return [path] if os.path.isfile(path) else []
+    _first, _last, frames, _gaps = span
+    # The files Blender plays: numbers offset+1 .. offset+duration.
+    wanted = range(volume.frame_offset + 1, volume.frame_offset + volume.frame_duration + 1)
+    return [frames[n] for n in wanted if n in frames]
+
+
+def _reference_file(obj, files):
+    try:
+        current = frame_file(obj)
+    except ValueError:
+        current = None
+    if current and os.path.isfile(current):
+        return current
+    if files:
+        return files[0]
+    name = obj.name
+    raise ValueError(f"{name}: no volume data found "
+                     + ("(bake the fluid domain first)" if fluid_modifier(obj) else
+                        f"(file: {current or obj.data.filepath or 'none'})"))
+
+
+def choose(obj, wanted=None):
+    """(grid name, (lo, hi), files) for ``obj``: ``wanted`` when the file has it as a
+    scalar grid, else the default rule; the range spans every file of the animation."""
+    files = animation_files(obj)
+    reference = _reference_file(obj, files)
+    grids = dict(vdb.list_grids(reference))
+    if not (wanted and grids.get(wanted) in vdb.SCALAR_GRID_TYPES):
+        wanted = None
+    name = vdb.choose_grid(reference, wanted)
+    value_range, _shape = vdb.sequence_value_range(files or [reference], name)
+    return name, value_range, files or [reference]
+
+
+def read_range(obj, grid_name):
+    """The range of ``grid_name`` over the animation (the grid must exist and be scalar)."""
+    files = animation_files(obj)
+    reference = _reference_file(obj, files)
+    vdb.choose_grid(reference, grid_name)
+    value_range, _shape = vdb.sequence_value_range(files or [reference], grid_name)
+    return value_range
+
+
+@contextmanager
+def quiet():
+    """Set ``piv.grid_name`` without re-reading the range (the caller sets it)."""
+    global _quiet
+    _quiet, previous = True, _quiet
+    try:
+        yield
+    finally:
+        _quiet = previous
+
+
+def _object_of(owner, context):
+    active = getattr(context, "active_object", None)
+    if active is not None and settings_owner(active) == owner:
+        return active
+    return next((o for o in bpy.data.objects if o.data == owner and settings_owner(o)), None)
+
+
+def on_grid_changed(settings, context):
+    """Another grid was chosen in the panel: map its range, not the old grid's."""
+    if _quiet:
+        return
+    owner = settings.id_data
+    obj = _object_of(owner, context)
+    if obj is None or not settings.grid_name:
+        return
+    try:
+        lo, hi = read_range(obj, settings.grid_name)
+    except ValueError as error:
+        print(f"Pre-Integrated Volumes: {error}")
+        return
+    settings.value_min, settings.value_max = lo, hi

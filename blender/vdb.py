@@ -1,0 +1,210 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Every OpenVDB read and write of the extension, and the one rule for "which grid, what
+value range" that File > Import, Use Pre-Integrated Display and the renderer share.
+
+Grids are read with Blender's bundled ``openvdb``. A grid's dense box is its recorded shape
+when written by :func:`write_vdb` (VDB does not store zero borders), else its active
+bounding box; values outside the active voxels are the grid's background, so the range
+counts the background whenever the box holds inactive voxels.
+"""
+
+import math
+import os
+
+import numpy as np
+import bpy
+
+from ..core.readers import VolumeReadError, data_range
+
+# Grids written by write_vdb carry their dense shape, so zero borders still belong to the box.
+SHAPE_METADATA = "piv_shape"
+# VDB value types that can become a scalar field.
+SCALAR_GRID_TYPES = ("float", "double")
+# Percentiles of a grid are estimated from whole z slices holding at most this many voxels.
+_PERCENTILE_VOXELS = 1 << 24
+
+
+def openvdb_module():
+    bpy.utils.expose_bundled_modules()
+    import openvdb
+    return openvdb
+
+
+# A VDB file or grid that cannot be used; the message names the file (as for every reader).
+VDBError = VolumeReadError
+
+
+def list_grids(path):
+    """[(name, value type)] of the grids in ``path`` in file order."""
+    if not path or not os.path.isfile(path):
+        raise VDBError(path or "(no file)", "file not found")
+    try:
+        metas = openvdb_module().readAllGridMetadata(path)
+    except Exception as error:  # OSError, LookupError (truncated), RuntimeError
+        raise VDBError(path, f"not a readable OpenVDB file, truncated or corrupt ({error})") \
+            from None
+    return [(str(m.name), str(m.valueTypeName)) for m in metas]
+
+
+def default_grid(grids):
+    """``density`` if it is a scalar grid, else the first scalar grid, else None."""
+    scalar = [name for name, kind in grids if kind in SCALAR_GRID_TYPES]
+    if "density" in scalar:
+        return "density"
+    return scalar[0] if scalar else None
+
+
+def choose_grid(path, wanted=None):
+    """The scalar grid to render from ``path``: ``wanted`` when given (it must exist and be
+    scalar), else :func:`default_grid`. Raises :class:`VDBError` with the file's grids."""
+    grids = list_grids(path)
+    if not grids:
+        raise VDBError(path, "OpenVDB file holds no grids")
+    kinds = dict(grids)
+    if wanted:
+        if wanted not in kinds:
+            raise VDBError(path, f"no grid named {wanted!r}; grids: {', '.join(kinds)}")
+        if kinds[wanted] not in SCALAR_GRID_TYPES:
+            raise VDBError(path, f"grid {wanted!r} holds {kinds[wanted]} values; choose a "
+                                 "scalar (float) grid")
+        return wanted
+    name = default_grid(grids)
+    if name is None:
+        listing = ", ".join(f"{n} ({k})" for n, k in grids)
+        raise VDBError(path, f"no scalar (float) grid to render; grids: {listing}")
+    return name
+
+
+def read_grid(path, name):
+    try:
+        return openvdb_module().read(path, name)
+    except MemoryError:
+        raise
+    except Exception as error:
+        raise VDBError(path, f"cannot read grid {name!r}, truncated or corrupt file "
+                             f"({error})") from None
+
+
+def dense_box(grid):
+    """(origin index, shape) of the dense box a grid covers."""
+    if SHAPE_METADATA in grid.metadata:
+        return (0, 0, 0), tuple(int(round(v)) for v in grid[SHAPE_METADATA])
+    lo, hi = grid.evalActiveVoxelBoundingBox()
+    return tuple(int(v) for v in lo), tuple(int(h) - int(l) + 1 for l, h in zip(lo, hi))
+
+
+def _check_not_empty(path, name, grid):
+    if SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0:
+        raise VDBError(path, f"grid {name!r} has no active voxels (empty grid)")
+
+
+def constant_range(value):
+    """The range for a constant field: the value maps to the end of the ramp (s = 1), so a
+    constant fog is visible rather than mapped to the transparent start."""
+    value = float(value)
+    return (0.0, value) if value > 0.0 else (value - 1.0, value)
+
+
+def _raw_range(grid, path, mode, low, high):
+    """(lo, hi) over the dense box, possibly equal (constant), plus the box shape."""
+    name = grid.name
+    _check_not_empty(path, name, grid)
+    lo, hi = (float(v) for v in grid.evalMinMax())
+    origin, shape = dense_box(grid)
+    if int(grid.activeVoxelCount()) < math.prod(shape):
+        background = float(grid.background)
+        lo, hi = min(lo, background), max(hi, background)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise VDBError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
+    if mode == "percentile" and lo < hi:
+        nz = shape[2]
+        stride = max(1, math.ceil(math.prod(shape) / _PERCENTILE_VOXELS))
+        zs = list(range(0, nz, stride))
+        sample = np.zeros((shape[0], shape[1], len(zs)), dtype=np.float32)
+        plane = np.zeros((shape[0], shape[1], 1), dtype=np.float32)
+        for k, z in enumerate(zs):
+            plane.fill(grid.background)
+            grid.copyToArray(plane, ijk=(origin[0], origin[1], origin[2] + z))
+            sample[:, :, k] = plane[:, :, 0]
+        lo, hi = data_range(sample, "percentile", low, high)
+    return (lo, hi), shape
+
+
+def grid_value_range(grid, path="", mode="minmax", low=0.5, high=99.5):
+    """Data range of a scalar grid over the dense box the renderer reads (active values plus
+    the background where the box has inactive voxels). Returns ((lo, hi), shape); a
+    constant grid follows :func:`constant_range`."""
+    (lo, hi), shape = _raw_range(grid, path, mode, low, high)
+    return (constant_range(lo) if not lo < hi else (lo, hi)), shape
+
+
+def file_value_range(path, name, mode="minmax", low=0.5, high=99.5):
+    """((lo, hi), shape) of grid ``name`` in the file ``path``."""
+    return grid_value_range(read_grid(path, name), path, mode, low, high)
+
+
+def sequence_value_range(paths, name, mode="minmax", low=0.5, high=99.5, progress=None):
+    """The union of every file's range: one mapping for the whole animation, so the ramp
+    does not shift from frame to frame. Returns ((lo, hi), largest shape)."""
+    lo, hi, shape = math.inf, -math.inf, (0, 0, 0)
+    for index, path in enumerate(paths):
+        (a, b), shape_i = _raw_range(read_grid(path, name), path, mode, low, high)
+        lo, hi = min(lo, a), max(hi, b)
+        shape = tuple(max(s, t) for s, t in zip(shape, shape_i))
+        if progress is not None:
+            progress(index + 1, len(paths))
+    return (constant_range(lo) if not lo < hi else (lo, hi)), shape
+
+
+def index_to_object(grid, path=""):
+    """The 4x4 affine matrix mapping a grid's index coordinates (voxel centres at integers)
+    to the Volume object's local space, as Blender and Cycles place the grid."""
+    transform = grid.transform
+    if not transform.isLinear:
+        raise VDBError(path, f"grid {grid.name!r} has a non-linear (frustum) transform, "
+                             "which is not supported")
+    origin = np.asarray(transform.indexToWorld((0, 0, 0)), dtype=np.float64)
+    matrix = np.eye(4)
+    for axis in range(3):
+        unit = [0, 0, 0]
+        unit[axis] = 1
+        matrix[:3, axis] = np.asarray(transform.indexToWorld(tuple(unit))) - origin
+    matrix[:3, 3] = origin
+    if abs(np.linalg.det(matrix[:3, :3])) < 1e-30:
+        raise VDBError(path, f"grid {grid.name!r} has a degenerate transform")
+    return matrix
+
+
+def read_dense(path, name):
+    """(values[x, y, z] float32, index origin, index-to-object matrix) of a scalar grid."""
+    grid = read_grid(path, name)
+    _check_not_empty(path, name, grid)
+    origin, shape = dense_box(grid)
+    matrix = index_to_object(grid, path)
+    dense = np.full(shape, float(grid.background), dtype=np.float32)
+    try:
+        grid.copyToArray(dense, ijk=origin)
+    except MemoryError:
+        raise
+    except Exception as error:
+        raise VDBError(path, f"cannot read the voxels of grid {name!r} ({error})") from None
+    if not np.isfinite(dense).all():
+        raise VDBError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
+    return dense, origin, matrix
+
+
+def write_vdb(array, path, voxel_size=1.0, grid_name="density"):
+    """Write ``array[x, y, z]`` as a float grid whose voxel centres sit at
+    ``(i + 0.5)·voxel_size - n·voxel_size/2``: the box is centred on the object origin."""
+    vdb = openvdb_module()
+    data = np.ascontiguousarray(array, dtype=np.float32)
+    voxel = np.broadcast_to(np.asarray(voxel_size, dtype=np.float64), (3,))
+    grid = vdb.FloatGrid()
+    grid.copyFromArray(data)
+    grid.name = grid_name
+    offset = 0.5 * voxel - 0.5 * np.asarray(data.shape) * voxel
+    grid.transform = vdb.createLinearTransform(
+        [[voxel[0], 0, 0, 0], [0, voxel[1], 0, 0], [0, 0, voxel[2], 0], [*offset, 1.0]])
+    grid[SHAPE_METADATA] = tuple(float(n) for n in data.shape)
+    vdb.write(path, grids=[grid])
+    return path

@@ -1,0 +1,98 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Where the VDB files the extension writes (``api.add_volume``, NPY/RAW/NRRD/TIFF imports)
+live, so a saved .blend finds them on any machine and nothing sits in a folder the
+extension manager deletes.
+
+- A saved .blend: ``//piv_volumes/`` beside it, linked by a relative path.
+- An unsaved session: a per-process folder in the system temporary directory. On the first
+  save (``save_pre``) its files referenced by a Volume move beside the .blend and their
+  paths become relative, so the saved file never points into a temporary folder. The
+  folder is removed when another file is opened and on exit: as with any unsaved data,
+  what was never saved is gone.
+
+Files beside a .blend are never deleted automatically: undo can bring back a deleted volume.
+"""
+
+import atexit
+import os
+import shutil
+import tempfile
+
+import bpy
+
+FOLDER = "piv_volumes"
+
+
+def unsaved_directory():
+    return os.path.join(tempfile.gettempdir(), "preintegrated_volumes", f"unsaved-{os.getpid()}")
+
+
+def output_directory():
+    """Where a new generated VDB goes now (created if needed)."""
+    if bpy.data.filepath:
+        directory = os.path.join(os.path.dirname(bpy.data.filepath), FOLDER)
+    else:
+        directory = unsaved_directory()
+    os.makedirs(directory, exist_ok=True)
+    return directory
+
+
+def link_path(path):
+    """The path a Volume should store for ``path``: relative once the .blend is saved."""
+    if bpy.data.filepath:
+        try:
+            return bpy.path.relpath(path)
+        except ValueError:   # another drive on Windows
+            return path
+    return path
+
+
+def _inside(path, directory):
+    try:
+        return os.path.commonpath([os.path.abspath(path), os.path.abspath(directory)]) == \
+            os.path.abspath(directory)
+    except ValueError:
+        return False
+
+
+@bpy.app.handlers.persistent
+def move_unsaved_files(filepath, *_args):
+    """save_pre: files of the unsaved session move beside the .blend being written."""
+    source = unsaved_directory()
+    if not filepath or not os.path.isdir(source):
+        return
+    target = os.path.join(os.path.dirname(os.path.abspath(filepath)), FOLDER)
+    for volume in bpy.data.volumes:
+        if volume.library is not None or not volume.filepath:
+            continue
+        path = bpy.path.abspath(volume.filepath)
+        if not _inside(path, source) or not os.path.isfile(path):
+            continue
+        os.makedirs(target, exist_ok=True)
+        destination = os.path.join(target, os.path.basename(path))
+        shutil.move(path, destination)
+        volume.filepath = "//" + FOLDER + "/" + os.path.basename(path)
+
+
+def remove_unsaved_directory(*_args):
+    shutil.rmtree(unsaved_directory(), ignore_errors=True)
+
+
+@bpy.app.handlers.persistent
+def on_load_post(*_args):
+    """Another file was opened: the previous unsaved session's files are unreachable."""
+    remove_unsaved_directory()
+
+
+def register():
+    bpy.app.handlers.save_pre.append(move_unsaved_files)
+    bpy.app.handlers.load_post.append(on_load_post)
+    atexit.register(remove_unsaved_directory)
+
+
+def unregister():
+    for handlers, function in ((bpy.app.handlers.save_pre, move_unsaved_files),
+                               (bpy.app.handlers.load_post, on_load_post)):
+        if function in handlers:
+            handlers.remove(function)
+    atexit.unregister(remove_unsaved_directory)

@@ -1,0 +1,250 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What a drawable object holds for the current frame: Blender Volume objects (VDB files and
+sequences) and Mantaflow gas domains (a Mesh with a Fluid modifier, read from its OpenVDB
+cache), turned into a scalar field in [0, 1] with its box. bpy + openvdb, no GPU.
+
+Which file a frame uses follows Blender: a Volume's evaluated datablock has the frame's file
+(``grids.frame_filepath``, the original datablock's is empty), so sequences, offsets and the
+clip/repeat/ping-pong modes are Blender's own; a fluid domain reads
+``<cache>/data/fluid_data_####.vdb`` inside its cache frame range. Nothing to draw this
+frame (a clipped sequence, a frame outside the cache range) is ``None``; data that should
+be there and cannot be read raises :class:`MissingVolumeData`.
+"""
+
+from dataclasses import dataclass
+import os
+
+import numpy as np
+import bpy
+
+from ..core.readers import downsample
+from . import vdb
+
+# Largest edge uploaded as a 3D texture; larger volumes are downsampled with a warning.
+MAX_TEXTURE_EDGE = 1024
+
+_cache = {}
+# Per-volume edge limits learned from refused texture allocations (see reduce_edge_limit).
+_edge_limits = {}
+
+
+class MissingVolumeData(ValueError):
+    """The scene asks for a volume whose data cannot be read (missing, corrupt, empty)."""
+
+
+@dataclass
+class VolumeData:
+    """Scalar field in [0,1] indexed [x, y, z], with its box. ``box_min``/``box_size``/
+    ``voxel_size`` are in box space; ``grid_matrix`` maps box space to the owner's object
+    space (None when the grid is axis-aligned, which box space then equals)."""
+    scalar: np.ndarray
+    voxel_size: tuple
+    box_min: tuple
+    box_size: tuple
+    key: tuple
+    warnings: tuple = ()
+    grid_matrix: np.ndarray = None
+
+    def object_matrix(self, world):
+        """Box space to world: what the renderer draws the box with."""
+        world = np.asarray(world, dtype=np.float64)
+        return world if self.grid_matrix is None else world @ self.grid_matrix
+
+    def centred_matrix(self, world):
+        """World matrix of the same box centred on its origin (core.volume.VolumeGrid)."""
+        centre = np.eye(4)
+        centre[:3, 3] = np.asarray(self.box_min) + 0.5 * np.asarray(self.box_size)
+        return self.object_matrix(world) @ centre
+
+
+# ------------------------------------------------------------------------------------------
+# what owns the settings, and which file a frame reads
+
+
+def fluid_modifier(obj):
+    """The Fluid modifier of a gas (smoke/fire) domain object, else None."""
+    if obj is None or obj.type != "MESH":
+        return None
+    for modifier in obj.modifiers:
+        if (modifier.type == "FLUID" and modifier.fluid_type == "DOMAIN"
+                and modifier.domain_settings is not None
+                and modifier.domain_settings.domain_type == "GAS"):
+            return modifier
+    return None
+
+
+def settings_owner(obj):
+    """The datablock whose ``piv`` settings describe ``obj``: a Volume's data, or a fluid
+    domain's mesh; None for anything else."""
+    if obj is None:
+        return None
+    if obj.type == "VOLUME":
+        return obj.data
+    if fluid_modifier(obj) is not None:
+        return obj.data
+    return None
+
+
+def _fluid_cache_file(obj, frame):
+    settings = fluid_modifier(obj).domain_settings
+    if settings.cache_data_format != "OPENVDB":
+        raise MissingVolumeData(
+            f"{obj.name}: fluid cache format {settings.cache_data_format} cannot be read; "
+            "set the domain's Cache > Format Volumes to OpenVDB and bake again")
+    if settings.use_adaptive_domain:
+        raise MissingVolumeData(f"{obj.name}: adaptive fluid domains are not supported; turn "
+                                "off Adaptive Domain and bake again")
+    if not settings.cache_frame_start <= frame <= settings.cache_frame_end:
+        return None
+    directory = bpy.path.abspath(settings.cache_directory, library=obj.library)
+    return os.path.join(directory, "data", f"fluid_data_{frame:04d}.vdb")
+
+
+def frame_file(obj, depsgraph=None, frame=None):
+    """Absolute path of the file ``obj`` draws this frame, or None when nothing is due.
+    ``obj`` may be original or evaluated; ``depsgraph`` gives the evaluated Volume."""
+    obj = getattr(obj, "original", obj)
+    if fluid_modifier(obj) is not None:
+        scene = depsgraph.scene if depsgraph is not None else bpy.context.scene
+        return _fluid_cache_file(obj, scene.frame_current if frame is None else frame)
+    volume = obj.data
+    if depsgraph is None:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = volume.evaluated_get(depsgraph)
+    path = evaluated.grids.frame_filepath
+    if not path:
+        if volume.is_sequence:
+            return None   # outside a clipped sequence: Blender shows nothing either
+        path = volume.filepath
+    return bpy.path.abspath(path, library=volume.library) if path else ""
+
+
+def domain_index_matrix(obj, path, grid_name):
+    """Index-to-object matrix of a Mantaflow grid: Blender maps the domain's cells onto its
+    mesh bounds (cell i spans bounds_min + i·cell .. + (i+1)·cell in object space), whatever
+    translation the VDB transform carries. The resolution per axis is the world size over
+    Mantaflow's cell size, as Blender derives it."""
+    grid = vdb.read_grid(path, grid_name)
+    dx = float(grid.transform.voxelSize()[0])
+    corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    scale = np.abs(np.asarray(obj.matrix_world.to_scale(), dtype=np.float64))
+    world_size = (high - low) * scale
+    resolution = np.maximum(np.floor(world_size / dx + 0.5), 1.0)
+    cell = (high - low) / resolution
+    matrix = np.diag([*cell, 1.0])
+    matrix[:3, 3] = low + 0.5 * cell
+    return matrix
+
+
+# ------------------------------------------------------------------------------------------
+# voxels
+
+
+def downsample_factors(shape, limit=None):
+    """Per-axis factors so no edge exceeds the texture limit (thin axes stay whole)."""
+    limit = MAX_TEXTURE_EDGE if limit is None else limit
+    return tuple(max(1, int(np.ceil(n / limit))) for n in shape)
+
+
+def _file_stamp(path):
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_mtime_ns, st.st_size)
+
+
+def load_volume_data(owner, path, index_matrix=None):
+    """:class:`VolumeData` of ``owner`` (a datablock with ``piv``) from the VDB ``path``,
+    from cache when nothing changed. ``index_matrix`` overrides the grid's own index-to-
+    object transform (fluid domains). Raises :class:`MissingVolumeData` naming the owner
+    and the file when the data cannot be read."""
+    settings = owner.piv
+    stamp = _file_stamp(path) if path else None
+    if stamp is None:
+        raise MissingVolumeData(f"{owner.name}: volume file not found: {path or '(none)'}")
+    limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
+    override = None if index_matrix is None else tuple(np.round(index_matrix, 12).ravel())
+    key = (path, stamp, settings.grid_name, float(settings.value_min),
+           float(settings.value_max), limit, override)
+    data = _cache.get(owner.name_full)
+    if data is not None and data.key == key:
+        return data
+    try:
+        dense, origin, matrix = vdb.read_dense(path, settings.grid_name)
+    except vdb.VDBError as error:
+        raise MissingVolumeData(f"{owner.name}: {error}") from None
+    if index_matrix is not None:
+        matrix = np.asarray(index_matrix, dtype=np.float64)
+    span = settings.value_max - settings.value_min
+    if not span > 0:
+        raise ValueError(f"{owner.name}: data maximum must be above the minimum")
+    data = _volume_data(dense, origin, matrix, settings, key, limit, owner.name)
+    _cache[owner.name_full] = data
+    return data
+
+
+def _volume_data(dense, origin, matrix, settings, key, limit, name):
+    linear = matrix[:3, :3]
+    voxel = np.linalg.norm(linear, axis=0)
+    rotation = linear / voxel
+    origin = np.asarray(origin, dtype=np.float64)
+    if np.allclose(rotation, np.eye(3), atol=1e-9):
+        box_min = matrix[:3, 3] + (origin - 0.5) * voxel
+        grid_matrix = None
+    else:   # rotated, mirrored or sheared grid: box space is the index space scaled
+        box_min = (origin - 0.5) * voxel
+        grid_matrix = np.eye(4)
+        grid_matrix[:3, :3] = rotation
+        grid_matrix[:3, 3] = matrix[:3, 3]
+    box_size = np.asarray(dense.shape) * voxel
+    warnings = []
+    factors = downsample_factors(dense.shape, limit)
+    if max(factors) > 1:
+        warnings.append(f"{name}: {dense.shape} voxels exceed the {limit}³ texture limit, "
+                        f"drawn at 1/{max(factors)} resolution")
+        dense = downsample(dense, factors)
+        voxel = box_size / np.asarray(dense.shape)
+    span = settings.value_max - settings.value_min
+    scalar = np.clip((dense - settings.value_min) / span, 0.0, 1.0).astype(np.float32)
+    return VolumeData(scalar, tuple(voxel), tuple(box_min), tuple(box_size), key,
+                      tuple(warnings), grid_matrix)
+
+
+def load_object_data(obj, depsgraph=None):
+    """:class:`VolumeData` of a drawable object for the current frame, or None when it has
+    nothing to draw this frame."""
+    original = getattr(obj, "original", obj)
+    owner = settings_owner(original)
+    path = frame_file(original, depsgraph)
+    if path is None:
+        return None
+    index_matrix = None
+    if fluid_modifier(original) is not None:
+        if _file_stamp(path) is None:
+            raise MissingVolumeData(f"{original.name}: fluid cache file not found: {path} "
+                                    "(bake the domain, or check its cache folder)")
+        try:
+            index_matrix = domain_index_matrix(original, path, owner.piv.grid_name)
+        except vdb.VDBError as error:
+            raise MissingVolumeData(f"{original.name}: {error}") from None
+    return load_volume_data(owner, path, index_matrix)
+
+
+def reduce_edge_limit(owner, shape):
+    """After the GPU refused a texture of ``shape``: halve the volume's largest edge next
+    time. Returns False when there is nothing left to halve."""
+    edge = max(shape) // 2
+    if edge < 8:
+        return False
+    _edge_limits[owner.name_full] = edge
+    return True
+
+
+def forget(live_names=None):
+    """Drop cached voxel data (all, or of datablocks no longer in ``live_names``)."""
+    for store in (_cache, _edge_limits):
+        for name in list(store):
+            if live_names is None or name not in live_names:
+                del store[name]
