@@ -15,9 +15,10 @@ import numpy as np
 import bpy
 
 from .blender.ramp import ensure_ramp_node, set_ramp_stops
-from .blender.vdb import constant_range, write_vdb
+from .blender.vdb import write_vdb
 from .blender.volume_files import link_path, output_directory
-from .core.readers import data_range
+from .blender.volume_source import settings_owner
+from .core.readers import constant_range, data_range
 
 PACKAGE = __package__
 
@@ -72,10 +73,14 @@ def add_volume(array, name="Volume", voxel_size=1.0, value_range=None):
 
 
 def _volume_of(obj):
-    volume = getattr(obj, "data", obj)
-    if not isinstance(volume, bpy.types.Volume):
-        raise ValueError(f"{getattr(obj, 'name', obj)!r} is not a volume object")
-    return volume
+    """The settings owner of a Volume object (or datablock) or a fluid gas domain."""
+    if isinstance(obj, bpy.types.Volume):
+        return obj
+    owner = settings_owner(obj) if isinstance(obj, bpy.types.Object) else None
+    if owner is None:
+        raise ValueError(f"{getattr(obj, 'name', obj)!r} is not a volume object or a fluid "
+                         "smoke/fire domain")
+    return owner
 
 
 def set_ramp(obj, positions, rgba, extinction=None, colour_model="tau_c",

@@ -14,7 +14,7 @@ import os
 import numpy as np
 import bpy
 
-from ..core.readers import VolumeReadError, data_range
+from ..core.readers import VolumeReadError, constant_range, data_range
 
 # Grids written by write_vdb carry their dense shape, so zero borders still belong to the box.
 SHAPE_METADATA = "piv_shape"
@@ -96,13 +96,6 @@ def dense_box(grid):
 def _check_not_empty(path, name, grid):
     if SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0:
         raise VDBError(path, f"grid {name!r} has no active voxels (empty grid)")
-
-
-def constant_range(value):
-    """The range for a constant field: the value maps to the end of the ramp (s = 1), so a
-    constant fog is visible rather than mapped to the transparent start."""
-    value = float(value)
-    return (0.0, value) if value > 0.0 else (value - 1.0, value)
 
 
 def _raw_range(grid, path, mode, low, high):

@@ -815,9 +815,8 @@ def data_range(data, mode: str = "minmax", low: float = 0.5, high: float = 99.5)
     ``mode="minmax"``: min and max. ``mode="percentile"``: the ``low`` and ``high``
     percentiles (0 <= low < high <= 100), estimated from a regular subsample of at most
     2**24 values for large arrays; when they coincide (mostly-constant data) the min/max
-    range is used instead. Non-finite values are ignored. Constant data ``v`` gives
-    ``(v, v + max(1, |v| * 2**-20))``, so it maps to s = 0 (an empty background stays
-    empty) and ``hi - lo`` is representable. Raises ``ValueError`` for an empty or
+    range is used instead. Non-finite values are ignored. Constant data follows
+    :func:`constant_range`. Raises ``ValueError`` for an empty or
     all-non-finite array or bad arguments. Returns Python floats.
     """
     a = np.asarray(data)
@@ -849,8 +848,18 @@ def data_range(data, mode: str = "minmax", low: float = 0.5, high: float = 99.5)
         if plo < phi:
             lo, hi = plo, phi
     if not lo < hi:
-        hi = lo + max(1.0, abs(lo) * 2.0 ** -20)
+        lo, hi = constant_range(lo)
     return lo, hi
+
+
+def constant_range(value: float) -> tuple:
+    """The range for a constant field ``value``: a positive constant (a uniform fog) maps to
+    the end of the ramp, s = 1, so it shows; zero (an empty field) stays at s = 0, and so
+    does a negative constant."""
+    value = float(value)
+    if value > 0.0:
+        return 0.0, value
+    return value, value + max(1.0, abs(value) * 2.0 ** -20)
 
 
 def normalise(data, lo: float, hi: float, *, out=None) -> np.ndarray:

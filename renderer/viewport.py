@@ -88,7 +88,9 @@ def on_depsgraph_update(_scene, depsgraph):
             tag_viewports_redraw()
         for volume in changed:
             tables.ramp_changed(volume)
-    live = {volume.name_full for volume in bpy.data.volumes}
+    owners = [*bpy.data.volumes, *(m for m in bpy.data.meshes if m.piv.ramp_tree is not None)]
+    tables.sync_names(owners)
+    live = {owner.name_full for owner in owners}
     if not resources.cache.keys() <= live:
         scene_draw.forget_deleted(live)
 

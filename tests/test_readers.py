@@ -595,11 +595,13 @@ def test_data_range_minmax_and_percentile():
 
 
 def test_data_range_never_empty():
-    for v in (0.0, -3.5, 1e12, 7):
+    # A positive constant (uniform fog) maps to the end of the ramp, so it shows; zero (an
+    # empty field) and negative constants map to the start.
+    for v, expected in ((0.0, 0.0), (-3.5, 0.0), (1e12, 1.0), (7, 1.0)):
         lo, hi = data_range(np.full((3, 3, 3), v, dtype=np.float32))
-        assert lo == float(np.float32(v)) and hi > lo
+        assert hi > lo and float(np.float32(v)) in (lo, hi)
         s = normalise(np.full(4, v, np.float32), lo, hi)
-        assert np.all(s == 0.0)
+        assert np.all(s == expected), (v, s)
     sparse = np.zeros((10, 10, 10), np.float32)
     sparse[0, 0, 0] = 50.0  # both percentiles are 0: falls back to min/max
     assert data_range(sparse, "percentile") == (0.0, 50.0)
