@@ -13,6 +13,7 @@ be there and cannot be read raises :class:`MissingVolumeData`.
 
 from dataclasses import dataclass
 import os
+import re
 
 import numpy as np
 import bpy
@@ -100,6 +101,41 @@ def _fluid_cache_file(obj, frame):
     return os.path.join(directory, "data", f"fluid_data_{frame:04d}.vdb")
 
 
+def sequence_frame(volume, scene_frame):
+    """The file number a Volume sequence plays at ``scene_frame`` (Blender's rule for the
+    clip, extend, repeat and ping-pong modes), or None outside a clipped sequence."""
+    duration = max(1, volume.frame_duration)
+    frame = int(scene_frame) - volume.frame_start + 1
+    mode = volume.sequence_mode
+    if mode == "CLIP":
+        if not 1 <= frame <= duration:
+            return None
+    elif mode == "EXTEND":
+        frame = min(max(frame, 1), duration)
+    elif mode == "REPEAT":
+        frame %= duration
+        frame = frame or duration
+    elif mode == "PING_PONG":
+        period = max(1, 2 * duration - 2)
+        frame %= period
+        frame = frame or period
+        if frame > duration:
+            frame = 2 * duration - frame
+    return frame + volume.frame_offset
+
+
+def _numbered(path, number):
+    """``path`` with its last run of digits replaced by ``number`` (same padding)."""
+    directory, base = os.path.split(path)
+    stem, ext = os.path.splitext(base)
+    digits = [m for m in re.finditer(r"\d+", stem)]
+    if not digits:
+        return path
+    last = digits[-1]
+    stem = stem[:last.start()] + str(number).zfill(len(last.group())) + stem[last.end():]
+    return os.path.join(directory, stem + ext)
+
+
 def frame_file(obj, depsgraph=None, frame=None):
     """Absolute path of the file ``obj`` draws this frame, or None when nothing is due.
     ``obj`` may be original or evaluated; ``depsgraph`` gives the evaluated Volume."""
@@ -112,9 +148,15 @@ def frame_file(obj, depsgraph=None, frame=None):
         depsgraph = bpy.context.evaluated_depsgraph_get()
     evaluated = volume.evaluated_get(depsgraph)
     path = evaluated.grids.frame_filepath
-    if not path:
-        if volume.is_sequence:
-            return None   # outside a clipped sequence: Blender shows nothing either
+    if not path and volume.is_sequence:
+        # Blender leaves the frame's path empty both outside a clipped sequence and when the
+        # frame's file is missing; only the first is "nothing to draw".
+        number = sequence_frame(volume, depsgraph.scene.frame_current if frame is None
+                                else frame)
+        if number is None:
+            return None
+        path = _numbered(volume.filepath, number)
+    elif not path:
         path = volume.filepath
     return bpy.path.abspath(path, library=volume.library) if path else ""
 

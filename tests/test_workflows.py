@@ -374,3 +374,25 @@ def test_generated_files_move_beside_the_blend_on_first_save(addon, tmp_path):
     assert not os.path.exists(first)
     second = api.add_volume(np.zeros((2, 2, 2), np.float32), name="Next")
     assert second.data.filepath.startswith("//piv_volumes/")
+
+
+@pytest.mark.parametrize("mode", ["CLIP", "EXTEND", "REPEAT", "PING_PONG"])
+def test_sequence_frame_rule_matches_blender(addon, mode):
+    """Blender leaves the frame's path empty when its file is missing, so the extension
+    computes the file itself to tell "missing" from "outside the clip": the same file as
+    Blender's wherever Blender has one."""
+    from preintegrated_volumes.blender.volume_source import frame_file
+    obj = _import_cache()
+    volume = obj.data
+    volume.sequence_mode = mode
+    volume.frame_start, volume.frame_offset, volume.frame_duration = 3, 2, 12
+    scene = bpy.context.scene
+    for frame in range(-2, 40):
+        scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        blender = obj.evaluated_get(depsgraph).data.grids.frame_filepath
+        ours = frame_file(obj, depsgraph)
+        if blender:
+            assert ours == blender, (mode, frame)
+        else:
+            assert ours is None or not os.path.exists(ours), (mode, frame, ours)
