@@ -22,7 +22,7 @@ bench: setup
 build: setup
 	$(PY) tools/fetch_wheels.py
 	mkdir -p dist
-	$(PY) $(EXT_TOOL) build --source-dir . --output-dir dist
+	$(PY) $(EXT_TOOL) build --split-platforms --source-dir . --output-dir dist
 
 validate: setup
 	$(PY) $(EXT_TOOL) validate .

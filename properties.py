@@ -63,12 +63,33 @@ def _grid_changed(self, context):
     _tag_redraw(self, context)
 
 
+def _data_range(isosurface):
+    settings = isosurface.id_data.piv
+    return settings.value_min, settings.value_max
+
+
+def _iso_data_value(self):
+    lo, hi = _data_range(self)
+    return lo + self.value * (hi - lo)
+
+
+def _set_iso_data_value(self, data_value):
+    lo, hi = _data_range(self)
+    if hi > lo:
+        self.value = (data_value - lo) / (hi - lo)
+
+
 class PIV_Isosurface(bpy.types.PropertyGroup):
     enabled: BoolProperty(name="Enabled", default=True, update=_tag_redraw,
                           description="Draw this isosurface")
-    value: FloatProperty(name="Value", default=0.5, min=0.0, max=1.0, precision=4,
-                         update=_tag_redraw,
-                         description="Scalar value of the surface (ramp position, 0–1)")
+    value: FloatProperty(name="Ramp Position", default=0.5, soft_min=0.0, soft_max=1.0,
+                         precision=4, update=_tag_redraw,
+                         description="Scalar of the surface as a ramp position (0–1 spans "
+                                     "the data range); outside it the surface is not drawn")
+    data_value: FloatProperty(name="Value", get=_iso_data_value, set=_set_iso_data_value,
+                              precision=4, update=_tag_redraw,
+                              description="Data value of the surface, in the grid's units "
+                                          "(mapped through the volume's data range)")
     colour: FloatVectorProperty(name="Colour", subtype="COLOR", size=3, min=0.0, soft_max=1.0,
                                 default=(0.8, 0.8, 0.8), update=_tag_redraw,
                                 description="Surface colour, scene-linear")
@@ -183,7 +204,8 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
                             description="Light both sides of surfaces (normals face the viewer)")
 
     def enabled_isosurfaces(self):
-        return [iso for iso in self.isosurfaces if iso.enabled]
+        """Enabled surfaces inside the data range (others are never crossed)."""
+        return [iso for iso in self.isosurfaces if iso.enabled and 0.0 <= iso.value <= 1.0]
 
 
 class PIV_Preferences(bpy.types.AddonPreferences):

@@ -1,4 +1,4 @@
-"""Renderer benchmark (DESIGN.md §8, issue 4 "Demo and benchmark"): frame time against error.
+"""Renderer benchmark (docs/design.md §8): frame time against error.
 
 For each volume size (16³, 64³, 256³) × technique × classification × sampling rate
 (0.5, 1, 2, 4 samples or slabs per voxel) it renders a 512×512 frame through the add-on's

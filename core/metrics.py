@@ -1,4 +1,4 @@
-"""Image error metrics for renderer-vs-reference comparisons (DESIGN.md §8).
+"""Image error metrics for renderer-vs-reference comparisons (docs/design.md §8).
 
 Inputs are premultiplied, scene-linear images ``(H, W, 4)`` RGBA or ``(H, W, 3)`` RGB (the
 renderer outputs, row order irrelevant as long as both agree).

@@ -3,7 +3,7 @@
 ``build_table(tf, segment_length=d, size=N, method=...)`` returns a float32 array
 ``table[i_f, i_b] = (R, G, B, alpha)``: the premultiplied colour and opacity of a ray segment of
 length ``d`` whose scalar runs linearly from the front value ``sf = i_f/(N-1)`` to the back
-value ``sb = i_b/(N-1)`` (DESIGN.md §3).  On the GPU sample it at texel centres:
+value ``sb = i_b/(N-1)`` (docs/design.md §2).  On the GPU sample it at texel centres:
 ``uv = ((i_b + 0.5)/N, (i_f + 0.5)/N)`` for ``s = i/(N-1)``, i.e. ``u = (sb*(N-1) + 0.5)/N``.
 
 Methods

@@ -1,8 +1,8 @@
 """Volume file readers: NumPy ``.npy``, headerless RAW and NRRD (``.nrrd`` / ``.nhdr``).
 
 bpy-free (numpy and the standard library only); the import operator turns a
-:class:`VolumeFile` into a Blender Volume (DESIGN.md §6) and maps its data range to the scalar
-``s`` in [0, 1] with :func:`data_range` / :func:`normalise` (DESIGN.md §3).
+:class:`VolumeFile` into a Blender Volume (docs/design.md §3, §6) and maps its data range to the scalar
+``s`` in [0, 1] with :func:`data_range` / :func:`normalise` (docs/design.md §2).
 
 Axis conventions
 ----------------

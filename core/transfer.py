@@ -1,7 +1,7 @@
 """Transfer functions built from ColorRamp stops (bpy-free).
 
 A :class:`TransferFunction` is a *piecewise-linear* function of the scalar ``s`` in [0, 1],
-stored as knots.  It carries the conventions of DESIGN.md §3:
+stored as knots.  It carries the conventions of docs/design.md §2:
 
 * ramp RGB is the colour ``c(s)`` (scene-linear), ramp alpha drives the extinction
   ``tau(s) = extinction * alpha(s)`` in 1/Blender-unit (Principled Volume density);

@@ -1,6 +1,6 @@
 """A scalar voxel grid placed in the world, sampled like a GL 3D texture.
 
-Conventions (DESIGN.md §3, issue 4):
+Conventions (docs/design.md §2):
 
 - ``data`` is indexed ``[x, y, z]`` and holds the scalar ``s`` in [0, 1].
 - The box is centred on the object origin: voxel ``(i, j, k)`` has its centre at

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """File > Import > Volume for Pre-Integrated Rendering, and drag-and-drop into the viewport.
 
-What each kind of file becomes (DESIGN.md §6):
+What each kind of file becomes (docs/design.md §3, §6):
 
 * ``.vdb`` is linked as it is: a new Volume datablock pointing at the file (no copy, spacing
   and transform kept). A file name ending in a frame number (``smoke_0042.vdb``) with

@@ -18,10 +18,13 @@ def build_extension(output_dir):
     python = sys.executable
     subprocess.run([python, str(REPO_ROOT / "tools/fetch_wheels.py")], check=True)
     subprocess.run([python, str(EXT_TOOL), "validate", str(REPO_ROOT)], check=True)
-    subprocess.run([python, str(EXT_TOOL), "build", "--source-dir", str(REPO_ROOT),
-                    "--output-dir", str(output_dir)], check=True, capture_output=True)
-    (archive,) = Path(output_dir).glob("preintegrated_volumes-*.zip")
-    subprocess.run([python, str(EXT_TOOL), "validate", str(archive)], check=True)
+    subprocess.run([python, str(EXT_TOOL), "build", "--split-platforms", "--source-dir",
+                    str(REPO_ROOT), "--output-dir", str(output_dir)], check=True,
+                   capture_output=True)
+    archives = sorted(Path(output_dir).glob("preintegrated_volumes-*.zip"))
+    for archive in archives:
+        subprocess.run([python, str(EXT_TOOL), "validate", str(archive)], check=True)
+    (archive,) = [a for a in archives if "linux_x64" in a.name]   # this machine's
     return archive
 
 

@@ -396,3 +396,17 @@ def test_sequence_frame_rule_matches_blender(addon, mode):
             assert ours == blender, (mode, frame)
         else:
             assert ours is None or not os.path.exists(ours), (mode, frame, ours)
+
+
+def test_isosurface_values_are_in_data_units(addon):
+    """A CT in Hounsfield-like units: the surface is set and shown in data units, not as a
+    silently clamped 0–1 ramp position; one outside the range is kept but not drawn."""
+    from preintegrated_volumes import api
+    obj = api.add_volume(np.linspace(-1000, 1000, 64, dtype=np.float32).reshape(4, 4, 4),
+                         value_range=(-1000.0, 1000.0))
+    iso = obj.data.piv.isosurfaces.add()
+    iso.data_value = 500.0
+    assert iso.value == pytest.approx(0.75) and iso.data_value == pytest.approx(500.0)
+    iso.data_value = 3000.0                    # beyond the data: stored, not clamped
+    assert iso.data_value == pytest.approx(3000.0)
+    assert obj.data.piv.enabled_isosurfaces() == []

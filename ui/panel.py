@@ -124,7 +124,8 @@ class PIV_UL_isosurfaces(bpy.types.UIList):
                   _index=0):
         row = layout.row(align=True)
         row.prop(item, "enabled", text="")
-        row.prop(item, "value", text="")
+        inside = 0.0 <= item.value <= 1.0
+        row.prop(item, "data_value", text="", icon="NONE" if inside else "ERROR")
         row.prop(item, "colour", text="")
         row.prop(item, "opacity", text="", slider=True)
 
