@@ -10,7 +10,9 @@ extension manager deletes.
   folder is removed when another file is opened and on exit: as with any unsaved data,
   what was never saved is gone.
 
-Files beside a .blend are never deleted automatically: undo can bring back a deleted volume.
+Files beside a .blend are never deleted automatically (undo can bring back a deleted
+volume); :func:`unused_files` lists those no Volume of the open file uses, for the operator
+that removes them on request.
 """
 
 import atexit
@@ -72,6 +74,20 @@ def move_unsaved_files(filepath, *_args):
         destination = os.path.join(target, os.path.basename(path))
         shutil.move(path, destination)
         volume.filepath = "//" + FOLDER + "/" + os.path.basename(path)
+
+
+def unused_files():
+    """Generated VDB files in ``//piv_volumes`` that no Volume of the open file refers to."""
+    if not bpy.data.filepath:
+        return []
+    folder = os.path.join(os.path.dirname(bpy.data.filepath), FOLDER)
+    if not os.path.isdir(folder):
+        return []
+    used = {os.path.normcase(os.path.abspath(bpy.path.abspath(v.filepath)))
+            for v in bpy.data.volumes if v.filepath}
+    return sorted(os.path.join(folder, name) for name in os.listdir(folder)
+                  if name.lower().endswith(".vdb")
+                  and os.path.normcase(os.path.abspath(os.path.join(folder, name))) not in used)
 
 
 def remove_unsaved_directory(*_args):

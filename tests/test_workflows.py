@@ -410,3 +410,17 @@ def test_isosurface_values_are_in_data_units(addon):
     iso.data_value = 3000.0                    # beyond the data: stored, not clamped
     assert iso.data_value == pytest.approx(3000.0)
     assert obj.data.piv.enabled_isosurfaces() == []
+
+
+def test_unused_generated_files_are_removed_on_request(addon, tmp_path):
+    from preintegrated_volumes import api
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    keep = api.add_volume(np.zeros((2, 2, 2), np.float32), name="Keep")
+    gone = api.add_volume(np.zeros((2, 2, 2), np.float32), name="Gone")
+    gone_file = bpy.path.abspath(gone.data.filepath)
+    volume = gone.data
+    bpy.data.objects.remove(gone)
+    bpy.data.volumes.remove(volume)
+    assert bpy.ops.piv.volume_files_clean("EXEC_DEFAULT") == {"FINISHED"}
+    assert not os.path.exists(gone_file)
+    assert os.path.exists(bpy.path.abspath(keep.data.filepath))

@@ -194,6 +194,7 @@ class PIV_PT_tables(VolumePanel, bpy.types.Panel):
                           f"for {FrameStats.volumes} volume(s)")
         for warning in FrameStats.warnings:
             column.label(text=warning, icon="ERROR")
+        layout.operator("piv.volume_files_clean", icon="TRASH")
 
 
 classes = (PIV_UL_isosurfaces, PIV_PT_volume, PIV_PT_transfer_function, PIV_PT_rendering,
