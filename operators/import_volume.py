@@ -20,9 +20,7 @@ trees and VDB files it created are removed again, the error names the file at fa
 operator returns ``{'CANCELLED'}``. Several files in one call are one transaction.
 """
 
-import math
 import os
-import re
 import traceback
 
 import numpy as np
