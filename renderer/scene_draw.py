@@ -19,6 +19,13 @@ def numpy_matrix(matrix):
     return np.array([list(row) for row in matrix], dtype=np.float64)
 
 
+def any_enabled():
+    """Whether any Volume or fluid-domain mesh has pre-integrated display on (cheap test
+    before a viewport redraw does any work)."""
+    return (any(v.piv.enabled for v in bpy.data.volumes)
+            or any(m.piv.enabled for m in bpy.data.meshes))
+
+
 def visible_volumes(depsgraph, viewport_view_layer=None):
     """(evaluated object, original settings owner, world matrix) of each drawn volume: Volume
     objects and fluid gas domains with pre-integrated display on."""

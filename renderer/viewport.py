@@ -27,7 +27,7 @@ def draw_viewport():
     region, region_3d = context.region, context.region_data
     if region is None or region_3d is None or context.space_data.type != "VIEW_3D":
         return
-    if not any(v.piv.enabled for v in bpy.data.volumes):
+    if not scene_draw.any_enabled():
         return
     draw_view(context.evaluated_depsgraph_get(), region_3d.view_matrix,
               region_3d.window_matrix, region.width, region.height, context.view_layer)

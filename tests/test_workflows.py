@@ -303,6 +303,8 @@ def test_fluid_domain_draws_its_cache(addon, tmp_path):
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
     piv = domain.data.piv
     assert piv.grid_name == "density" and piv.enabled
+    from preintegrated_volumes.renderer import scene_draw
+    assert not bpy.data.volumes and scene_draw.any_enabled()   # the viewport handler draws
     api.set_ramp(domain, *SMOKE_RAMP, extinction=6.0)
     scene = bpy.context.scene
     rh.place_camera((0.0, -12.0, 1.0), target=(0.0, 0.0, 1.0), ortho_scale=6.0)
