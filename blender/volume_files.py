@@ -57,9 +57,13 @@ def _inside(path, directory):
         return False
 
 
+_moved = {}   # volume name -> absolute new path, between save_pre and save_post
+
+
 @bpy.app.handlers.persistent
 def move_unsaved_files(filepath, *_args):
     """save_pre: files of the unsaved session move beside the .blend being written."""
+    _moved.clear()
     source = unsaved_directory()
     if not filepath or not os.path.isdir(source):
         return
@@ -74,6 +78,19 @@ def move_unsaved_files(filepath, *_args):
         destination = os.path.join(target, os.path.basename(path))
         shutil.move(path, destination)
         volume.filepath = "//" + FOLDER + "/" + os.path.basename(path)
+        _moved[volume.name_full] = destination
+
+
+@bpy.app.handlers.persistent
+def after_save(*_args):
+    """save_post: after "Save Copy" the session is still unsaved, so a relative path would
+    resolve against nothing; it gets the moved file's absolute path (the copy keeps //)."""
+    if not bpy.data.filepath:
+        for name, destination in _moved.items():
+            volume = bpy.data.volumes.get(name)
+            if volume is not None:
+                volume.filepath = destination
+    _moved.clear()
 
 
 def unused_files():
@@ -102,12 +119,14 @@ def on_load_post(*_args):
 
 def register():
     bpy.app.handlers.save_pre.append(move_unsaved_files)
+    bpy.app.handlers.save_post.append(after_save)
     bpy.app.handlers.load_post.append(on_load_post)
     atexit.register(remove_unsaved_directory)
 
 
 def unregister():
     for handlers, function in ((bpy.app.handlers.save_pre, move_unsaved_files),
+                               (bpy.app.handlers.save_post, after_save),
                                (bpy.app.handlers.load_post, on_load_post)):
         if function in handlers:
             handlers.remove(function)
