@@ -38,9 +38,10 @@ def nominal_segment_length(obj, data=None):
 
 
 def _object_data(obj):
+    """The object's voxel data when readable now (only its voxel size is used)."""
     try:
         return volume_source.load_object_data(obj)
-    except ValueError:
+    except (ValueError, RuntimeError, OSError):
         return None
 
 

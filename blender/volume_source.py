@@ -25,6 +25,8 @@ from . import vdb
 MAX_TEXTURE_EDGE = 1024
 
 _cache = {}
+# Index-to-object matrices of fluid domains, by file stamp and domain bounds.
+_domain_matrices = {}
 # Per-volume edge limits learned from refused texture allocations (see reduce_edge_limit).
 _edge_limits = {}
 
@@ -166,16 +168,20 @@ def domain_index_matrix(obj, path, grid_name):
     mesh bounds (cell i spans bounds_min + i·cell .. + (i+1)·cell in object space), whatever
     translation the VDB transform carries. The resolution per axis is the world size over
     Mantaflow's cell size, as Blender derives it."""
-    grid = vdb.read_grid(path, grid_name)
-    dx = float(grid.transform.voxelSize()[0])
     corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
     low, high = corners.min(axis=0), corners.max(axis=0)
     scale = np.abs(np.asarray(obj.matrix_world.to_scale(), dtype=np.float64))
+    key = (path, _file_stamp(path), grid_name, tuple(low), tuple(high), tuple(scale))
+    if _domain_matrices.get(obj.name_full, (None,))[0] == key:   # no file read per redraw
+        return _domain_matrices[obj.name_full][1]
+    grid = vdb.read_grid(path, grid_name)
+    dx = float(grid.transform.voxelSize()[0])
     world_size = (high - low) * scale
     resolution = np.maximum(np.floor(world_size / dx + 0.5), 1.0)
     cell = (high - low) / resolution
     matrix = np.diag([*cell, 1.0])
     matrix[:3, 3] = low + 0.5 * cell
+    _domain_matrices[obj.name_full] = (key, matrix)
     return matrix
 
 
@@ -286,7 +292,7 @@ def reduce_edge_limit(owner, shape):
 
 def forget(live_names=None):
     """Drop cached voxel data (all, or of datablocks no longer in ``live_names``)."""
-    for store in (_cache, _edge_limits):
+    for store in (_cache, _edge_limits, _domain_matrices):
         for name in list(store):
             if live_names is None or name not in live_names:
                 del store[name]
