@@ -18,7 +18,7 @@ from .blender.ramp import ensure_ramp_node, set_ramp_stops
 from .blender.vdb import write_vdb
 from .blender.volume_files import link_path, output_directory
 from .blender.volume_source import settings_owner
-from .core.readers import constant_range, data_range
+from .core.readers import data_range
 
 PACKAGE = __package__
 
@@ -49,11 +49,7 @@ def add_volume(array, name="Volume", voxel_size=1.0, value_range=None):
     if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
         raise ValueError("volume data contains NaN or infinite values")
     if value_range is None:
-        if array.dtype.kind == "f":
-            value_range = (0.0, 1.0)
-        else:
-            low, high = float(array.min()), float(array.max())
-            value_range = data_range(array) if low < high else constant_range(low)
+        value_range = (0.0, 1.0) if array.dtype.kind == "f" else data_range(array)
     lo, hi = (float(v) for v in value_range)
     if not hi > lo:
         raise ValueError(f"value_range must be increasing, got {value_range}")

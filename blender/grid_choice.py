@@ -39,40 +39,32 @@ def animation_files(obj):
 
 
 def _reference_file(obj, files):
-    try:
-        current = frame_file(obj)
-    except ValueError:
-        current = None
+    """The file whose grids are listed: the current frame's, else the animation's first."""
+    current = frame_file(obj)
     if current and os.path.isfile(current):
         return current
     if files:
         return files[0]
-    name = obj.name
-    raise ValueError(f"{name}: no volume data found "
+    raise ValueError(f"{obj.name}: no volume data found "
                      + ("(bake the fluid domain first)" if fluid_modifier(obj) else
                         f"(file: {current or obj.data.filepath or 'none'})"))
 
 
-def choose(obj, wanted=None):
+def choose(obj, wanted=None, strict=False):
     """(grid name, (lo, hi), files) for ``obj``: ``wanted`` when the file has it as a
-    scalar grid, else the default rule; the range spans every file of the animation."""
+    scalar grid, else the default rule (``strict``: ``wanted`` must be one); the range spans
+    every file of the animation."""
     files = animation_files(obj)
     reference = _reference_file(obj, files)
-    grids = dict(vdb.list_grids(reference))
-    if not (wanted and grids.get(wanted) in vdb.SCALAR_GRID_TYPES):
-        wanted = None
-    name = vdb.choose_grid(reference, wanted)
-    value_range, _shape = vdb.sequence_value_range(files or [reference], name)
-    return name, value_range, files or [reference]
+    name = vdb.choose_grid(reference, wanted, strict=strict)
+    files = files or [reference]
+    value_range, _shape = vdb.sequence_value_range(files, name)
+    return name, value_range, files
 
 
 def read_range(obj, grid_name):
-    """The range of ``grid_name`` over the animation (the grid must exist and be scalar)."""
-    files = animation_files(obj)
-    reference = _reference_file(obj, files)
-    vdb.choose_grid(reference, grid_name)
-    value_range, _shape = vdb.sequence_value_range(files or [reference], grid_name)
-    return value_range
+    """The range of ``grid_name`` (which must be a scalar grid) over the animation."""
+    return choose(obj, grid_name, strict=True)[1]
 
 
 @contextmanager

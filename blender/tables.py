@@ -11,7 +11,7 @@ import bpy
 from ..core import render_plan
 from ..core.preintegration import build_table
 from . import volume_source
-from .ramp import resolved_table_size, volume_transfer_function
+from .ramp import RAMP_TREE_PREFIX, resolved_table_size, volume_transfer_function
 
 # The exact table is baked once the ramp has not changed for this long (seconds).
 SETTLE_SECONDS = 0.3
@@ -109,7 +109,6 @@ def has_baked_image(volume):
 def sync_names(owners):
     """Keep the ramp tree and table Images named after their volume after a rename (they
     are found by pointer; the names are for the artist). Renames only what differs."""
-    from .ramp import RAMP_TREE_PREFIX
     for owner in owners:
         piv = owner.piv
         for block, prefix in ((piv.ramp_tree, RAMP_TREE_PREFIX),

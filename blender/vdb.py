@@ -30,18 +30,14 @@ def openvdb_module():
     return openvdb
 
 
-# A VDB file or grid that cannot be used; the message names the file (as for every reader).
-VDBError = VolumeReadError
-
-
 def list_grids(path):
     """[(name, value type)] of the grids in ``path`` in file order."""
     if not path or not os.path.isfile(path):
-        raise VDBError(path or "(no file)", "file not found")
+        raise VolumeReadError(path or "(no file)", "file not found")
     try:
         metas = openvdb_module().readAllGridMetadata(path)
     except Exception as error:  # OSError, LookupError (truncated), RuntimeError
-        raise VDBError(path, f"not a readable OpenVDB file, truncated or corrupt ({error})") \
+        raise VolumeReadError(path, f"not a readable OpenVDB file, truncated or corrupt ({error})") \
             from None
     return [(str(m.name), str(m.valueTypeName)) for m in metas]
 
@@ -54,24 +50,28 @@ def default_grid(grids):
     return scalar[0] if scalar else None
 
 
-def choose_grid(path, wanted=None):
-    """The scalar grid to render from ``path``: ``wanted`` when given (it must exist and be
-    scalar), else :func:`default_grid`. Raises :class:`VDBError` with the file's grids."""
+def choose_grid(path, wanted=None, strict=True):
+    """The scalar grid to render from ``path``: ``wanted`` when given, else
+    :func:`default_grid`. ``strict``: ``wanted`` must exist and be scalar; otherwise a
+    ``wanted`` that is not a scalar grid of the file falls back to the default. Raises
+    :class:`VolumeReadError` listing the file's grids."""
     grids = list_grids(path)
     if not grids:
-        raise VDBError(path, "OpenVDB file holds no grids")
+        raise VolumeReadError(path, "OpenVDB file holds no grids")
     kinds = dict(grids)
+    if wanted and not strict and kinds.get(wanted) not in SCALAR_GRID_TYPES:
+        wanted = None
     if wanted:
         if wanted not in kinds:
-            raise VDBError(path, f"no grid named {wanted!r}; grids: {', '.join(kinds)}")
+            raise VolumeReadError(path, f"no grid named {wanted!r}; grids: {', '.join(kinds)}")
         if kinds[wanted] not in SCALAR_GRID_TYPES:
-            raise VDBError(path, f"grid {wanted!r} holds {kinds[wanted]} values; choose a "
+            raise VolumeReadError(path, f"grid {wanted!r} holds {kinds[wanted]} values; choose a "
                                  "scalar (float) grid")
         return wanted
     name = default_grid(grids)
     if name is None:
         listing = ", ".join(f"{n} ({k})" for n, k in grids)
-        raise VDBError(path, f"no scalar (float) grid to render; grids: {listing}")
+        raise VolumeReadError(path, f"no scalar (float) grid to render; grids: {listing}")
     return name
 
 
@@ -81,7 +81,7 @@ def read_grid(path, name):
     except MemoryError:
         raise
     except Exception as error:
-        raise VDBError(path, f"cannot read grid {name!r}, truncated or corrupt file "
+        raise VolumeReadError(path, f"cannot read grid {name!r}, truncated or corrupt file "
                              f"({error})") from None
 
 
@@ -95,10 +95,20 @@ def dense_box(grid):
 
 def _check_not_empty(path, name, grid):
     if SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0:
-        raise VDBError(path, f"grid {name!r} has no active voxels (empty grid)")
+        raise VolumeReadError(path, f"grid {name!r} has no active voxels (empty grid)")
 
 
-def _raw_range(grid, path, mode, low, high):
+def _z_slabs(grid, origin, shape, stride=1):
+    """(k, slab) for every ``stride``-th z slice of the dense box: one slice in memory at a
+    time, inactive voxels holding the background."""
+    plane = np.empty((shape[0], shape[1], 1), dtype=np.float32)
+    for k, z in enumerate(range(0, shape[2], stride)):
+        plane.fill(grid.background)
+        grid.copyToArray(plane, ijk=(origin[0], origin[1], origin[2] + z))
+        yield k, plane[:, :, 0]
+
+
+def _grid_range(grid, path, mode, low, high):
     """(lo, hi) over the dense box, possibly equal (constant), plus the box shape."""
     name = grid.name
     _check_not_empty(path, name, grid)
@@ -108,40 +118,35 @@ def _raw_range(grid, path, mode, low, high):
         background = float(grid.background)
         lo, hi = min(lo, background), max(hi, background)
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise VDBError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
+        raise VolumeReadError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
     if mode == "percentile" and lo < hi:
-        nz = shape[2]
         stride = max(1, math.ceil(math.prod(shape) / _PERCENTILE_VOXELS))
-        zs = list(range(0, nz, stride))
-        sample = np.zeros((shape[0], shape[1], len(zs)), dtype=np.float32)
-        plane = np.zeros((shape[0], shape[1], 1), dtype=np.float32)
-        for k, z in enumerate(zs):
-            plane.fill(grid.background)
-            grid.copyToArray(plane, ijk=(origin[0], origin[1], origin[2] + z))
-            sample[:, :, k] = plane[:, :, 0]
+        sample = np.empty((shape[0], shape[1], len(range(0, shape[2], stride))), np.float32)
+        for k, plane in _z_slabs(grid, origin, shape, stride):
+            sample[:, :, k] = plane
         lo, hi = data_range(sample, "percentile", low, high)
     return (lo, hi), shape
 
 
-def grid_value_range(grid, path="", mode="minmax", low=0.5, high=99.5):
-    """Data range of a scalar grid over the dense box the renderer reads (active values plus
-    the background where the box has inactive voxels). Returns ((lo, hi), shape); a
-    constant grid follows :func:`constant_range`."""
-    (lo, hi), shape = _raw_range(grid, path, mode, low, high)
-    return (constant_range(lo) if not lo < hi else (lo, hi)), shape
-
-
-def file_value_range(path, name, mode="minmax", low=0.5, high=99.5):
-    """((lo, hi), shape) of grid ``name`` in the file ``path``."""
-    return grid_value_range(read_grid(path, name), path, mode, low, high)
+def check_finite(path, name):
+    """Raise when grid ``name`` holds NaN or inf (``evalMinMax`` skips them), reading the
+    dense box one z slice at a time."""
+    grid = read_grid(path, name)
+    _check_not_empty(path, name, grid)
+    origin, shape = dense_box(grid)
+    for _k, plane in _z_slabs(grid, origin, shape):
+        if not np.isfinite(plane).all():
+            raise VolumeReadError(path, f"grid {name!r} contains non-finite values "
+                                        "(NaN or inf)")
 
 
 def sequence_value_range(paths, name, mode="minmax", low=0.5, high=99.5, progress=None):
     """The union of every file's range: one mapping for the whole animation, so the ramp
-    does not shift from frame to frame. Returns ((lo, hi), largest shape)."""
+    does not shift from frame to frame; a constant union follows :func:`constant_range`.
+    Returns ((lo, hi), largest shape)."""
     lo, hi, shape = math.inf, -math.inf, (0, 0, 0)
     for index, path in enumerate(paths):
-        (a, b), shape_i = _raw_range(read_grid(path, name), path, mode, low, high)
+        (a, b), shape_i = _grid_range(read_grid(path, name), path, mode, low, high)
         lo, hi = min(lo, a), max(hi, b)
         shape = tuple(max(s, t) for s, t in zip(shape, shape_i))
         if progress is not None:
@@ -154,7 +159,7 @@ def index_to_object(grid, path=""):
     to the Volume object's local space, as Blender and Cycles place the grid."""
     transform = grid.transform
     if not transform.isLinear:
-        raise VDBError(path, f"grid {grid.name!r} has a non-linear (frustum) transform, "
+        raise VolumeReadError(path, f"grid {grid.name!r} has a non-linear (frustum) transform, "
                              "which is not supported")
     origin = np.asarray(transform.indexToWorld((0, 0, 0)), dtype=np.float64)
     matrix = np.eye(4)
@@ -164,7 +169,7 @@ def index_to_object(grid, path=""):
         matrix[:3, axis] = np.asarray(transform.indexToWorld(tuple(unit))) - origin
     matrix[:3, 3] = origin
     if abs(np.linalg.det(matrix[:3, :3])) < 1e-30:
-        raise VDBError(path, f"grid {grid.name!r} has a degenerate transform")
+        raise VolumeReadError(path, f"grid {grid.name!r} has a degenerate transform")
     return matrix
 
 
@@ -180,9 +185,9 @@ def read_dense(path, name):
     except MemoryError:
         raise
     except Exception as error:
-        raise VDBError(path, f"cannot read the voxels of grid {name!r} ({error})") from None
+        raise VolumeReadError(path, f"cannot read the voxels of grid {name!r} ({error})") from None
     if not np.isfinite(dense).all():
-        raise VDBError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
+        raise VolumeReadError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
     return dense, origin, matrix
 
 

@@ -13,20 +13,18 @@ be there and cannot be read raises :class:`MissingVolumeData`.
 
 from dataclasses import dataclass
 import os
-import re
 
 import numpy as np
 import bpy
 
-from ..core.readers import downsample
+from ..core.file_sequence import numbered_path
+from ..core.readers import VolumeReadError, downsample
 from . import vdb
 
 # Largest edge uploaded as a 3D texture; larger volumes are downsampled with a warning.
 MAX_TEXTURE_EDGE = 1024
 
 _cache = {}
-# Index-to-object matrices of fluid domains, by file stamp and domain bounds.
-_domain_matrices = {}
 # Per-volume edge limits learned from refused texture allocations (see reduce_edge_limit).
 _edge_limits = {}
 
@@ -126,18 +124,6 @@ def sequence_frame(volume, scene_frame):
     return frame + volume.frame_offset
 
 
-def _numbered(path, number):
-    """``path`` with its last run of digits replaced by ``number`` (same padding)."""
-    directory, base = os.path.split(path)
-    stem, ext = os.path.splitext(base)
-    digits = [m for m in re.finditer(r"\d+", stem)]
-    if not digits:
-        return path
-    last = digits[-1]
-    stem = stem[:last.start()] + str(number).zfill(len(last.group())) + stem[last.end():]
-    return os.path.join(directory, stem + ext)
-
-
 def frame_file(obj, depsgraph=None, frame=None):
     """Absolute path of the file ``obj`` draws this frame, or None when nothing is due.
     ``obj`` may be original or evaluated; ``depsgraph`` gives the evaluated Volume."""
@@ -157,31 +143,31 @@ def frame_file(obj, depsgraph=None, frame=None):
                                 else frame)
         if number is None:
             return None
-        path = _numbered(volume.filepath, number)
+        path = numbered_path(volume.filepath, number)
     elif not path:
         path = volume.filepath
     return bpy.path.abspath(path, library=volume.library) if path else ""
 
 
-def domain_index_matrix(obj, path, grid_name):
+def domain_bounds(obj):
+    """(bounds min, bounds max, |scale|) of a fluid domain: what its cell mapping depends on
+    besides the cache's cell size."""
+    corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
+    scale = np.abs(np.asarray(obj.matrix_world.to_scale(), dtype=np.float64))
+    return tuple(corners.min(axis=0)), tuple(corners.max(axis=0)), tuple(scale)
+
+
+def domain_index_matrix(bounds, grid_matrix):
     """Index-to-object matrix of a Mantaflow grid: Blender maps the domain's cells onto its
     mesh bounds (cell i spans bounds_min + i·cell .. + (i+1)·cell in object space), whatever
     translation the VDB transform carries. The resolution per axis is the world size over
-    Mantaflow's cell size, as Blender derives it."""
-    corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
-    low, high = corners.min(axis=0), corners.max(axis=0)
-    scale = np.abs(np.asarray(obj.matrix_world.to_scale(), dtype=np.float64))
-    key = (path, _file_stamp(path), grid_name, tuple(low), tuple(high), tuple(scale))
-    if _domain_matrices.get(obj.name_full, (None,))[0] == key:   # no file read per redraw
-        return _domain_matrices[obj.name_full][1]
-    grid = vdb.read_grid(path, grid_name)
-    dx = float(grid.transform.voxelSize()[0])
-    world_size = (high - low) * scale
-    resolution = np.maximum(np.floor(world_size / dx + 0.5), 1.0)
+    Mantaflow's (uniform) cell size, the length of the grid transform's first axis."""
+    low, high, scale = (np.asarray(v, dtype=np.float64) for v in bounds)
+    dx = float(np.linalg.norm(grid_matrix[:3, 0]))
+    resolution = np.maximum(np.floor((high - low) * scale / dx + 0.5), 1.0)
     cell = (high - low) / resolution
     matrix = np.diag([*cell, 1.0])
     matrix[:3, 3] = low + 0.5 * cell
-    _domain_matrices[obj.name_full] = (key, matrix)
     return matrix
 
 
@@ -203,31 +189,30 @@ def _file_stamp(path):
     return (st.st_mtime_ns, st.st_size)
 
 
-def load_volume_data(owner, path, index_matrix=None):
+def load_volume_data(owner, path, domain=None, missing_hint=""):
     """:class:`VolumeData` of ``owner`` (a datablock with ``piv``) from the VDB ``path``,
-    from cache when nothing changed. ``index_matrix`` overrides the grid's own index-to-
-    object transform (fluid domains). Raises :class:`MissingVolumeData` naming the owner
-    and the file when the data cannot be read."""
+    from cache when nothing changed. ``domain`` (:func:`domain_bounds`) places the grid as
+    a fluid domain's cells instead of by its own transform. Raises
+    :class:`MissingVolumeData` naming the owner and the file when the data cannot be read."""
     settings = owner.piv
     stamp = _file_stamp(path) if path else None
     if stamp is None:
-        raise MissingVolumeData(f"{owner.name}: volume file not found: {path or '(none)'}")
+        raise MissingVolumeData(f"{owner.name}: volume file not found: {path or '(none)'}"
+                                + missing_hint)
+    if not settings.value_max > settings.value_min:
+        raise ValueError(f"{owner.name}: data maximum must be above the minimum")
     limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
-    override = None if index_matrix is None else tuple(np.round(index_matrix, 12).ravel())
     key = (path, stamp, settings.grid_name, float(settings.value_min),
-           float(settings.value_max), limit, override)
+           float(settings.value_max), limit, domain)
     data = _cache.get(owner.name_full)
     if data is not None and data.key == key:
         return data
     try:
         dense, origin, matrix = vdb.read_dense(path, settings.grid_name)
-    except vdb.VDBError as error:
+    except VolumeReadError as error:
         raise MissingVolumeData(f"{owner.name}: {error}") from None
-    if index_matrix is not None:
-        matrix = np.asarray(index_matrix, dtype=np.float64)
-    span = settings.value_max - settings.value_min
-    if not span > 0:
-        raise ValueError(f"{owner.name}: data maximum must be above the minimum")
+    if domain is not None:
+        matrix = domain_index_matrix(domain, matrix)
     data = _volume_data(dense, origin, matrix, settings, key, limit, owner.name)
     _cache[owner.name_full] = data
     return data
@@ -264,20 +249,13 @@ def load_object_data(obj, depsgraph=None):
     """:class:`VolumeData` of a drawable object for the current frame, or None when it has
     nothing to draw this frame."""
     original = getattr(obj, "original", obj)
-    owner = settings_owner(original)
     path = frame_file(original, depsgraph)
     if path is None:
         return None
-    index_matrix = None
-    if fluid_modifier(original) is not None:
-        if _file_stamp(path) is None:
-            raise MissingVolumeData(f"{original.name}: fluid cache file not found: {path} "
-                                    "(bake the domain, or check its cache folder)")
-        try:
-            index_matrix = domain_index_matrix(original, path, owner.piv.grid_name)
-        except vdb.VDBError as error:
-            raise MissingVolumeData(f"{original.name}: {error}") from None
-    return load_volume_data(owner, path, index_matrix)
+    if fluid_modifier(original) is None:
+        return load_volume_data(original.data, path)
+    return load_volume_data(original.data, path, domain_bounds(original),
+                            " (bake the domain, or check its cache folder)")
 
 
 def reduce_edge_limit(owner, shape):
@@ -292,7 +270,7 @@ def reduce_edge_limit(owner, shape):
 
 def forget(live_names=None):
     """Drop cached voxel data (all, or of datablocks no longer in ``live_names``)."""
-    for store in (_cache, _edge_limits, _domain_matrices):
+    for store in (_cache, _edge_limits):
         for name in list(store):
             if live_names is None or name not in live_names:
                 del store[name]

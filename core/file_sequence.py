@@ -28,6 +28,16 @@ def frame_parts(path):
     return directory, m.group(1), m.group(2), m.group(3), ext
 
 
+def numbered_path(path, number):
+    """``path`` with its frame number (the last run of digits) replaced by ``number``, padded
+    to the same width; ``path`` itself when it has no number."""
+    parts = frame_parts(path)
+    if parts is None:
+        return path
+    directory, prefix, digits, suffix, ext = parts
+    return os.path.join(directory, prefix + str(number).zfill(len(digits)) + suffix + ext)
+
+
 def _numbered_files(path):
     parts = frame_parts(path)
     if parts is None:

@@ -545,7 +545,7 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
             name = self.grid
         name = vdb.choose_grid(path, name or None)
         files = run
-        vdb.read_dense(path, name)   # the selected frame's voxels: fails on NaN/inf now
+        vdb.check_finite(path, name)   # the selected frame: refuse NaN/inf now, not at render
         # One range for the whole sequence, so the ramp means the same on every frame.
         (lo, hi), shape = vdb.sequence_value_range(files, name, mode, low, high)
         if max(shape) > MAX_TEXTURE_EDGE:

@@ -8,8 +8,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..blender.ramp import (RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp,
-                            volume_transfer_function)
+from ..blender.ramp import RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp
 from ..blender.tables import bake_tables, store_tables
 from ..blender import grid_choice, volume_files, volume_source
 

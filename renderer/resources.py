@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 import time
 
 import numpy as np
-import gpu
 
 from ..core import preintegration
 from ..blender.tables import SETTLE_SECONDS

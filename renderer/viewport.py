@@ -88,11 +88,14 @@ def on_depsgraph_update(_scene, depsgraph):
             tag_viewports_redraw()
         for volume in changed:
             tables.ramp_changed(volume)
-    owners = [*bpy.data.volumes, *(m for m in bpy.data.meshes if m.piv.ramp_tree is not None)]
-    tables.sync_names(owners)
-    live = {owner.name_full for owner in owners}
-    if not resources.cache.keys() <= live:
-        scene_draw.forget_deleted(live)
+    # A rename shows up as an update of the renamed datablock.
+    tables.sync_names({update.id.original for update in depsgraph.updates
+                       if isinstance(update.id, (bpy.types.Volume, bpy.types.Mesh))})
+    cached = resources.cache.keys()
+    if cached:
+        live = {block.name_full for block in (*bpy.data.volumes, *bpy.data.meshes)}
+        if not cached <= live:
+            scene_draw.forget_deleted(live)
 
 
 def register():

@@ -13,6 +13,11 @@ from addon_loader import REPO_ROOT
 EXT_TOOL = Path(bpy.utils.system_resource("SCRIPTS")) / "addons_core/bl_pkg/cli/blender_ext.py"
 
 
+# Prepended to a fresh process's script: the shared scene helpers (tools/render_helpers.py).
+RENDER_HELPERS = (f"import sys; sys.path.insert(0, {str(REPO_ROOT / 'tools')!r}); "
+                  "import render_helpers as rh\n")
+
+
 def build_extension(output_dir):
     """Fetch the manifest's wheels, validate, build; returns the zip (also validated)."""
     python = sys.executable

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import bpy
 
-from extension_tools import run_blender_python
+from extension_tools import RENDER_HELPERS, run_blender_python
 
 pytestmark = [pytest.mark.slow, pytest.mark.gpu]
 
@@ -28,25 +28,13 @@ def test_saved_blend_renders_in_a_fresh_background_process(built_extension, tmp_
         scene = bpy.context.scene
         obj = api.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25)
         api.set_ramp(obj, [0.0, 1.0], [(1.0, 0.5, 0.25, 1.0)] * 2, extinction=0.5)
-        camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-        scene.collection.objects.link(camera)
-        scene.camera = camera
-        camera.location = (0, 0, 5)
-        camera.data.type = "ORTHO"
-        camera.data.ortho_scale = 3.0
-        scene.render.engine = "PIV_RENDER"
-        scene.render.resolution_x = scene.render.resolution_y = 32
-        scene.render.resolution_percentage = 100
-        scene.render.film_transparent = True
-        scene.render.image_settings.file_format = "PNG"
-        scene.render.image_settings.color_mode = "RGBA"
-        scene.view_settings.view_transform = "Standard"
-        scene.render.filepath = "//frame_####"
+        rh.place_camera((0.0, 0.0, 5.0), ortho_scale=3.0)
+        rh.png_output(scene, 32, "//frame_####")
         bpy.ops.wm.save_mainfile()
         assert obj.data.filepath.startswith("//"), obj.data.filepath   # relative path kept
         print("saved")
     """)
-    run_blender_python(make_scene, user)
+    run_blender_python(RENDER_HELPERS + make_scene, user)
 
     render_frame = textwrap.dedent(f"""
         import bpy

@@ -16,7 +16,7 @@ import pytest
 import bpy
 
 from addon_loader import REPO_ROOT
-from extension_tools import run_blender_python
+from extension_tools import RENDER_HELPERS, run_blender_python
 
 pytestmark = [pytest.mark.slow, pytest.mark.gpu]
 
@@ -46,7 +46,7 @@ def _png(path):
     return pixels
 
 
-MAKE_SCENE = ENABLE + textwrap.dedent("""
+MAKE_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
     import numpy as np
     from bl_ext.user_default.preintegrated_volumes import api
     for obj in list(bpy.data.objects):
@@ -61,20 +61,8 @@ MAKE_SCENE = ENABLE + textwrap.dedent("""
     smoke.location = (0.0, -1.4, -2.4)
     smoke.data.piv.extinction = 8.0
     bpy.ops.piv.table_bake()
-    camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-    scene.collection.objects.link(camera)
-    scene.camera = camera
-    camera.location = (0.0, 0.0, 8.0)
-    camera.data.type = "ORTHO"
-    camera.data.ortho_scale = 6.0
-    scene.render.engine = "PIV_RENDER"
-    scene.render.resolution_x = scene.render.resolution_y = 48
-    scene.render.resolution_percentage = 100
-    scene.render.film_transparent = True
-    scene.render.image_settings.file_format = "PNG"
-    scene.render.image_settings.color_mode = "RGBA"
-    scene.view_settings.view_transform = "Standard"
-    scene.render.filepath = "//frames/frame_####"
+    rh.place_camera((0.0, 0.0, 8.0), ortho_scale=6.0)
+    rh.png_output(scene, 48, "//frames/frame_####")
     scene.frame_start, scene.frame_end = 1, 16
     bpy.ops.wm.save_as_mainfile(filepath=BLEND)
     assert fog.data.filepath.startswith("//piv_volumes/"), fog.data.filepath

@@ -62,15 +62,18 @@ def test_imported_sequence_renders_each_frames_file(addon):
     """Frame N renders file N: the plume grows, the GPU texture follows the frame, and frame
     16 matches the CPU reference of file 16 (not of file 1)."""
     from preintegrated_volumes.core import metrics
-    from preintegrated_volumes.blender import vdb
+    from preintegrated_volumes.blender.vdb import openvdb_module
     obj = _import_cache()
     piv = obj.data.piv
     assert obj.data.is_sequence and obj.data.frame_duration == 16
     assert piv.grid_name == "density"
-    # One range over all 16 frames, not frame 1's.
-    ranges = [vdb.file_value_range(_frame_file(f), "density")[0] for f in range(1, 17)]
-    assert (piv.value_min, piv.value_max) == pytest.approx(
-        (min(r[0] for r in ranges), max(r[1] for r in ranges)))
+    # One range over all 16 frames, not frame 1's: the sparse grids' background (0) and the
+    # largest value of any frame.
+    grids = [openvdb_module().read(_frame_file(f), "density") for f in range(1, 17)]
+    assert {g.background for g in grids} == {0.0}
+    high = max(g.evalMinMax()[1] for g in grids)
+    assert high > grids[0].evalMinMax()[1]
+    assert (piv.value_min, piv.value_max) == pytest.approx((0.0, high))
     rh.place_camera((0.0, -9.0, 2.4), target=(1.4, 1.4, 2.4), ortho_scale=5.5)
     scene = bpy.context.scene
     coverage, images = {}, {}
@@ -91,14 +94,7 @@ def test_animation_render_writes_the_growing_plume(addon, tmp_path):
     _import_cache()
     rh.place_camera((0.0, -9.0, 2.4), target=(1.4, 1.4, 2.4), ortho_scale=5.5)
     scene = bpy.context.scene
-    scene.render.engine = "PIV_RENDER"
-    scene.render.resolution_x = scene.render.resolution_y = 64
-    scene.render.resolution_percentage = 100
-    scene.render.film_transparent = True
-    scene.render.image_settings.file_format = "PNG"
-    scene.render.image_settings.color_mode = "RGBA"
-    scene.view_settings.view_transform = "Standard"
-    scene.render.filepath = str(tmp_path / "frame_####")
+    rh.png_output(scene, 64, tmp_path / "frame_####")
     scene.frame_start, scene.frame_end = 1, 16
     bpy.ops.render.render(animation=True)
     frames = []

@@ -108,6 +108,19 @@ def reference(obj, camera, step=None, depth=None):
                             isosurfaces=surfaces)
 
 
+def png_output(scene, size, filepath):
+    """PIV_RENDER to ``size``² RGBA PNGs at ``filepath`` on transparent film with the
+    Standard view transform, so written pixels are the renderer's premultiplied values."""
+    scene.render.engine = "PIV_RENDER"
+    scene.render.resolution_x = scene.render.resolution_y = size
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = True
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.image_settings.color_mode = "RGBA"
+    scene.view_settings.view_transform = "Standard"
+    scene.render.filepath = str(filepath)
+
+
 def output_path(name):
     """out/<name> in the repository (git-ignored), for images a person should look at."""
     from addon_loader import REPO_ROOT
