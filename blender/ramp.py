@@ -120,17 +120,6 @@ def volume_transfer_function(volume):
     return tf
 
 
-def resolved_table_size(volume):
-    """The table size in use: the setting, or for AUTO the size the ramp's stops need."""
-    setting = volume.piv.table_size
-    if setting != "AUTO":
-        return int(setting)
-    from ..core.preintegration import recommended_table_size
-    ramp = volume_ramp(volume)
-    positions = [e.position for e in ramp.elements] if ramp is not None else DEFAULT_RAMP[0]
-    return recommended_table_size(positions)
-
-
 def forget(live_names=None):
     for name in list(_tf_cache):
         if live_names is None or name not in live_names:

@@ -1,40 +1,39 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Pre-integration tables of a Blender volume as Images: baked by the operator, and kept up
-to date while the ramp is edited (fast integral-function table at once, the exact one once
-the edit settles)."""
-
-import time
+to date while the ramp is edited (from the shared table cache once the edit settles, so the
+Image holds layer 0 of exactly the stack the renderer draws)."""
 
 import numpy as np
 import bpy
 
 from ..core import render_plan
-from ..core.preintegration import build_table
+from ..core.table_cache import EDIT_SETTLE_SECONDS, baker
 from . import volume_source
-from .ramp import RAMP_TREE_PREFIX, resolved_table_size, volume_transfer_function
+from .ramp import RAMP_TREE_PREFIX, volume_transfer_function
 
-# The exact table is baked once the ramp has not changed for this long (seconds).
-SETTLE_SECONDS = 0.3
 # Without readable voxel data a table is baked for this many voxels across the object.
 FALLBACK_VOXELS = 64
+# How often a settled edit checks whether its stack is baked (seconds).
+IMAGE_POLL_SECONDS = 0.1
 
 TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
 
 
-def nominal_segment_length(obj, data=None):
-    """The length the renderer's ray caster uses: one world voxel over the sampling rate.
-    A table depends only on the ramp and this length, so without readable voxel data (file
-    missing or not yet baked) the object's size over FALLBACK_VOXELS stands in."""
+def table_range(obj, data=None):
+    """(first, last) segment lengths of the volume's stack, as the renderer plans it. A table
+    depends only on the ramp and these lengths, so without readable voxel data (file missing
+    or not yet baked) the object's size over FALLBACK_VOXELS stands in for the voxel."""
     world = np.array(obj.matrix_world)
-    rate = obj.data.piv.sampling_rate
+    piv = obj.data.piv
     if data is not None:
-        return render_plan.nominal_segment_length(data.object_matrix(world), data.voxel_size,
-                                                  rate)
-    corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
-    extent = float((corners.max(axis=0) - corners.min(axis=0)).max()) or 1.0
-    voxel = (extent / FALLBACK_VOXELS,) * 3
-    return render_plan.nominal_segment_length(world, voxel, rate)
+        matrix, voxel = data.object_matrix(world), data.voxel_size
+    else:
+        corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
+        extent = float((corners.max(axis=0) - corners.min(axis=0)).max()) or 1.0
+        matrix, voxel = world, (extent / FALLBACK_VOXELS,) * 3
+    return render_plan.table_range(piv.technique, matrix, voxel, piv.sampling_rate,
+                                   piv.ray_samples)
 
 
 def _object_data(obj):
@@ -45,26 +44,31 @@ def _object_data(obj):
         return None
 
 
+def table_request(obj, method=None):
+    """(tf, first, last, size or None for Auto, method): what the volume's stack depends on."""
+    piv = obj.data.piv
+    first, last = table_range(obj, _object_data(obj))
+    size = None if piv.table_size == "AUTO" else int(piv.table_size)
+    return volume_transfer_function(obj.data), first, last, size, method or piv.table_method
+
+
+def _iso_table(obj, size):
+    surfaces = obj.data.piv.enabled_isosurfaces()
+    if not surfaces:
+        return None
+    from ..core.isotable import build_iso_table
+    return build_iso_table([s.value for s in surfaces], [tuple(s.colour) for s in surfaces],
+                           [s.opacity for s in surfaces], size)
+
+
 def bake_tables(obj, method=None):
     """(table, iso_table or None, segment length, bake ms, tf) for the volume's current
-    settings (``method`` overrides the volume's table method)."""
-    volume = obj.data
-    piv = volume.piv
-    data = _object_data(obj)
-    tf = volume_transfer_function(volume)
-    length = nominal_segment_length(obj, data)
-    size = resolved_table_size(volume)
-    start = time.perf_counter()
-    method = (method or piv.table_method).lower()
-    table = build_table(tf, segment_length=length, size=size, method=method)
-    elapsed = (time.perf_counter() - start) * 1000.0
-    iso = None
-    surfaces = piv.enabled_isosurfaces()
-    if surfaces:
-        from ..core.isotable import build_iso_table
-        iso = build_iso_table([s.value for s in surfaces], [tuple(s.colour) for s in surfaces],
-                              [s.opacity for s in surfaces], size)
-    return table, iso, length, elapsed, tf
+    settings (``method`` overrides the volume's table method): layer 0 of the stack the
+    renderer draws, from the shared cache when it is there."""
+    request = table_request(obj, method)
+    key, stack, choice = baker.bake_now(obj.data.name_full, *request)
+    return (np.array(stack[0]), _iso_table(obj, key.size), key.lengths[0],
+            baker.bake_ms.get(key, 0.0), request[0])
 
 
 def store_image(name, rgba, image=None):
@@ -87,12 +91,12 @@ def store_image(name, rgba, image=None):
     return image
 
 
-def store_tables(obj, method=None):
-    """Bake and store the volume's table (and iso table) Images; returns (table, iso table
-    or None, segment length, bake ms, tf)."""
+def store_tables(obj, method=None, baked=None):
+    """Bake (unless ``baked`` is given) and store the volume's table (and iso table) Images;
+    returns (table, iso table or None, segment length, bake ms, tf)."""
     volume = obj.data
     piv = volume.piv
-    baked = bake_tables(obj, method)
+    baked = baked or bake_tables(obj, method)
     table, iso, _length, elapsed, _tf = baked
     piv.table_image = store_image(TABLE_IMAGE_PREFIX + volume.name, table, piv.table_image)
     if iso is not None:
@@ -126,36 +130,42 @@ def _object_of(volume):
     return next((obj for obj in bpy.data.objects if obj.data == volume), None)
 
 
-def _bake_settled():
-    """Timer: exact tables for the volumes whose ramp stopped changing."""
+def _update_settled():
+    """Timer: store the Images of volumes whose ramp stopped changing, once the baker has
+    their stack (asking it to bake when it has not); runs again while some are waiting."""
     for name in list(_pending):
-        _pending.discard(name)
-        volume = bpy.data.volumes.get(name)
+        volume = bpy.data.volumes.get(name) or bpy.data.meshes.get(name)
         obj = _object_of(volume) if volume is not None else None
-        if obj is not None:
-            try:
-                store_tables(obj)
-            except (ValueError, MemoryError):
-                pass  # the panel's next bake reports it; a timer has no one to tell
-    return None
+        if obj is None or not has_baked_image(volume):
+            _pending.discard(name)
+            continue
+        try:
+            request = table_request(obj)
+            key, choice = baker.key_for(*request)
+            stack = baker.cache.get(key)
+            if stack is None:
+                baker.submit(volume.name_full, *request)
+                continue
+            store_tables(obj, baked=(np.array(stack[0]), _iso_table(obj, key.size),
+                                     key.lengths[0], baker.bake_ms.get(key, 0.0), request[0]))
+        except (ValueError, MemoryError):
+            pass  # the panel's next bake reports it; a timer has no one to tell
+        _pending.discard(name)
+    return IMAGE_POLL_SECONDS if _pending else None
 
 
 def ramp_changed(volume):
-    """The ramp of a volume with baked Images changed: fast table now, exact when settled."""
-    obj = _object_of(volume)
-    if obj is None or not has_baked_image(volume):
+    """The ramp of a volume with baked Images changed: their update waits for the edit to
+    settle and for the stack, never blocking the edit itself."""
+    if not has_baked_image(volume):
         return
-    try:
-        store_tables(obj, method="INTEGRAL")
-    except (ValueError, MemoryError):
-        return
-    _pending.add(volume.name)
-    if bpy.app.timers.is_registered(_bake_settled):
-        bpy.app.timers.unregister(_bake_settled)
-    bpy.app.timers.register(_bake_settled, first_interval=SETTLE_SECONDS)
+    _pending.add(volume.name_full)
+    if bpy.app.timers.is_registered(_update_settled):
+        bpy.app.timers.unregister(_update_settled)
+    bpy.app.timers.register(_update_settled, first_interval=EDIT_SETTLE_SECONDS)
 
 
 def cancel_pending():
     _pending.clear()
-    if bpy.app.timers.is_registered(_bake_settled):
-        bpy.app.timers.unregister(_bake_settled)
+    if bpy.app.timers.is_registered(_update_settled):
+        bpy.app.timers.unregister(_update_settled)

@@ -76,7 +76,7 @@ from .transfer import TransferFunction
 __all__ = [
     "METHODS", "INTEGRAL_COLOURS", "build_table", "segment_rgba", "build_table_reference",
     "reference_segments", "update_table", "affected_blocks", "build_table_stack",
-    "stack_lengths", "length_bracket", "lookup_length", "partial_segment",
+    "stack_lengths", "length_bracket", "TableBuilder", "lookup_length", "partial_segment",
 ]
 
 METHODS = ("exact", "integral")
@@ -612,6 +612,26 @@ def build_table(tf, segment_length=1.0, size=256, method="exact", *,
         return _grid(tf, d, n, method, colour).rgba_block(0, n, 0, n)
 
 
+class TableBuilder:
+    """:func:`build_table` in pieces, for long bakes that report progress or stop early:
+    ``rows(r0, r1)`` returns rows ``r0:r1`` of the table, bit-identical to the same rows of
+    ``build_table`` (every entry is computed from its own scalar range)."""
+
+    def __init__(self, tf, segment_length=1.0, size=256, method="exact", *,
+                 colour=DEFAULT_INTEGRAL_COLOUR):
+        _check_tf(tf)
+        self.size = _check_size(size)
+        _check_method(method)
+        _check_colour(colour)
+        self._grid = _grid(tf, _check_length(segment_length), self.size, method, colour)
+
+    def rows(self, r0, r1):
+        if not 0 <= r0 < r1 <= self.size:
+            raise ValueError(f"rows {r0}:{r1} outside a table of {self.size}")
+        with np.errstate(all="ignore"):
+            return self._grid.rgba_block(r0, r1, 0, self.size)
+
+
 def affected_blocks(size, s_lo, s_hi):
     """Disjoint index rectangles ``(row_slice, col_slice)`` covering exactly the entries whose
     ``[min(sf, sb), max(sf, sb)]`` meets ``[s_lo, s_hi]`` (closed, slightly conservative).
@@ -682,14 +702,25 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
     The exact method needs no guard: piece lengths are ratios <= 1 of ``d``.
     Cost grows with (segments x knot intervals crossed); for millions of segments on ramps
     with many knots, a table lookup is the fast path.
+    ``segment_length`` may be an array broadcast with ``sf``/``sb`` (exact method only): one
+    call then measures several lengths at once.
     """
     _check_tf(tf)
-    d = _check_length(segment_length)
     _check_method(method)
     _check_colour(colour)
     sf = np.clip(np.asarray(sf, dtype=np.float64), 0.0, 1.0)
     sb = np.clip(np.asarray(sb, dtype=np.float64), 0.0, 1.0)
-    sf, sb = np.broadcast_arrays(sf, sb)
+    if np.ndim(segment_length) == 0:
+        d = _check_length(segment_length)
+        sf, sb = np.broadcast_arrays(sf, sb)
+    else:
+        if method != "exact":
+            raise ValueError("per-segment lengths need method='exact'")
+        d = np.asarray(segment_length, dtype=np.float64)
+        if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
+            raise ValueError("segment lengths must be finite and > 0")
+        sf, sb, d = np.broadcast_arrays(sf, sb, d)
+        d = d.ravel()
     shape = sf.shape
     sf, sb = sf.ravel(), sb.ravel()
     with np.errstate(all="ignore"):
@@ -729,7 +760,7 @@ def _exact_segments(k, sf, sb, d):
             idx = np.nonzero(mask)[0]
             if idx.size == 0:
                 continue
-            length = d * k.width[j] / ds_safe[idx]
+            length = (d if np.ndim(d) == 0 else d[idx]) * k.width[j] / ds_safe[idx]
             fi, bi = (j, j + 1) if direction == "up" else (j + 1, j)
             ones = np.ones(idx.size)
             pc, pa = _piece(k.model, length, k.tau[fi] * ones, k.tau[bi] * ones,
@@ -745,7 +776,7 @@ def _exact_segments(k, sf, sb, d):
     diag = ds == 0.0
     if np.any(diag):
         tau, col = k.point(sf[diag])
-        hc, ha = _homogeneous(k.model, d, tau, col)
+        hc, ha = _homogeneous(k.model, d if np.ndim(d) == 0 else d[diag], tau, col)
         acc_c[diag], acc_a[diag] = hc, ha
     return acc_c, acc_a
 
@@ -980,25 +1011,3 @@ def lookup_length(stack, lengths, d, rule="ratio"):
         lo = partial_segment(stack[k].astype(np.float64), d / lengths[k])
         hi = partial_segment(stack[k + 1].astype(np.float64), d / lengths[k + 1])
     return ((1.0 - w) * lo + w * hi).astype(stack.dtype)
-
-
-def recommended_table_size(stop_positions, cells_per_gap=4, minimum=128, maximum=1024):
-    """Table size for a ramp: at least ``cells_per_gap`` table cells across its narrowest
-    interval between distinct stops, as a power of two in [minimum, maximum].
-
-    The bilinear interpolation between table entries is what limits a pre-integrated image
-    once the sampling rate is high: on the Fig. 10 ramp (24 random stops) at 256³ voxels the
-    RMSE floor is 2.6e-4 with 256², 6.7e-5 with 512² and 2.4e-5 with 1024² (second order),
-    whatever the sampling rate. Curved interpolations count their stops, not their sampled
-    knots: a table cell only has to be as fine as the features the artist placed.
-    """
-    positions = np.unique(np.asarray(stop_positions, dtype=np.float64).ravel())
-    if positions.size and not np.all(np.isfinite(positions)):
-        raise ValueError("stop positions must be finite")
-    gaps = np.diff(positions)
-    gaps = gaps[gaps > 1e-9]
-    if gaps.size == 0:
-        return int(minimum)
-    wanted = cells_per_gap / gaps.min() + 1
-    size = 2 ** int(math.ceil(math.log2(wanted)))
-    return int(min(max(size, minimum), maximum))

@@ -12,7 +12,10 @@ differ only in how the ray is cut into segments:
 
 Lengths that vary are served by a small stack of pre-integration tables over length
 (``TableLengths``); the shader rescales the two nearest layers to the exact length with the
-partial-segment rule and blends them.
+partial-segment rule and blends them. The range a stack covers (``table_range``) depends on
+the volume and the technique, never on the camera: zooming, another lens or a resized
+viewport re-bakes nothing. Lengths past the range's end (far off-axis perspective rays) are
+rescaled from the last layer; ``core.table_plan`` measures the error of that rule.
 
 Plane functions are given in object space, ``q(p) = dot(plane[:3], p) + plane[3]``, scaled so
 that ``q`` is a world-space distance along the plane normal; slabs are numbered from the
@@ -26,14 +29,15 @@ import numpy as np
 
 TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
 
-# Length-stack resolution: neighbouring layers differ by at most this fraction of the base
-# length. Both neighbours are rescaled to the exact length before blending (the "ratio" rule
-# of core.preintegration.lookup_length), so 4 layers over sqrt(3) give the same Fig. 10
-# errors as 7 (RMSE 2.70e-3 either way) at half the bake time.
+# Length ranges of the stacks, as multiples of the base length. Object-aligned slabs (and the
+# ray caster's voxel planes) are crossed over at most sqrt(3) spacings by a ray towards the
+# box centre when the best axis is chosen; 2 leaves room for perspective rays up to ~30 deg
+# off that ray. View-aligned slabs: 1/cos of the ray's angle to the view axis, 1.5 covers
+# 48 deg (a 24 mm lens's corners).
+OBJECT_SLAB_MAX_STRETCH = 2.0
+VIEW_SLAB_MAX_STRETCH = 1.5
+# The layer spacing when a plan is drawn without a chosen stack (the CPU model of tests).
 LAYER_STEP = 0.25
-# Object-aligned slabs are crossed over at most sqrt(3) spacings when the best axis is chosen;
-# perspective rays off the centre can exceed it slightly, handled by rescaling the last layer.
-OBJECT_SLAB_MAX_STRETCH = math.sqrt(3.0)
 
 
 @dataclass(frozen=True)
@@ -45,12 +49,27 @@ class TableLengths:
     def lengths(self):
         return self.first + self.spacing * np.arange(self.count)
 
+    @classmethod
+    def of(cls, lengths):
+        """From ascending, evenly spaced lengths (a ``table_plan.TableChoice``'s)."""
+        lengths = tuple(float(v) for v in lengths)
+        spacing = lengths[1] - lengths[0] if len(lengths) > 1 else 0.0
+        return cls(lengths[0], spacing, len(lengths))
+
+    @classmethod
+    def spanning(cls, first, last, step=LAYER_STEP):
+        """Layers from ``first`` to ``last`` no more than ``step``·first apart."""
+        if last <= first * (1.0 + 1e-6):
+            return cls(first, 0.0, 1)
+        count = int(math.ceil((last / first - 1.0) / step)) + 1
+        return cls(first, (last - first) / (count - 1), count)
+
 
 @dataclass(frozen=True)
 class FramePlan:
     technique: str
     segment_length: float        # nominal d, world units
-    table: TableLengths
+    table_range: tuple           # (first, last) segment lengths the table stack must serve
     slab_plane: tuple = (0.0, 0.0, 0.0, 0.0)
     farthest_front: float = 0.0  # q of the farthest slab's front plane
     slab_spacing: float = 0.0    # in q units (world distance)
@@ -77,14 +96,6 @@ def nominal_segment_length(object_matrix, voxel_size, sampling_rate):
     return float(world_voxel_lengths(object_matrix, voxel_size).min() / sampling_rate)
 
 
-def _stretch_layers(base, max_stretch):
-    """Layers from ``base`` to ``base * max_stretch`` no more than LAYER_STEP·base apart."""
-    if max_stretch <= 1.0 + 1e-6:
-        return TableLengths(base, 0.0, 1)
-    count = int(math.ceil((max_stretch - 1.0) / LAYER_STEP)) + 1
-    return TableLengths(base, base * (max_stretch - 1.0) / (count - 1), count)
-
-
 def _view_axis(camera, centre_world):
     """Unit direction the slabs must face: forward for orthographic, eye->centre otherwise."""
     forward = camera.forward
@@ -96,17 +107,25 @@ def _view_axis(camera, centre_world):
     return forward
 
 
-def _max_off_axis_stretch(camera):
-    """1/cos of the widest angle between a pixel ray and the forward axis."""
-    if camera.is_orthographic:
-        return 1.0
-    corners = np.array([[x, y] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
-    near = camera.unproject_ndc(np.c_[corners, -np.ones(4)])
-    far = camera.unproject_ndc(np.c_[corners, np.ones(4)])
-    directions = far - near
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    cosines = directions @ camera.forward
-    return float(1.0 / max(cosines.min(), 1e-3))
+def _axis_spacings(object_matrix, voxel_size, sampling_rate):
+    """World spacing of the planes through voxel centres along each object axis."""
+    gradients = np.linalg.inv(np.asarray(object_matrix, dtype=np.float64))[:3, :3]
+    return (np.asarray(voxel_size, dtype=np.float64) / sampling_rate
+            / np.linalg.norm(gradients, axis=1))
+
+
+def table_range(technique, object_matrix, voxel_size, sampling_rate=1.0, ray_samples="RAY"):
+    """(first, last) segment lengths a technique's table stack serves for this volume,
+    independent of the camera (so a camera change never re-bakes)."""
+    if technique not in TECHNIQUES:
+        raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
+    d = nominal_segment_length(object_matrix, voxel_size, sampling_rate)
+    if technique == "RAYCAST" and ray_samples == "RAY":
+        return d, d
+    if technique == "VIEW_SLABS":
+        return d, d * VIEW_SLAB_MAX_STRETCH
+    spacings = _axis_spacings(object_matrix, voxel_size, sampling_rate)
+    return float(spacings.min()), float(spacings.max() * OBJECT_SLAB_MAX_STRETCH)
 
 
 def _slab_range(plane, corners_object, spacing, anchor):
@@ -137,11 +156,11 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     centre_world = world_corners.mean(axis=0)
     diagonal = float(np.linalg.norm(world_corners.max(axis=0) - world_corners.min(axis=0)))
 
-    if technique == "RAYCAST" and ray_samples == "RAY":
-        return FramePlan(technique, d, TableLengths(d, 0.0, 1),
-                         max_segments=int(math.ceil(diagonal / d)) + 2)
     if ray_samples not in ("RAY", "VOXEL_PLANES"):
         raise ValueError(f"unknown ray_samples {ray_samples!r}")
+    lengths = table_range(technique, object_matrix, voxel_size, sampling_rate, ray_samples)
+    if technique == "RAYCAST" and ray_samples == "RAY":
+        return FramePlan(technique, d, lengths, max_segments=int(math.ceil(diagonal / d)) + 2)
 
     world_to_object = np.linalg.inv(object_matrix)
     if technique == "VIEW_SLABS":
@@ -150,8 +169,7 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
         plane = np.concatenate([object_matrix[:3, :3].T @ forward,
                                 [forward @ (object_matrix[:3, 3] - camera.eye)]])
         far_front, count = _slab_range(plane, corners, d, 0.0)
-        table = _stretch_layers(d, _max_off_axis_stretch(camera))
-        return FramePlan(technique, d, table, tuple(plane), far_front, d, count)
+        return FramePlan(technique, d, lengths, tuple(plane), far_front, d, count)
 
     # OBJECT_SLABS: the stack whose planes face the viewer most directly.
     view_axis = _view_axis(camera, centre_world)
@@ -166,14 +184,12 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     first_centre = box_min[axis] + 0.5 * voxel_size[axis]
     anchor = plane[axis] * first_centre            # slices pass through voxel centres
     far_front, count = _slab_range(plane, corners, spacing, anchor)
-    stretch = min(OBJECT_SLAB_MAX_STRETCH * _max_off_axis_stretch(camera), 3.0)
-    table = _stretch_layers(spacing, stretch)
     if technique == "RAYCAST":
         # Same planes, marched per pixel: slab_count 0, segments capped at the stack's
         # longest length where a ray runs nearly parallel to the planes.
-        return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, 0,
+        return FramePlan(technique, spacing, lengths, tuple(plane), far_front, spacing, 0,
                          max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4)
-    return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, count)
+    return FramePlan(technique, spacing, lengths, tuple(plane), far_front, spacing, count)
 
 
 def screen_rectangle(view_projection, object_matrix, box_min, box_size, margin_pixels,

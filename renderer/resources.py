@@ -2,23 +2,33 @@
 """GPU resources per volume datablock, rebuilt only when their inputs change.
 
 Each texture has a key of exactly what it depends on: the scalar texture on the voxel data,
-the pre-integration table on the transfer function, table size/method and the length stack,
-the pre-classified texture on data and transfer function. Only what the chosen
-classification uses is built ("model only what a scene needs").
+the pre-integration table on its ``core.table_cache.TableKey``, the pre-classified texture on
+data and transfer function. Only what the chosen classification uses is built ("model only
+what a scene needs").
+
+Pre-integration tables come from ``core.table_cache.baker``. Final renders wait for the exact
+stack (baked on the worker while the other textures upload). The viewport never waits: until
+the stack for the current ramp is ready it draws a provisional one-layer table with the fast
+integral-function method, at most PROVISIONAL_MAX_SIZE², updated locally from the previous
+provisional table where the edit allows (a few ms), and the worker bakes the exact stack once
+the ramp has been still for EDIT_SETTLE_SECONDS.
 """
 
 from dataclasses import dataclass, field
-import time
 
 import numpy as np
 
 from ..core import preintegration
-from ..blender.tables import SETTLE_SECONDS
+from ..core.render_plan import TableLengths
+from ..core.table_cache import EDIT_SETTLE_SECONDS, TableKey, baker
 from .textures import float_texture, table_stack_texture, table_texture, volume_texture
 
 
 def clock():
-    return time.monotonic()
+    return baker.clock()
+
+
+PROVISIONAL_MAX_SIZE = 256
 
 
 # Post-classification reads the transfer function from a 1D lookup this fine, so its error
@@ -43,11 +53,6 @@ def effective_mode(settings):
 def scalar_format(table_size):
     """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser."""
     return "R16F" if table_size <= 256 else "R32F"
-
-
-def table_stack(tf, lengths, size, method):
-    return np.stack([preintegration.build_table(tf, segment_length=float(length), size=size,
-                                                method=method) for length in lengths])
 
 
 def transfer_function_texture(tf, samples=TRANSFER_FUNCTION_SAMPLES):
@@ -96,6 +101,8 @@ class VolumeTextures:
     box_min: tuple = (0.0, 0.0, 0.0)
     box_size: tuple = (1.0, 1.0, 1.0)
     table_size: int = 256
+    table_lengths: TableLengths = None   # layers of the table texture in use
+    table_choice: object = None          # core.table_plan.TableChoice of the exact stack
     plan: object = None
     scalar: object = None
     classified: object = None
@@ -106,16 +113,15 @@ class VolumeTextures:
     iso_table_size: int = 256
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
-    table_method: str = ""       # method of the table in use (INTEGRAL while editing)
-    wanted_method: str = ""      # what the settings ask for; differs while provisional
+    table_method: str = ""       # method of the table in use (INTEGRAL while provisional)
+    provisional: bool = False    # a fast table stands in until the exact stack is baked
+    bake_progress: float = None  # fraction of the exact stack baked, None when not baking
+    warning: str = None          # why the exact stack could not be baked
     last_digest: str = None
     last_change: float = -1e9
     gpu_bytes: dict = field(default_factory=dict)
-
-    @property
-    def provisional(self):
-        """A fast table stands in for the exact one until the edit settles."""
-        return self.table is not None and self.table_method != self.wanted_method
+    _provisional_tf: object = None
+    _provisional_table: object = None
 
     def _refresh(self, name, key, build, nbytes):
         if self.keys.get(name) != key:
@@ -129,45 +135,97 @@ class VolumeTextures:
             self.keys[name] = key
             self.gpu_bytes[name] = nbytes
 
-    def _update_table(self, tf, settings, plan, interactive):
-        """Bake the table stack when its inputs change. Interactively (the viewport), an
-        exact table is first replaced by the fast integral-function one while the transfer
-        function keeps changing, and baked exactly once it has been still for
-        SETTLE_SECONDS (paper §6); final renders always bake what the settings ask for."""
-        lengths = tuple(np.round(plan.table.lengths(), 9))
-        wanted = self.wanted_method = settings.table_method
+    def _use_stack(self, key, stack, choice):
+        self._refresh("table", key, lambda: table_stack_texture(stack), key.nbytes)
+        self.table_size, self.table_lengths = key.size, TableLengths.of(key.lengths)
+        self.table_choice, self.table_method = choice, key.method.upper()
+        self.table_bake_ms = baker.bake_ms.get(key, self.table_bake_ms)
+        self.provisional, self.bake_progress, self.warning = False, None, None
+
+    def _table_request(self, tf, settings, plan):
+        first, last = plan.table_range
+        size = None if settings.table_size == "AUTO" else int(settings.table_size)
+        return tf, first, last, size, settings.table_method
+
+    def _start_table(self, tf, settings, plan, owner, interactive):
+        """Final renders: choose the stack and start its bake; returns what
+        ``_finish_table`` waits for. The viewport: whatever is ready now (see module)."""
+        request = self._table_request(tf, settings, plan)
+        if not interactive:
+            key, choice = baker.key_for(*request)
+            self.table_size = key.size
+            stack = baker.cache.get(key)
+            if stack is not None:
+                return key, stack, choice
+            return key, baker.submit(owner, *request), choice
         digest = tf.digest()
         now = clock()
         if digest != self.last_digest:
             if self.last_digest is not None:
                 self.last_change = now
             self.last_digest = digest
-        method = wanted
-        if (interactive and wanted == "EXACT" and self.keys.get("table") is not None
-                and now - self.last_change < SETTLE_SECONDS):
-            method = "INTEGRAL"
-        key = (digest, self.table_size, method, lengths)
-        if self.keys.get("table") == key:
-            return
+        choice = baker.choices.get(*request[:4], request[4].lower())
+        if choice is not None:
+            key = TableKey.of(tf, choice.size, request[4], choice.lengths)
+            stack = baker.cache.get(key)
+            if stack is not None:
+                if self.keys.get("table") != key:
+                    self._use_stack(key, stack, choice)
+                return None
+        editing = now - self.last_change < EDIT_SETTLE_SECONDS
+        pending = baker.submit(owner, *request, delay=EDIT_SETTLE_SECONDS if editing else 0.0)
+        self.bake_progress = pending.progress
+        self.warning = baker.error(owner)
+        current = self.keys.get("table")
+        if current is not None and current.digest == digest:
+            return None   # same ramp, other lengths or size: the old stack serves meanwhile
+        self._provisional_stack(tf, request[1])
+        return None
 
-        def bake():
-            start = time.perf_counter()
-            stack = table_stack(tf, lengths, self.table_size, method.lower())
-            self.table_bake_ms = (time.perf_counter() - start) * 1000.0
-            self.table_method = method
-            return table_stack_texture(stack)
+    def _provisional_stack(self, tf, length):
+        """One integral-method layer at ``length``: a local update of the last provisional
+        table when only part of the ramp changed, else a full (fast) build."""
+        size = min(self.table_size or 128, PROVISIONAL_MAX_SIZE)
+        key = TableKey.of(tf, size, "integral", (length,))
+        previous, previous_tf = self._provisional_table, self._provisional_tf
+        if (previous is not None and previous.shape[0] == size
+                and self.keys.get("table") is not None
+                and self.keys["table"].lengths == key.lengths):
+            changed = tf.changed_range(previous_tf)
+            table = previous.copy()
+            if changed is not None:
+                preintegration.update_table(table, tf, length, *changed, method="integral")
+        else:
+            table = preintegration.build_table(tf, length, size, "integral")
+        self._provisional_table, self._provisional_tf = table, tf
+        self._refresh("table", key, lambda: table_stack_texture(table[None]), key.nbytes)
+        self.table_size, self.table_lengths = size, TableLengths(length, 0.0, 1)
+        self.table_method, self.provisional = "INTEGRAL", True
 
-        self._refresh("table", key, bake, len(lengths) * self.table_size ** 2 * 16)
+    def _finish_table(self, started, owner):
+        key, stack_or_request, choice = started
+        if isinstance(stack_or_request, np.ndarray):
+            stack = stack_or_request
+        else:
+            stack_or_request.done.wait()
+            stack = baker.cache.get(key)
+            if stack is None:   # failed or cancelled: bake here, errors raise
+                key, stack, choice = baker.bake_now(owner, *self._pending_request)
+        self._use_stack(key, stack, choice)
 
-    def update(self, data, tf, settings, plan, table_size, interactive=False):
+    def update(self, data, tf, settings, plan, owner="", interactive=False):
         """Rebuild whatever the inputs changed; cheap when nothing did. ``interactive``:
-        drawing for the viewport, where a fast provisional table is fine while editing."""
+        drawing for the viewport, which never waits for a table bake. ``owner``: the name
+        table bakes are tracked under (the datablock's ``name_full``)."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
-        self.table_size = int(table_size)
         classification = settings.classification
         mode = effective_mode(settings)
         voxels = data.scalar.size
+        started = None
+        if mode != "ISOSURFACES" and classification == "PRE_INTEGRATED":
+            self._pending_request = self._table_request(tf, settings, plan)
+            started = self._start_table(tf, settings, plan, owner, interactive)
         if classification == "PRE_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("classified", (data.key, tf.digest()),
                           lambda: classified_texture(data.scalar, tf), voxels * 16)
@@ -184,13 +242,11 @@ class VolumeTextures:
             self._refresh("iso", key,
                           lambda: iso_textures(key[0], self.iso_table_size),
                           self.iso_table_size ** 2 * 20)
-        if mode == "ISOSURFACES":
-            return self
-        if classification == "PRE_INTEGRATED":
-            self._update_table(tf, settings, plan, interactive)
-        elif classification == "POST_CLASSIFIED":
+        if classification == "POST_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("transfer_function", tf.digest(),
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
+        if started is not None:
+            self._finish_table(started, owner)
         return self
 
     def free(self):
@@ -198,6 +254,7 @@ class VolumeTextures:
             setattr(self, name, None)
         self.keys.clear()
         self.gpu_bytes.clear()
+        self._provisional_table = self._provisional_tf = None
 
 
 class ResourceCache:
@@ -205,6 +262,9 @@ class ResourceCache:
 
     def __init__(self):
         self._entries = {}
+
+    def get(self, key):
+        return self._entries.get(key)
 
     def textures_for(self, key):
         entry = self._entries.get(key)

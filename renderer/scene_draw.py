@@ -11,7 +11,7 @@ from mathutils import Matrix
 from ..core import render_plan
 from ..core.camera import Camera
 from ..blender import volume_source
-from ..blender.ramp import resolved_table_size, volume_transfer_function
+from ..blender.ramp import volume_transfer_function
 from . import resources, volume_draw
 
 
@@ -53,7 +53,8 @@ class FrameStats:
     gpu_bytes = 0
     table_bake_ms = 0.0
     table_method = ""
-    provisional = False   # some volume shows a fast table until its ramp edit settles
+    provisional = False   # some volume shows a fast table until its exact stack is baked
+    bake_progress = None  # fraction of the exact stacks being baked, None when none is
     warnings = ()
     missing = ()          # volumes not drawn because their data cannot be read
 
@@ -73,8 +74,8 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
                 settings.technique, camera, matrix, data.box_min, data.box_size,
                 data.voxel_size, settings.sampling_rate, settings.ray_samples)
             textures = resources.cache.textures_for(volume.name_full).update(
-                data, volume_transfer_function(volume), settings, plan,
-                resolved_table_size(volume), interactive)
+                data, volume_transfer_function(volume), settings, plan, volume.name_full,
+                interactive)
         except volume_source.MissingVolumeData as error:
             missing.append(str(error))
             return None
@@ -89,6 +90,8 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
                             f"({error}); drawn at half resolution")
             continue
         warnings.extend(data.warnings)
+        if textures.warning:
+            warnings.append(f"{volume.name}: {textures.warning}")
         return textures, matrix
 
 
@@ -102,6 +105,7 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     gpu_bytes = 0
     bake_ms = 0.0
     FrameStats.provisional = False
+    progress = []
     for obj, volume, world in items:
         settings = volume.piv
         mode = resources.effective_mode(settings)
@@ -116,11 +120,14 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
                                 light_direction(settings, depsgraph, matrix))
         gpu_bytes += sum(textures.gpu_bytes.values())
         FrameStats.provisional |= textures.provisional
+        if textures.bake_progress is not None:
+            progress.append(textures.bake_progress)
         if textures.table_bake_ms >= bake_ms:
             bake_ms, FrameStats.table_method = textures.table_bake_ms, textures.table_method
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
     FrameStats.warnings = tuple(missing + warnings)
     FrameStats.missing = tuple(missing)
+    FrameStats.bake_progress = min(progress) if progress else None
     if report is not None:
         for warning in warnings:
             report({"WARNING"}, warning)

@@ -7,6 +7,7 @@ import bpy
 import gpu
 
 from ..core.camera import Camera
+from ..core.table_cache import baker
 from .. import gpu_shaders
 from ..blender import tables, volume_source
 from . import resources, scene_draw
@@ -39,26 +40,33 @@ def draw_view(depsgraph, view_matrix, window_matrix, width, height, view_layer=N
                     width, height)
     depth = _scene_depth_texture(width, height)
     scene_draw.draw_volumes(depsgraph, camera, depth, view_layer=view_layer, interactive=True)
-    if scene_draw.FrameStats.provisional:
-        schedule_settle_redraw()
+    if baker.busy() or scene_draw.FrameStats.provisional:
+        watch_baker()
 
 
-def _redraw_after_settle():
-    tag_viewports_redraw()
-    return None   # one shot
+POLL_SECONDS = 0.05
+_seen_finished = None
 
 
-def schedule_settle_redraw():
-    """Redraw once a ramp edit has settled, so the exact table replaces the provisional one
-    without user action."""
-    cancel_settle_redraw()
-    bpy.app.timers.register(_redraw_after_settle,
-                            first_interval=resources.SETTLE_SECONDS + 0.05)
+def _poll_baker():
+    """Timer while the table baker works: redraw when a stack is done (it replaces the
+    provisional table) and while progress changes (the statistics panel shows it)."""
+    global _seen_finished
+    busy = baker.busy()
+    if baker.finished != _seen_finished or busy:
+        _seen_finished = baker.finished
+        tag_viewports_redraw()
+    return POLL_SECONDS if busy else None
 
 
-def cancel_settle_redraw():
-    if bpy.app.timers.is_registered(_redraw_after_settle):
-        bpy.app.timers.unregister(_redraw_after_settle)
+def watch_baker():
+    if not bpy.app.timers.is_registered(_poll_baker):
+        bpy.app.timers.register(_poll_baker, first_interval=POLL_SECONDS)
+
+
+def stop_watching_baker():
+    if bpy.app.timers.is_registered(_poll_baker):
+        bpy.app.timers.unregister(_poll_baker)
 
 
 def tag_viewports_redraw():
@@ -113,7 +121,11 @@ def unregister():
     if on_depsgraph_update in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
     tables.cancel_pending()
-    cancel_settle_redraw()
+    stop_watching_baker()
+    baker.stop()
+    baker.cache.clear()
+    baker.choices.clear()
+    baker.forget()
     resources.cache.clear()
     volume_source.forget()
     gpu_shaders.clear_cache()

@@ -18,9 +18,12 @@ def _column_major(matrix):
 
 def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitter,
                 lighting=(0.2, 0.7, 0.3, 32.0), light_direction=None, two_sided=True,
-                iso_table_size=256):
+                iso_table_size=256, table_lengths=None):
     """The VolumeParams uniform block (std140: mat4s and vec4s only) as float32.
-    ``light_direction`` is a world vector toward the light, None for a headlight."""
+    ``light_direction`` is a world vector toward the light, None for a headlight.
+    ``table_lengths``: the layers of the bound table stack (default: the plan's range at
+    render_plan.LAYER_STEP)."""
+    lengths = table_lengths or render_plan.TableLengths.spanning(*plan.table_range)
     world_to_object = np.linalg.inv(np.asarray(object_matrix, dtype=np.float64))
     values = np.concatenate([
         _column_major(np.linalg.inv(camera.view_projection)),
@@ -29,8 +32,8 @@ def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitt
         [*box_min, 0.0],
         [*box_size, 0.0],
         [camera.width, camera.height, EARLY_TERMINATION_ALPHA, plan.max_segments],
-        [plan.segment_length, 1.0 if jitter else 0.0, plan.table.count, 0.0],
-        [plan.table.first, plan.table.spacing or 1.0, table_size, 0.0],
+        [plan.segment_length, 1.0 if jitter else 0.0, lengths.count, 0.0],
+        [lengths.first, lengths.spacing or 1.0, table_size, 0.0],
         list(plan.slab_plane),
         [plan.farthest_front, plan.slab_spacing, plan.slab_count, 0.0],
         list(lighting),
@@ -54,7 +57,7 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth, mode="DV
                          textures.table_size, settings.jitter,
                          (settings.ambient, settings.diffuse, settings.specular,
                           settings.shininess), light_direction, settings.two_sided,
-                         textures.iso_table_size)
+                         textures.iso_table_size, textures.table_lengths)
     ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", params.size, params))
     x0, y0, x1, y1 = render_plan.screen_rectangle(
         camera.view_projection, object_matrix, textures.box_min, textures.box_size, 2,

@@ -592,12 +592,3 @@ def test_exact_1024_is_finite_and_agrees_with_256():
     np.testing.assert_allclose(big[::4, ::4], small, atol=1e-6)
 
 
-def test_recommended_table_size_resolves_the_narrowest_interval():
-    from core.preintegration import recommended_table_size
-    assert recommended_table_size([0.0, 1.0]) == 128                 # the minimum
-    assert recommended_table_size([0.0, 0.3, 0.6, 1.0]) == 128
-    assert recommended_table_size([0.0, 0.34, 0.36, 1.0]) == 256     # 4 cells over 0.02
-    assert recommended_table_size([0.0, 0.5, 0.505, 1.0]) == 1024    # the maximum
-    assert recommended_table_size([0.2, 0.2, 0.2]) == 128            # ties are one stop
-    with pytest.raises(ValueError):
-        recommended_table_size([0.0, float("nan")])

@@ -318,11 +318,15 @@ def test_viewport_path_matches_the_render_engine(addon, gpu_run):
     np.testing.assert_allclose(viewport_image, rendered, atol=1e-5)
 
 
-def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu_run,
-                                                                       monkeypatch):
-    """Interactive drawing: a ramp edit soon after the previous one bakes the integral-function
-    table (fast); once the ramp has been still for SETTLE_SECONDS the exact table replaces it.
-    Final renders always use the requested method."""
+def test_viewport_never_waits_for_a_bake_and_a_camera_change_bakes_nothing(addon, gpu_run,
+                                                                        monkeypatch):
+    """Interactive drawing: while a ramp is dragged each redraw shows a provisional one-layer
+    integral-function table (a local update, bit-identical to a full build) and the exact
+    stack is baked on the worker; once it is there the viewport draws exactly what a final
+    render draws. Zooming (another projection) re-bakes nothing."""
+    from preintegrated_volumes.core.preintegration import build_table
+    from preintegrated_volumes.core.table_cache import baker
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
     from preintegrated_volumes.renderer import resources, viewport
     from preintegrated_volumes.renderer.offscreen import render_to_array
     from mathutils import Matrix
@@ -330,36 +334,45 @@ def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu
     monkeypatch.setattr(resources, "clock", lambda: now[0])
     obj = rh.add_volume(np.linspace(0, 1, 512, dtype=np.float32).reshape(8, 8, 8),
                         voxel_size=0.25, ramp=rh.linear_ramp((1.0, 0.0, 0.0)), extinction=1.0)
-    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    rh.place_camera((0, 0, 5), lens=50.0)
     _pixels, camera = rh.render(16, 16)
     ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
 
-    def draw_interactive():
+    def draw_interactive(projection):
         depsgraph = bpy.context.evaluated_depsgraph_get()
 
         def draw(targets):   # the draw handler's own path
             with targets.opaque.bind():
                 viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
-                                   Matrix(camera.projection_matrix.tolist()), 16, 16)
+                                   Matrix(projection.tolist()), 16, 16)
         return render_to_array(16, 16, draw)
 
     textures = resources.cache.textures_for(obj.data.name_full)
-    assert textures.table_method == "EXACT"
-    methods = []
-    for step, green in enumerate((0.2, 0.4, 0.6)):      # a drag: edits 50 ms apart
+    assert textures.table_method == "EXACT" and not textures.provisional
+    for green in (0.2, 0.4, 0.6):      # a drag: edits 50 ms apart
         now[0] += 0.05
         ramp.elements[1].color = (1.0, green, 0.0, 1.0)
-        gpu_run(draw_interactive)
-        methods.append(textures.table_method)
-    assert methods == ["INTEGRAL"] * 3
-    assert textures.provisional
-    assert bpy.app.timers.is_registered(viewport._redraw_after_settle)
-    now[0] += resources.SETTLE_SECONDS + 0.01            # the edit settles
-    gpu_run(draw_interactive)
+        gpu_run(lambda: draw_interactive(camera.projection_matrix))
+        assert textures.table_method == "INTEGRAL" and textures.provisional
+        assert textures.table_lengths.count == 1
+        tf = volume_transfer_function(obj.data)
+        np.testing.assert_array_equal(
+            textures._provisional_table,
+            build_table(tf, textures.table_lengths.first, textures.table_size, "integral"))
+    assert bpy.app.timers.is_registered(viewport._poll_baker)
+    assert baker.wait_idle(30.0)
+    image = gpu_run(lambda: draw_interactive(camera.projection_matrix))
     assert textures.table_method == "EXACT" and not textures.provisional
-    ramp.elements[1].color = (1.0, 1.0, 0.0, 1.0)
-    rh.render(16, 16)                                    # a final render never settles for less
-    assert textures.table_method == "EXACT"
+    rendered, _camera = rh.render(16, 16)
+    np.testing.assert_allclose(image, rendered, atol=1e-5)
+    finished = baker.finished
+    wider = camera.projection_matrix.copy()
+    wider[0, 0] *= 0.7
+    wider[1, 1] *= 0.7                 # a 35 mm lens instead of 50 mm
+    gpu_run(lambda: draw_interactive(wider))
+    assert not baker.busy() and baker.finished == finished
+    assert textures.table_method == "EXACT" and not textures.provisional
+    viewport.stop_watching_baker()
 
 
 def test_voxel_plane_ray_caster_cuts_rays_like_the_object_aligned_stack(addon):

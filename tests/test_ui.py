@@ -2,6 +2,8 @@
 against RNA), the operators change what they say and nothing else, bake/export match the
 core tables, and a saved .blend renders identically after reopening."""
 
+import threading
+
 import numpy as np
 import pytest
 import bpy
@@ -216,26 +218,29 @@ def test_save_and_reopen_renders_identically(addon, tmp_path):
     np.testing.assert_array_equal(after, before)
 
 
-def test_editing_the_ramp_rebakes_the_baked_images(addon, monkeypatch):
-    """Once a table Image exists, ramp edits update it: integral-function table at once, the
-    exact one when the settle timer fires."""
+def test_editing_the_ramp_rebakes_the_baked_images(addon):
+    """Once a table Image exists, ramp edits update it without blocking the edit: when the
+    edit has settled and the baker has the stack, the Image holds its layer 0 exactly."""
     from preintegrated_volumes.blender import tables
     from preintegrated_volumes.blender.ramp import volume_transfer_function
     from preintegrated_volumes.core.preintegration import build_table
+    from preintegrated_volumes.core.table_cache import baker
     obj = _volume(table_size="64")
     bpy.ops.piv.table_bake()
+    image = bpy.data.images["PIV Table " + obj.data.name]
+    before = np.array(image.pixels[:], dtype=np.float32)
     ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
     ramp.elements[1].color = (0.0, 0.3, 1.0, 0.7)
     bpy.context.view_layer.update()                   # the depsgraph handler sees the edit
-    image = bpy.data.images["PIV Table " + obj.data.name]
+    np.testing.assert_array_equal(np.array(image.pixels[:], dtype=np.float32), before)
+    assert bpy.app.timers.is_registered(tables._update_settled)
+    assert tables._update_settled() == tables.IMAGE_POLL_SECONDS   # asks the baker, waits
+    assert baker.wait_idle(30.0)
+    assert tables._update_settled() is None                        # stored, done
     tf = volume_transfer_function(obj.data)
+    first, _last = tables.table_range(obj, tables._object_data(obj))
     pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
-    np.testing.assert_array_equal(
-        pixels, build_table(tf, segment_length=0.25, size=64, method="integral"))
-    assert bpy.app.timers.is_registered(tables._bake_settled)
-    tables._bake_settled()                            # what the timer runs
-    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
-    np.testing.assert_array_equal(pixels, build_table(tf, segment_length=0.25, size=64))
+    np.testing.assert_array_equal(pixels, build_table(tf, segment_length=first, size=64))
     tables.cancel_pending()
 
 
@@ -253,10 +258,11 @@ def test_register_unregister_twice_with_volumes_leaves_nothing_behind(addon):
             addon.renderer.viewport.on_depsgraph_update) == 0
         from preintegrated_volumes.blender import tables
         from preintegrated_volumes.renderer import resources
-        assert not bpy.app.timers.is_registered(tables._bake_settled)
-        assert not bpy.app.timers.is_registered(
-            addon.renderer.viewport._redraw_after_settle)
-        assert len(resources.cache) == 0
+        from preintegrated_volumes.core.table_cache import baker
+        assert not bpy.app.timers.is_registered(tables._update_settled)
+        assert not bpy.app.timers.is_registered(addon.renderer.viewport._poll_baker)
+        assert len(resources.cache) == 0 and len(baker.cache) == 0
+        assert not any(t.name == "PIV table baker" for t in threading.enumerate())
         addon.register()
     now = {name: len(getattr(bpy.app.handlers, name)) for name in handlers}
     assert now == handlers
@@ -281,17 +287,34 @@ def test_undo_of_bake_and_isosurface_edits(addon):
     assert len(bpy.data.objects["TestVolume"].data.piv.isosurfaces) == 0
 
 
-def test_auto_table_size_follows_the_ramp(addon):
-    from preintegrated_volumes.blender.ramp import resolved_table_size
+def test_auto_table_size_follows_the_ramp_by_measured_error(addon):
+    """Auto: the smallest size whose measured lookup error is within the bound (the next
+    smaller one is not); a ramp with a narrow feature gets a larger table; a set size is
+    kept. The panel says what was chosen."""
+    from preintegrated_volumes.core import table_plan
     from preintegrated_volumes.renderer import resources
+    from preintegrated_volumes.ui.panel import table_summary
     from preintegrated_volumes import api
     obj = _volume()
-    assert obj.data.piv.table_size == "AUTO" and resolved_table_size(obj.data) == 128
-    api.set_ramp(obj, [0.0, 0.5, 0.51, 1.0], [(1, 1, 1, 0), (1, 1, 1, 1), (1, 1, 1, 0),
-                                             (1, 1, 1, 0)])
-    assert resolved_table_size(obj.data) == 512
     rh.place_camera((0, 0, 5), ortho_scale=3.0)
     rh.render(8, 8)
-    assert resources.cache.textures_for(obj.data.name_full).table_size == 512
+    textures = resources.cache.textures_for(obj.data.name_full)
+    choice = textures.table_choice
+    assert obj.data.piv.table_size == "AUTO" and textures.table_size == choice.size
+    assert choice.size_error <= table_plan.TABLE_ERROR_BOUND
+    assert table_summary(obj.data).startswith(f"{choice.size}², {choice.count} layer")
+    smooth = choice.size
+    api.set_ramp(obj, [0.0, 0.5, 0.51, 1.0], [(1, 1, 1, 0), (1, 1, 1, 1), (1, 1, 1, 0),
+                                             (1, 1, 1, 0)])
+    rh.render(8, 8)
+    choice = textures.table_choice
+    assert choice.size > smooth and choice.size_error <= table_plan.TABLE_ERROR_BOUND
+    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    tf = volume_transfer_function(obj.data)
+    sf, sb = table_plan.sample_segments(tf)
+    smaller = table_plan.bilinear_errors(tf, choice.first, [choice.size // 2], sf, sb)[0]
+    assert smaller > table_plan.TABLE_ERROR_BOUND
     obj.data.piv.table_size = "64"
-    assert resolved_table_size(obj.data) == 64
+    rh.render(8, 8)
+    assert textures.table_size == 64
+

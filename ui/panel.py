@@ -4,7 +4,7 @@ works: source, transfer function, rendering, isosurfaces, lighting, tables, stat
 
 import bpy
 
-from ..blender.ramp import RAMP_NODE, material_ramp_node, resolved_table_size
+from ..blender.ramp import RAMP_NODE, material_ramp_node
 from ..blender.volume_source import fluid_modifier, settings_owner
 
 
@@ -87,10 +87,21 @@ class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
         column.prop(piv, "extinction")
         column.prop(piv, "colour_model")
         column.prop(piv, "table_size")
-        if piv.table_size == "AUTO":
-            column.label(text=f"{resolved_table_size(volume)}² for this ramp")
+        column.label(text=table_summary(volume))
         column.prop(piv, "table_method")
         layout.operator("piv.material_create", icon="MATERIAL")
+
+
+def table_summary(volume):
+    """What the drawn stack is: size, layers and measured error (core.table_plan)."""
+    from ..renderer import resources
+    textures = resources.cache.get(volume.name_full)
+    choice = textures.table_choice if textures is not None else None
+    if choice is None:
+        return "Chosen when first drawn" if volume.piv.table_size == "AUTO" else ""
+    text = (f"{choice.size}², {choice.count} layer{'s' if choice.count > 1 else ''}, "
+            f"error {max(choice.size_error, choice.layer_error):.1e}")
+    return text + (" (capped by bake time)" if choice.capped else "")
 
 
 class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
@@ -189,6 +200,9 @@ class PIV_PT_tables(VolumePanel, bpy.types.Panel):
         column.label(text=f"Bake operator: {volume.piv.last_bake_ms:.1f} ms")
         method = FrameStats.table_method.lower() or "none yet"
         column.label(text=f"Drawn table: {method}, {FrameStats.table_bake_ms:.1f} ms")
+        if FrameStats.bake_progress is not None:
+            column.progress(factor=FrameStats.bake_progress, type="BAR",
+                            text=f"Baking exact table {FrameStats.bake_progress:.0%}")
         column.label(text=f"Last render frame: {LastRender.frame_ms:.1f} ms")
         column.label(text=f"GPU memory: {FrameStats.gpu_bytes / 2 ** 20:.2f} MiB "
                           f"for {FrameStats.volumes} volume(s)")
