@@ -88,6 +88,14 @@ _DEPTH_CUTOFF = 25.0
 _gl_x, _gl_w = np.polynomial.legendre.leggauss(_GL_ORDER)
 # Nodes/weights on [0, 1] as Python floats (cheap scalar * array products in the loops).
 _GL_NODES = tuple((float(0.5 * (x + 1.0)), float(0.5 * w)) for x, w in zip(_gl_x, _gl_w))
+# Pieces of optical depth <= _THIN_DEPTH (most pieces of most tables) take 8 nodes: measured
+# against 16, max relative error 2e-11 on A and 1.8e-10 on Psi1 there, far inside the
+# accuracy stated above, at half the cost. The choice is per entry, so a local update stays
+# bit-identical to a full build.
+_THIN_DEPTH = 2.0
+_gl8_x, _gl8_w = np.polynomial.legendre.leggauss(8)
+_GL_NODES_THIN = tuple((float(0.5 * (x + 1.0)), float(0.5 * w))
+                       for x, w in zip(_gl8_x, _gl8_w))
 
 
 # --------------------------------------------------------------------------------------------
@@ -219,26 +227,37 @@ def _piece(model, length, tau_f, tau_b, col_f, col_b):
         tstar = np.ones_like(depth)
     na = -a * tstar
     nb = -b * (tstar * tstar)
+    thick = depth > _THIN_DEPTH
     if model == "tau_c":
-        acc = np.zeros_like(depth)
-        for u, w in _GL_NODES:
-            acc += w * np.expm1(na * u + nb * (u * u))
+        acc = _gauss_sum(na, nb, thick, lambda u, w, x: w * np.expm1(x))[0]
         # A = t* * int_0^1 (1 - exp(-D(t* u))) du + (1 - t*)
         big_a = -acc * tstar + (1.0 - tstar)
         big_a = np.clip(big_a, 0.0, alpha)
         colour = col_f * big_a[..., None] + col_b * (alpha - big_a)[..., None]
     else:
-        p0 = np.zeros_like(depth)
-        p1 = np.zeros_like(depth)
-        for u, w in _GL_NODES:
-            e = np.exp(na * u + nb * (u * u))
-            p0 += w * e
-            p1 += (w * u) * e
+        p0, p1 = _gauss_sum(na, nb, thick, lambda u, w, x: w * np.exp(x),
+                            lambda u, w, x: (w * u) * np.exp(x))
         p0 *= tstar
         p1 *= tstar * tstar
         front = np.maximum(p0 - p1, 0.0)
         colour = (col_f * front[..., None] + col_b * p1[..., None]) * length[..., None]
     return colour, alpha
+
+
+def _gauss_sum(na, nb, thick, *terms):
+    """sum_nodes term(u, w, na*u + nb*u^2) for each term: 8 nodes, then 16 where ``thick``."""
+    def rule(nodes, na, nb):
+        sums = [np.zeros_like(na) for _ in terms]
+        for u, w in nodes:
+            x = na * u + nb * (u * u)
+            for total, term in zip(sums, terms):
+                total += term(u, w, x)
+        return sums
+    sums = rule(_GL_NODES_THIN, na, nb)
+    if np.any(thick):
+        for total, fine in zip(sums, rule(_GL_NODES, na[thick], nb[thick])):
+            total[thick] = fine
+    return sums
 
 
 def _over(acc_c, acc_a, c, a):

@@ -17,8 +17,11 @@ integrals (:func:`core.preintegration.segment_rgba`) at a fixed set of sample se
 Under the bound the table's share of an image's RMSE stays well below what the ray's
 sampling causes at one sample per voxel (~5e-3 on the benchmark field). The smallest passing
 size of ``SIZES`` is taken, capped so that the predicted exact bake of the whole stack stays
-within ``BAKE_BUDGET_SECONDS`` (predicted from a 64² pilot bake, which scales with the entry
-count; a capped choice says so). Then the fewest layers that pass over the length range.
+within ``BAKE_BUDGET_SECONDS``; then the fewest layers that pass over the length range (a
+capped choice says so). The prediction is a fixed cost model, not a timing, so the same
+scene chooses the same tables on every machine and every frame of a farm render:
+``COST_PER_ENTRY_SECONDS * N^2 * layers * (1 + intervals / 40)``, fitted to exact bakes of
+2 to 256 stops at 128² and 256² on the 2-core reference machine (within ~2x either way).
 """
 
 from __future__ import annotations
@@ -26,18 +29,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import threading
-import time
 
 import numpy as np
 
-from .preintegration import build_table, partial_segment, segment_rgba
+from .preintegration import partial_segment, segment_rgba
 
 SIZES = (64, 128, 256, 512, 1024)
 TABLE_ERROR_BOUND = 1e-3
 BAKE_BUDGET_SECONDS = 1.0
+COST_PER_ENTRY_SECONDS = 4e-7
 MAX_LAYERS = 6
 SAMPLE_COUNT = 256
-PILOT_SIZE = 64
 KNOT_BAND = 0.005
 
 
@@ -48,7 +50,7 @@ class TableChoice:
     size_error: float       # measured RMS relative error of the bilinear lookup at ``size``
     layer_error: float      # measured RMS relative error of the length rule over the range
     predicted_seconds: float
-    capped: bool = False    # the error bound wanted a larger size than the budget allows
+    capped: bool = False    # the bound wanted more size or layers than the budget allows
 
     @property
     def first(self):
@@ -147,14 +149,10 @@ def layer_errors(tf, first, last, counts, sf, sb):
     return worst
 
 
-def pilot_seconds(tf, length, method):
-    start = time.perf_counter()
-    build_table(tf, segment_length=length, size=PILOT_SIZE, method=method)
-    return time.perf_counter() - start
-
-
-def predicted_seconds(pilot, size, layers):
-    return pilot * (size / PILOT_SIZE) ** 2 * layers
+def predicted_seconds(tf, size, layers):
+    """Predicted exact bake of a stack (the module's cost model)."""
+    intervals = max(int(np.count_nonzero(np.diff(tf.knots) > 0.0)), 1)
+    return COST_PER_ENTRY_SECONDS * size * size * layers * (1.0 + intervals / 40.0)
 
 
 def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_BOUND,
@@ -167,9 +165,8 @@ def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_B
     if not (math.isfinite(last) and last >= first):
         raise ValueError(f"last length must be finite and >= first, got {last}")
     sf, sb = sample_segments(tf)
-    pilot = pilot_seconds(tf, first, method)
     if size is None:
-        affordable = [n for n in SIZES if predicted_seconds(pilot, n, 1) <= budget] or [SIZES[0]]
+        affordable = [n for n in SIZES if predicted_seconds(tf, n, 1) <= budget] or [SIZES[0]]
         errors = bilinear_errors(tf, first, affordable, sf, sb)
         passing = [q for q, error in enumerate(errors) if error <= bound]
         q = passing[0] if passing else len(affordable) - 1
@@ -178,13 +175,13 @@ def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_B
         size, capped = int(size), False
         size_error = bilinear_errors(tf, first, [size], sf, sb)[0]
     counts = [c for c in range(1, MAX_LAYERS + 1)
-              if c == 1 or predicted_seconds(pilot, size, c) <= budget]
+              if c == 1 or predicted_seconds(tf, size, c) <= budget]
     errors = layer_errors(tf, first, last, counts, sf, sb)
     passing = [q for q, error in enumerate(errors) if error <= bound]
     q = passing[0] if passing else len(counts) - 1
     count = counts[q]
     return TableChoice(size, layer_lengths(first, last, count), size_error, errors[q],
-                       predicted_seconds(pilot, size, count), capped)
+                       predicted_seconds(tf, size, count), capped or not passing)
 
 
 class ChoiceCache:

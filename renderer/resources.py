@@ -152,12 +152,14 @@ class VolumeTextures:
         ``_finish_table`` waits for. The viewport: whatever is ready now (see module)."""
         request = self._table_request(tf, settings, plan)
         if not interactive:
-            key, choice = baker.key_for(*request)
-            self.table_size = key.size
-            stack = baker.cache.get(key)
-            if stack is not None:
-                return key, stack, choice
-            return key, baker.submit(owner, *request), choice
+            # The worker chooses and bakes while this thread uploads the other textures.
+            choice = baker.choices.get(*request[:4], request[4].lower())
+            if choice is not None:
+                key = TableKey.of(tf, choice.size, request[4], choice.lengths)
+                stack = baker.cache.get(key)
+                if stack is not None:
+                    return key, stack, choice
+            return None, baker.submit(owner, *request), None
         digest = tf.digest()
         now = clock()
         if digest != self.last_digest:
@@ -203,14 +205,11 @@ class VolumeTextures:
         self.table_method, self.provisional = "INTEGRAL", True
 
     def _finish_table(self, started, owner):
-        key, stack_or_request, choice = started
-        if isinstance(stack_or_request, np.ndarray):
-            stack = stack_or_request
-        else:
-            stack_or_request.done.wait()
-            stack = baker.cache.get(key)
-            if stack is None:   # failed or cancelled: bake here, errors raise
-                key, stack, choice = baker.bake_now(owner, *self._pending_request)
+        key, stack, choice = started
+        if not isinstance(stack, np.ndarray):
+            stack.done.wait()
+            # failed or cancelled on the worker: bake here, where errors raise
+            key, stack, choice = baker.bake_now(owner, *self._pending_request)
         self._use_stack(key, stack, choice)
 
     def update(self, data, tf, settings, plan, owner="", interactive=False):
@@ -229,11 +228,7 @@ class VolumeTextures:
         if classification == "PRE_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("classified", (data.key, tf.digest()),
                           lambda: classified_texture(data.scalar, tf), voxels * 16)
-        if classification != "PRE_CLASSIFIED" or mode != "DVR":
-            fmt = scalar_format(self.table_size)
-            self._refresh("scalar", (data.key, fmt),
-                          lambda: volume_texture(data.scalar, format=fmt),
-                          voxels * (2 if fmt == "R16F" else 4))
+        self._update_scalar(data, classification, mode)
         if (settings.shading and mode != "ISOSURFACES") or mode != "DVR":
             self._refresh("gradient", (data.key,),
                           lambda: gradient_texture(data.scalar, data.voxel_size), voxels * 8)
@@ -247,7 +242,15 @@ class VolumeTextures:
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
         if started is not None:
             self._finish_table(started, owner)
+            self._update_scalar(data, classification, mode)   # the chosen size may need R32F
         return self
+
+    def _update_scalar(self, data, classification, mode):
+        if classification != "PRE_CLASSIFIED" or mode != "DVR":
+            fmt = scalar_format(self.table_size)
+            self._refresh("scalar", (data.key, fmt),
+                          lambda: volume_texture(data.scalar, format=fmt),
+                          data.scalar.size * (2 if fmt == "R16F" else 4))
 
     def free(self):
         for name in ("scalar", "classified", "table", "transfer_function", "gradient", "iso"):

@@ -76,9 +76,9 @@ def test_bake_budget_caps_the_size_and_says_so():
 
 
 def test_layer_count_follows_the_optical_depth_and_meets_the_bound():
-    thin = table_plan.choose_table(fire(extinction=1.0), 0.02, 0.04)
-    dense = table_plan.choose_table(fire(extinction=400.0), 0.02, 0.04)
-    assert thin.count <= dense.count
+    thin = table_plan.choose_table(fire(extinction=1.0), 0.02, 0.04, size=64, budget=1e9)
+    dense = table_plan.choose_table(fire(extinction=400.0), 0.02, 0.04, size=64, budget=1e9)
+    assert thin.count < dense.count
     for tf, choice in ((fire(extinction=1.0), thin), (fire(extinction=400.0), dense)):
         assert choice.layer_error <= table_plan.TABLE_ERROR_BOUND
         # CPU reference of the shader's rule between the layers, at a length in the range
