@@ -307,7 +307,7 @@ def slab_info():
         entry = next(iter(resources.cache._entries.values()))
         plan = entry.plan
         found = {"slab_count": int(plan.slab_count), "max_segments": int(plan.max_segments),
-                 "table_lengths": int(plan.table.count)}
+                 "table_lengths": int(entry.table_lengths.count) if entry.table_lengths else 0}
         if getattr(entry, "table_size", None):
             found["table_size_used"] = int(entry.table_size)
         return found

@@ -1,8 +1,10 @@
-"""`make bench`: the table benchmark (bench/bench_tables.py, when present), the renderer
-benchmark (bench/bench_renderer.py) and the isosurface-count benchmark
-(bench/bench_isosurfaces.py), each in its own process, then where the outputs went.
+"""`make bench`: the table benchmark (bench/bench_tables.py, when present), the interactive
+benchmark at the default settings (bench/bench_interactive.py), the renderer benchmark
+(bench/bench_renderer.py) and the isosurface-count benchmark (bench/bench_isosurfaces.py),
+each in its own process, then where the outputs went.
 
     .venv/bin/python bench/run_all.py [--quick] [--out DIR] [--skip-tables] [--skip-renderer]
+                                      [--skip-interactive] [--skip-isosurfaces]
 
 Options are handed to each benchmark only where its ``--help`` lists them, so a script with
 other options still runs with its defaults: ``--quick`` as ``--quick`` (or ``--repeats 1``),
@@ -62,6 +64,7 @@ def main(argv=None):
     parser.add_argument("--skip-tables", action="store_true")
     parser.add_argument("--skip-renderer", action="store_true")
     parser.add_argument("--skip-isosurfaces", action="store_true")
+    parser.add_argument("--skip-interactive", action="store_true")
     args = parser.parse_args(argv)
 
     out = Path(args.out).resolve() if args.out else REPO_ROOT / "out" / "bench"
@@ -70,6 +73,9 @@ def main(argv=None):
     results = {}
     if not args.skip_tables:
         results["tables"] = run_benchmark("tables", HERE / "bench_tables.py", args, out)
+    if not args.skip_interactive:
+        results["interactive"] = run_benchmark("interactive", HERE / "bench_interactive.py",
+                                               args, out)
     if not args.skip_renderer:
         results["renderer"] = run_benchmark("renderer", HERE / "bench_renderer.py", args, out)
     if not args.skip_isosurfaces:
@@ -90,6 +96,10 @@ def main(argv=None):
     if results.get("renderer"):
         for file_name in ("renderer.json", "renderer.md", "error_vs_time.png"):
             path = out_renderer / file_name
+            print(f"  {path}{'' if path.exists() else '  (missing)'}")
+    if results.get("interactive"):
+        for file_name in ("interactive.json", "interactive.md"):
+            path = out / file_name
             print(f"  {path}{'' if path.exists() else '  (missing)'}")
     if results.get("isosurfaces"):
         for file_name in ("isosurfaces.json", "isosurfaces.md"):
