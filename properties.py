@@ -23,8 +23,9 @@ CLASSIFICATION_ITEMS = (
      "Segments looked up in a pre-integrated table: sharp ramps at few samples"),
 )
 TABLE_SIZE_ITEMS = (("AUTO", "Auto",
-                     "Power of two giving at least 4 cells across the narrowest ramp "
-                     "interval (128² to 1024²)"),) + tuple(
+                     "The smallest size (64² to 1024²) whose measured lookup error is within "
+                     "0.1% of the table's peak, capped so the exact bake takes about a "
+                     "second at most"),) + tuple(
     (str(n), f"{n}²", f"Pre-integration table of {n}×{n} entries")
     for n in (64, 128, 256, 512, 1024))
 TABLE_METHOD_ITEMS = (
