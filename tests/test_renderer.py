@@ -354,7 +354,8 @@ def test_viewport_never_waits_for_a_bake_and_a_camera_change_bakes_nothing(addon
         ramp.elements[1].color = (1.0, green, 0.0, 1.0)
         gpu_run(lambda: draw_interactive(camera.projection_matrix))
         assert textures.table_method == "INTEGRAL" and textures.provisional
-        assert textures.table_lengths.count == 1
+        assert baker.busy()            # the draw returned before the exact bake (it waits
+        assert textures.table_lengths.count == 1   # for the edit to settle) even started
         tf = volume_transfer_function(obj.data)
         np.testing.assert_array_equal(
             textures._provisional_table,
