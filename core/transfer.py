@@ -34,16 +34,42 @@ Interpolation
 ``CARDINAL`` and ``B_SPLINE`` are sampled into a piecewise-linear function following
 Blender's math (smoothstep; Blender's cardinal with tension 0.71 and uniform cubic B-spline
 weights from ``key_curve_position_weights``, clamped to [0, 1] like Blender does, constant copies
-of the end stops at 0 and 1).  Every stop interval is subdivided uniformly with a count chosen
-from the second-derivative bound ``h^2/8 * max|f''|`` and then *verified* on a dense check grid
-(refined until it holds): the max abs deviation from Blender's curve is at most
-``curve_tolerance`` (default 2e-4, in ramp units, i.e. 2e-4 of alpha or of a colour channel;
-the extinction error is ``extinction * that``).  The measured value is kept in
-``tf.sampling_error``.  For comparison, Blender's renderers evaluate ramps through ~256-entry
-linearly interpolated lookup tables (an EASE step over a stop interval of width w is then
-off by ~0.75*(w*256)^-2: 1e-3 at w = 0.1).  Knot counts: ~60 per full 0->1 EASE step.
-HSV/HSL ramps are out of scope here: the bpy-side converter samples ``ColorRamp.evaluate``
-and calls :meth:`TransferFunction.from_knots`.
+of the end stops at 0 and 1).
+
+Colour modes
+------------
+In ``color_mode`` HSV or HSL Blender ignores the interpolation setting: between two stops it
+blends hue (the NEAR/FAR/CW/CCW way round, ``hue_interpolation``), saturation and value or
+lightness linearly and converts back to RGB; alpha is blended linearly.  That RGB curve is a
+cubic in ``s`` between *kinks*: where the hue crosses a multiple of 1/6 (a corner of the hue
+hexagon, including the wrap at 1) and, in HSL, where the lightness crosses 1/2.  The math here
+is Blender's (``rgb_to_hsv``/``rgb_to_hsl`` of the stops in float32, ``colorband_hue_interp``,
+``hsv_to_rgb``/``hsl_to_rgb``); tests/test_blender_ramp.py checks it against
+``ColorRamp.evaluate`` to 1e-6 for every hue interpolation and interpolation setting.  Where
+Blender's HSL blend of stops brighter than 1 goes below 0 the colour is clamped to 0 (there
+is no negative emission); a blend Blender itself makes NaN/inf raises ValueError.
+
+Sampling
+--------
+Every curved ramp goes through :func:`fit_piecewise_linear`: stops (and spline clamp kinks,
+hue kinks) are breaks and always knots, tied stops stay jumps; each piece between breaks is
+subdivided uniformly with a count from its measured curvature (``h^2/8 * max|f''|``, second
+differences on a probe grid, exact for these cubics) and then *verified* on 15 interior points
+of every knot interval (refined until it holds).  Tolerances, in ramp units:
+
+* colour channels: ``curve_tolerance``, default 2e-4 for RGB and 1e-3 for HSV/HSL;
+* alpha: :func:`alpha_tolerance` ``= curve_tolerance / max(1, extinction * reference_length)``
+  (``reference_length`` 1 Blender unit by default).  The extinction error is then at most
+  ``curve_tolerance`` per unit length, so the optical depth (hence transmittance and opacity)
+  along any ray is off by at most ``curve_tolerance`` per Blender unit travelled, at any
+  extinction; at extinction <= 1 it is the colour tolerance.
+
+The measured max abs deviation (any channel) is kept in ``tf.sampling_error``.  For
+comparison, Blender's renderers evaluate ramps through ~256-entry linearly interpolated lookup
+tables (an EASE step over a stop interval of width w is then off by ~0.75*(w*256)^-2: 1e-3 at
+w = 0.1).  Knot counts: ~60 per full 0->1 EASE step (more in alpha above extinction 1, as
+sqrt(extinction)); the demo fire ramp (11 stops) in HSV/HSL takes ~6 knots per stop interval
+with NEAR hue and ~23 with FAR (a full turn of the hue circle per interval).
 """
 
 from __future__ import annotations
@@ -53,14 +79,20 @@ import math
 
 import numpy as np
 
-__all__ = ["TransferFunction", "INTERPOLATIONS", "COLOUR_MODELS", "blender_ramp_evaluate"]
+__all__ = ["TransferFunction", "INTERPOLATIONS", "COLOUR_MODELS", "COLOR_MODES",
+           "HUE_INTERPOLATIONS", "blender_ramp_evaluate", "fit_piecewise_linear",
+           "alpha_tolerance"]
 
 INTERPOLATIONS = ("LINEAR", "CONSTANT", "EASE", "CARDINAL", "B_SPLINE")
 COLOUR_MODELS = ("tau_c", "associated")
+COLOR_MODES = ("RGB", "HSV", "HSL")  # Blender's ColorRamp.color_mode
+HUE_INTERPOLATIONS = ("NEAR", "FAR", "CW", "CCW")  # Blender's ColorRamp.hue_interpolation
 
 _CARDINAL_TENSION = 0.71  # Blender's KEY_CARDINAL fc
 _DEFAULT_CURVE_TOLERANCE = 2e-4
-_MAX_SUBDIVISIONS = 4096  # per stop interval; far above what any tolerance >= 1e-7 needs
+_DEFAULT_HUE_TOLERANCE = 1e-3  # HSV/HSL colour channels
+_HUE_ROUND_TRIP = 1e-6  # a stop colour through Blender's float32 RGB -> HSV/HSL -> RGB
+_MAX_SUBDIVISIONS = 4096  # per piece; far above what any tolerance >= 1e-7 needs
 
 
 # --------------------------------------------------------------------------------------------
@@ -125,11 +157,173 @@ def _ramp_in_region(positions, rgba, interpolation, s, a):
     return np.clip(val, 0.0, 1.0)
 
 
-def blender_ramp_evaluate(positions, rgba, interpolation, s):
-    """Blender's ``ColorRamp.evaluate`` (RGB mode) for sorted stops, vectorised over ``s``.
+# --------------------------------------------------------------------------------------------
+# Blender's HSV/HSL colour modes, vectorised
+# --------------------------------------------------------------------------------------------
+# In these modes Blender ignores the interpolation setting (``BKE_colorband_evaluate`` uses
+# LINEAR unless the colour mode is RGB): between two stops hue, saturation and value
+# (lightness) are blended linearly in ``fac`` and converted back to RGB; alpha is blended
+# linearly.  Stop colours are converted in float32 like Blender does, so the hue-direction
+# decisions (NEAR/FAR/CW/CCW) are Blender's own.
 
-    Returns float64 ``(..., 4)``.  Used to sample non-linear interpolations and in tests.
+_F32 = np.float32
+
+
+def _rgb_to_hsv32(rgb):
+    """Blender's ``rgb_to_hsv`` in float32: ``(..., 3)`` -> (h, s, v)."""
+    rgb = np.asarray(rgb, dtype=_F32)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    swap_gb = g < b
+    g, b = np.where(swap_gb, b, g), np.where(swap_gb, g, b)
+    k = np.where(swap_gb, _F32(-1.0), _F32(0.0))
+    swap_rg = r < g
+    min_gb = np.where(swap_rg, np.minimum(r, b), b)  # after the swap g holds the old r
+    r, g = np.where(swap_rg, g, r), np.where(swap_rg, r, g)
+    k = np.where(swap_rg, _F32(-2.0 / 6.0) - k, k)
+    chroma = r - min_gb
+    h = np.abs(k + (g - b) / (_F32(6.0) * chroma + _F32(1e-20)))
+    s = chroma / (r + _F32(1e-20))
+    return np.stack([h, s, r], axis=-1).astype(_F32)
+
+
+def _rgb_to_hsl32(rgb):
+    """Blender's ``rgb_to_hsl`` in float32: ``(..., 3)`` -> (h, s, l) (l clamped to <= 1)."""
+    rgb = np.asarray(rgb, dtype=_F32)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    cmax = np.maximum(np.maximum(r, g), b)
+    cmin = np.minimum(np.minimum(r, g), b)
+    light = np.minimum(_F32(1.0), (cmax + cmin) / _F32(2.0))
+    d = cmax - cmin
+    grey = cmax == cmin
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(light > _F32(0.5), d / (_F32(2.0) - cmax - cmin), d / (cmax + cmin))
+        h = np.where(cmax == r, (g - b) / d + np.where(g < b, _F32(6.0), _F32(0.0)),
+                     np.where(cmax == g, (b - r) / d + _F32(2.0), (r - g) / d + _F32(4.0)))
+    h = np.where(grey, _F32(0.0), h) / _F32(6.0)
+    s = np.where(grey, _F32(0.0), s)
+    return np.stack([h, s, light], axis=-1).astype(_F32)
+
+
+def _hue_ends(h_right, h_left, hue_interpolation):
+    """Blender's ``colorband_hue_interp`` direction choice, as unwrapped end hues.
+
+    ``h_right`` is the hue of the stop on the right (Blender's cbd1, weight ``1 - fac``),
+    ``h_left`` the left one (cbd2, weight ``fac``).  Returns float32 ``(H1, H2)`` such that the
+    blended hue is ``(1 - fac)*H1 + fac*H2``, minus 1 where that is >= 1.
     """
+    h1 = np.where(h_right < 1.0, h_right, h_right - _F32(1.0)).astype(_F32)
+    h2 = np.where(h_left < 1.0, h_left, h_left - _F32(1.0)).astype(_F32)
+    diff = h2 - h1
+    if hue_interpolation == "NEAR":
+        mode = np.where((h1 < h2) & (diff > 0.5), 1, np.where((h1 > h2) & (diff < -0.5), 2, 0))
+    elif hue_interpolation == "FAR":
+        mode = np.where(h1 == h2, 1, np.where((h1 < h2) & (diff < 0.5), 1,
+                                              np.where((h1 > h2) & (diff > -0.5), 2, 0)))
+    elif hue_interpolation == "CCW":
+        mode = np.where(h1 > h2, 2, 0)
+    else:  # CW
+        mode = np.where(h1 < h2, 1, 0)
+    return (np.where(mode == 1, h1 + _F32(1.0), h1).astype(_F32),
+            np.where(mode == 2, h2 + _F32(1.0), h2).astype(_F32))
+
+
+def _hsx_to_rgb(h, x1, x2, color_mode):
+    """Blender's ``hsv_to_rgb`` / ``hsl_to_rgb`` in the dtype of the inputs."""
+    one = h.dtype.type(1.0)
+    six = h.dtype.type(6.0)
+    n = np.stack([np.abs(h * six - 3.0) - one, 2.0 - np.abs(h * six - 2.0),
+                  2.0 - np.abs(h * six - 4.0)], axis=-1)
+    n = np.clip(n, 0.0, 1.0)
+    if color_mode == "HSV":
+        return ((n - one) * x1[..., None] + one) * x2[..., None]
+    chroma = (one - np.abs(2.0 * x2 - one)) * x1
+    return (n - 0.5) * chroma[..., None] + x2[..., None]
+
+
+class _HueRamp:
+    """A ColorRamp in HSV or HSL colour mode (sorted stops), evaluated like Blender."""
+
+    def __init__(self, positions, rgba, color_mode, hue_interpolation):
+        self.positions = np.asarray(positions, dtype=np.float64)
+        self.rgba = np.asarray(rgba, dtype=np.float64)
+        self.color_mode = color_mode
+        convert = _rgb_to_hsv32 if color_mode == "HSV" else _rgb_to_hsl32
+        self.hsx = convert(self.rgba[:, :3])
+        k = self.positions.size
+        # per region a = 1..k-1 (stops a-1 | a); index 0 unused
+        right = np.arange(k)
+        left = np.maximum(right - 1, 0)
+        self.h_right, self.h_left = _hue_ends(self.hsx[right, 0], self.hsx[left, 0],
+                                              hue_interpolation)
+
+    def region(self, s, a, dtype=np.float64):
+        """Value at ``s`` in region ``a`` (Blender's "first stop with pos > s"), one-sided at
+        its ends; region 0 and K are the constant end stops."""
+        k = self.positions.size
+        s = np.asarray(s)
+        a = np.broadcast_to(np.asarray(a, dtype=np.intp), s.shape)
+        right = np.clip(a, 1, k - 1)
+        left = right - 1
+        pos = self.positions.astype(dtype)
+        pos_r, pos_l = pos[right], pos[left]
+        same = pos_r == pos_l
+        # divisions by zero (tied stops) are masked; NaN/inf (degenerate HSL) is the caller's
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            fac = np.where(same, dtype(0.0), (s.astype(dtype) - pos_r) / (pos_l - pos_r))
+            fac = fac.astype(dtype)
+            mfac = dtype(1.0) - fac
+            hsx = self.hsx.astype(dtype)
+            h = mfac * self.h_right[right].astype(dtype) + fac * self.h_left[right].astype(dtype)
+            h = np.where(h < 1.0, h, h - dtype(1.0))
+            x1 = mfac * hsx[right, 1] + fac * hsx[left, 1]
+            x2 = mfac * hsx[right, 2] + fac * hsx[left, 2]
+            rgba = self.rgba.astype(dtype)
+            alpha = mfac * rgba[right, 3] + fac * rgba[left, 3]
+            out = np.concatenate([_hsx_to_rgb(h, x1, x2, self.color_mode), alpha[..., None]],
+                                 axis=-1)
+        end = np.where(a <= 0, 0, k - 1)
+        return np.where(((a <= 0) | (a >= k))[..., None], rgba[end], out)
+
+    def evaluate(self, s):
+        """Blender's ``ColorRamp.evaluate`` in float32 (as Blender computes it)."""
+        s32 = np.clip(np.asarray(s, dtype=np.float64), 0.0, 1.0).astype(_F32)
+        pos32 = self.positions.astype(_F32)
+        if self.positions.size == 1:
+            return np.broadcast_to(self.rgba[0], s32.shape + (4,)).copy()
+        a = np.searchsorted(pos32, s32, side="right")
+        out = self.region(s32, a, dtype=_F32).astype(np.float64)
+        return np.where((s32 <= pos32[0])[..., None], self.rgba[0], out)
+
+    def kinks(self, a):
+        """Positions inside region ``a`` where the blend has a kink: the hue crosses a
+        multiple of 1/6 (a corner of the hue hexagon) or, in HSL, the lightness crosses 1/2."""
+        lo, hi = self.positions[a - 1], self.positions[a]
+        h1 = float(self.h_right[a])
+        h2 = float(self.h_left[a])
+        facs = []
+        if h1 != h2:
+            j = np.arange(math.ceil(6.0 * min(h1, h2)), math.floor(6.0 * max(h1, h2)) + 1)
+            facs.extend(((j / 6.0) - h1) / (h2 - h1))
+        if self.color_mode == "HSL":
+            l1, l2 = float(self.hsx[a, 2]), float(self.hsx[a - 1, 2])
+            if (l1 - 0.5) * (l2 - 0.5) < 0.0:
+                facs.append((0.5 - l1) / (l2 - l1))
+        # fac = 1 at lo (left stop), 0 at hi.  A kink within 1e-6 of a stop (a hue on a hexagon
+        # corner, up to float32) stays unmarked: the verification covers its tiny effect.
+        cuts = [hi + f * (lo - hi) for f in facs if 1e-6 < f < 1.0 - 1e-6]
+        return sorted(c for c in cuts if lo < c < hi)
+
+
+def blender_ramp_evaluate(positions, rgba, interpolation, s, color_mode="RGB",
+                          hue_interpolation="NEAR"):
+    """Blender's ``ColorRamp.evaluate`` for sorted stops, vectorised over ``s``.
+
+    Returns float64 ``(..., 4)``.  ``color_mode`` HSV/HSL follows Blender in ignoring
+    ``interpolation`` and computes in float32 like Blender.  Used to sample non-linear ramps
+    and in tests.
+    """
+    if color_mode != "RGB":
+        return _HueRamp(positions, rgba, color_mode, hue_interpolation).evaluate(s)
     positions = np.asarray(positions, dtype=np.float64)
     rgba = np.asarray(rgba, dtype=np.float64)
     s = np.asarray(s, dtype=np.float64)
@@ -138,28 +332,6 @@ def blender_ramp_evaluate(positions, rgba, interpolation, s):
     if interpolation in ("LINEAR", "EASE", "CONSTANT") and len(positions) > 1:
         out = np.where((s <= positions[0])[..., None], rgba[0], out)
     return out
-
-
-def _second_derivative_bound(positions, rgba, interpolation, a):
-    """Upper bound of |d^2 f / d fac^2| over region ``a`` (before the clamp), max over channels."""
-    k = len(positions)
-    right_idx = min(a, k - 1)
-    left_idx = max(a - 1, 0)
-    if interpolation == "EASE":
-        return 6.0 * float(np.max(np.abs(rgba[left_idx] - rgba[right_idx])))
-    idx0 = right_idx if a >= k - 1 else min(a + 1, k - 1)
-    idx3 = left_idx if a < 2 else max(a - 2, 0)
-    vals = np.stack([rgba[idx0], rgba[right_idx], rgba[left_idx], rgba[idx3]])  # w0..w3
-    if interpolation == "CARDINAL":
-        fc = _CARDINAL_TENSION
-        # second derivatives of w0..w3 at t = 0 and t = 1 (they are linear in t)
-        d0 = np.array([4 * fc, 2 * (fc - 3), 2 * (3 - 2 * fc), -2 * fc])
-        d1 = np.array([-2 * fc, 6 * (2 - fc) + 2 * (fc - 3), 6 * (fc - 2) + 2 * (3 - 2 * fc),
-                       4 * fc])
-    else:
-        d0 = np.array([1.0, -2.0, 1.0, 0.0])
-        d1 = np.array([0.0, 1.0, -2.0, 1.0])
-    return float(max(np.max(np.abs(d0 @ vals)), np.max(np.abs(d1 @ vals))))
 
 
 # Cubic coefficients (t^3, t^2, t, 1) of Blender's spline weights w0..w3.
@@ -195,62 +367,177 @@ def _clamp_breaks(positions, rgba, interpolation, a):
     return sorted(breaks)
 
 
-def _sample_ramp(positions, rgba, interpolation, tolerance):
-    """Knots of a piecewise-linear approximation of a non-linear ramp; returns (xs, vs, error)
-    as per-region lists (region a = Blender's "first stop with pos > s")."""
-    k = len(positions)
-    xs, vs = [], []
-    worst = 0.0
-    for a in range(k + 1):
-        lo = 0.0 if a == 0 else positions[a - 1]
-        hi = 1.0 if a == k else positions[a]
-        if hi <= lo:
-            continue
-        if interpolation == "EASE" and (a == 0 or a == k):  # constant (Blender's early-out)
-            pieces = [(lo, hi, 1)]
-        else:
-            bound = _second_derivative_bound(positions, rgba, interpolation, a)
-            per_unit = math.sqrt(bound / (8.0 * tolerance)) if bound > 0 else 0.0
-            # fac runs from 1 at lo to 0 at hi; cut the region at clamp kinks
-            cuts = [0.0, 1.0]
-            if interpolation in ("CARDINAL", "B_SPLINE"):
-                cuts = [0.0] + [1.0 - f for f in _clamp_breaks(positions, rgba,
-                                                              interpolation, a)][::-1] + [1.0]
-                cuts = sorted(cuts)
-            pieces = []
-            for u0, u1 in zip(cuts[:-1], cuts[1:]):
-                if u1 <= u0:
-                    continue
-                n = max(1, math.ceil(per_unit * (u1 - u0)))
-                pieces.append((lo + u0 * (hi - lo), lo + u1 * (hi - lo), n))
-        while True:
-            x = np.unique(np.concatenate([np.linspace(p0, p1, n + 1) for p0, p1, n in pieces]))
-            v = _ramp_in_region(positions, rgba, interpolation, x, np.full(x.shape, a))
-            # Verify on 15 interior points per sub-interval.
-            f = np.linspace(0.0, 1.0, 17)[1:-1]
-            xc = (x[:-1, None] + (x[1:] - x[:-1])[:, None] * f[None, :]).ravel()
-            vc = _ramp_in_region(positions, rgba, interpolation, xc, np.full(xc.shape, a))
-            vi = (v[:-1, None, :] * (1.0 - f)[None, :, None]
-                  + v[1:, None, :] * f[None, :, None]).reshape(-1, 4)
-            err = float(np.max(np.abs(vi - vc))) if len(xc) else 0.0
-            if err <= tolerance or x.size > _MAX_SUBDIVISIONS:
-                break
-            pieces = [(p0, p1, 2 * n) for p0, p1, n in pieces]
-        worst = max(worst, err)
-        xs.append(x)
-        vs.append(v)
-    return xs, vs, worst
+# --------------------------------------------------------------------------------------------
+# Piecewise-linear approximation of a curve (the sampler of every non-linear ramp)
+# --------------------------------------------------------------------------------------------
+
+_PROBE_INTERVALS = 32  # probe grid measuring f'' on a piece (second differences)
+_CHECK = np.linspace(0.0, 1.0, 17)[1:-1]  # 15 interior check points per knot interval
 
 
-def _merge_regions(xs, vs):
-    """Concatenate region samples; drop the duplicate knot at a shared end when values agree."""
-    out_x, out_v = [xs[0]], [vs[0]]
-    for x, v in zip(xs[1:], vs[1:]):
-        if np.array_equal(out_v[-1][-1], v[0]) and out_x[-1][-1] == x[0]:
-            x, v = x[1:], v[1:]
+def fit_piecewise_linear(evaluate, breaks, tolerance, *, join_tolerance=0.0):
+    """Knots of a piecewise-linear approximation of a curve, within ``tolerance``.
+
+    The curve is given piece by piece: ``breaks`` (non-decreasing, at least two distinct
+    values) cut ``[breaks[0], breaks[-1]]`` into pieces, and ``evaluate(x, piece)`` returns
+    the values ``(len(x), C)`` of piece number ``piece[i]`` (the interval
+    ``[breaks[piece], breaks[piece + 1]]``) at ``x[i]``, smooth on the piece and one-sided at
+    its ends.  So the curve may have a kink or a jump at any break; breaks are always knots,
+    a jump is two knots at one position (left value, then right value), and where the two
+    sides agree within ``join_tolerance`` one knot is kept.  Zero-length pieces are skipped.
+    tolerance: max abs error, a scalar or one per channel ``(C,)``, each > 0.
+
+    Every piece is subdivided uniformly, as finely as its measured curvature needs
+    (``h^2/8*max|f''| <= tolerance``, ``f''`` from second differences on a 33-point probe,
+    exact for cubics), then *verified*: the chords are compared with ``f`` at 15 interior
+    points of every knot interval, and a piece that fails is subdivided twice as finely
+    until it passes (at most 4096 intervals a piece).  Returns ``(x, v, error)``: knots,
+    values ``(M, C)`` and the measured max abs error per channel ``(C,)``.
+    Raises ValueError for bad input, or when ``evaluate`` gives NaN/inf or the wrong shape.
+    """
+    breaks = np.asarray(breaks, dtype=np.float64)
+    if breaks.ndim != 1 or breaks.size < 2:
+        raise ValueError("breaks must be a 1-D array with at least two entries")
+    _check_array("breaks", breaks)
+    if np.any(np.diff(breaks) < 0.0):
+        raise ValueError("breaks must be sorted (non-decreasing)")
+    if not breaks[-1] > breaks[0]:
+        raise ValueError("breaks must span a range of positive length")
+    tolerance = np.asarray(tolerance, dtype=np.float64)
+    if tolerance.ndim > 1 or not np.all(np.isfinite(tolerance)) or np.any(tolerance <= 0.0):
+        raise ValueError(f"tolerance must be > 0 and finite (a scalar or one per channel), "
+                         f"got {tolerance}")
+    if not (math.isfinite(join_tolerance) and join_tolerance >= 0.0):
+        raise ValueError(f"join_tolerance must be >= 0, got {join_tolerance}")
+
+    def checked(x, piece):
+        v = np.asarray(evaluate(x, piece), dtype=np.float64)
+        if v.ndim != 2 or v.shape[0] != x.shape[0]:
+            raise ValueError(f"evaluate must return shape (len(x), C), got {v.shape}")
+        if tolerance.ndim == 1 and tolerance.size != v.shape[1]:
+            raise ValueError(f"tolerance has {tolerance.size} entries for {v.shape[1]} "
+                             f"channels")
+        if not np.all(np.isfinite(v)):
+            raise ValueError("the curve evaluates to NaN or inf")
+        return v
+
+    ids = np.nonzero(breaks[1:] > breaks[:-1])[0]
+    p0, p1 = breaks[ids], breaks[ids + 1]
+    width = p1 - p0
+
+    # Curvature probe of every piece at once -> uniform interval count per piece.
+    t = np.linspace(0.0, 1.0, _PROBE_INTERVALS + 1)
+    v = checked((p0[:, None] + width[:, None] * t).ravel(),
+                np.repeat(ids, t.size)).reshape(ids.size, t.size, -1)
+    h = width / _PROBE_INTERVALS
+    d2 = (v[:, :-2] - 2.0 * v[:, 1:-1] + v[:, 2:]) / (h * h)[:, None, None]
+    ends = np.stack([2.0 * d2[:, 0] - d2[:, 1], 2.0 * d2[:, -1] - d2[:, -2]], axis=1)
+    bound = np.max(np.abs(np.concatenate([d2, ends], axis=1)), axis=1)  # (P, C)
+    with np.errstate(over="ignore", invalid="ignore"):
+        per_piece = np.max(np.sqrt(bound / (8.0 * tolerance)), axis=1) * width
+    per_piece = np.where(np.isfinite(per_piece), per_piece, _MAX_SUBDIVISIONS)
+    count = np.clip(np.ceil(per_piece), 1, _MAX_SUBDIVISIONS).astype(np.int64)
+
+    # Verify all pending pieces together; double the count of those that fail.
+    knots = [None] * ids.size
+    values = [None] * ids.size
+    worst = np.zeros(v.shape[2])
+    pending = np.arange(ids.size)
+    while pending.size:
+        n = count[pending]
+        starts = np.concatenate([[0], np.cumsum(n + 1)])
+        local = np.arange(starts[-1]) - np.repeat(starts[:-1], n + 1)
+        owner = np.repeat(np.arange(pending.size), n + 1)
+        x = p0[pending][owner] + width[pending][owner] * (local / n[owner])
+        x = np.where(local == n[owner], p1[pending][owner], x)  # exact piece ends
+        vx = checked(x, ids[pending][owner])
+        # chords of every knot interval against f at the check points
+        first = np.delete(np.arange(x.size), starts[1:] - 1)  # left knot of each interval
+        xc = (x[first, None] + (x[first + 1] - x[first])[:, None] * _CHECK).ravel()
+        vc = checked(xc, np.repeat(ids[pending][owner[first]], _CHECK.size))
+        vi = (vx[first, None, :] * (1.0 - _CHECK)[None, :, None]
+              + vx[first + 1, None, :] * _CHECK[None, :, None]).reshape(vc.shape)
+        dev = np.max(np.abs(vi - vc).reshape(first.size, _CHECK.size, -1), axis=1)
+        per = np.maximum.reduceat(dev, np.concatenate([[0], np.cumsum(n)[:-1]]), axis=0)
+        ok = np.all(per <= tolerance, axis=1) | (n >= _MAX_SUBDIVISIONS)
+        for j in np.nonzero(ok)[0]:
+            i = pending[j]
+            knots[i] = x[starts[j]:starts[j + 1]]
+            values[i] = vx[starts[j]:starts[j + 1]]
+            worst = np.maximum(worst, per[j])
+        count[pending[~ok]] = np.minimum(2 * n[~ok], _MAX_SUBDIVISIONS)
+        pending = pending[~ok]
+
+    # Assemble in order; one knot where neighbouring pieces meet continuously.
+    out_x, out_v = [knots[0]], [values[0]]
+    for x, vx in zip(knots[1:], values[1:]):
+        if np.all(np.abs(out_v[-1][-1] - vx[0]) <= join_tolerance):
+            x, vx = x[1:], vx[1:]
         out_x.append(x)
-        out_v.append(v)
-    return np.concatenate(out_x), np.concatenate(out_v)
+        out_v.append(vx)
+    return np.concatenate(out_x), np.concatenate(out_v), worst
+
+
+def alpha_tolerance(curve_tolerance, extinction, reference_length=1.0):
+    """The alpha tolerance of a sampled ramp: ``curve_tolerance / max(1, extinction*L)``.
+
+    An alpha error ``e`` is an extinction error ``extinction*e`` (1/unit), so along a ray of
+    length ``d`` it changes the optical depth, and so the opacity, by at most
+    ``extinction*d*e``.  With this rule that is at most ``curve_tolerance * d / L`` at any
+    extinction (``L`` = ``reference_length``, Blender units, default 1): a ray segment, or a
+    whole ray, up to ``L`` long is within the tolerance, like a colour channel.
+    """
+    return curve_tolerance / max(1.0, extinction * reference_length)
+
+
+def _sample_ramp(positions, rgba, interpolation, tolerance):
+    """Knots of a piecewise-linear approximation of an EASE/CARDINAL/B_SPLINE ramp (RGB colour
+    mode): ``(x, v, error per channel)``."""
+    # piece j between [0, stops..., 1] is region j (Blender's "first stop with pos > s")
+    breaks = [0.0, *positions, 1.0]
+    region = list(range(len(breaks) - 1))
+    if interpolation in ("CARDINAL", "B_SPLINE"):
+        # The clamp to [0, 1] makes kinks where a channel of the unclamped spline crosses 0 or
+        # 1: cut the region there (fac runs from 1 at the left stop to 0 at the right one).
+        breaks, region = [0.0], []
+        for a in range(len(positions) + 1):
+            lo = 0.0 if a == 0 else positions[a - 1]
+            hi = 1.0 if a == len(positions) else positions[a]
+            cuts = [] if hi <= lo else sorted(
+                lo + (1.0 - f) * (hi - lo)
+                for f in _clamp_breaks(positions, rgba, interpolation, a))
+            breaks += [*cuts, hi]
+            region += [a] * (len(cuts) + 1)
+    region = np.asarray(region)
+    return fit_piecewise_linear(
+        lambda s, piece: _ramp_in_region(positions, rgba, interpolation, s, region[piece]),
+        breaks, tolerance)
+
+
+def _sample_hue_ramp(hue_ramp, tolerance):
+    """Knots of a piecewise-linear approximation of an HSV/HSL ramp: stops are breaks, and so
+    are the kinks inside each stop interval (hue hexagon corners, HSL lightness 1/2).
+    Negative colour (HSL blends of stops brighter than 1) is clamped to 0."""
+    positions = hue_ramp.positions
+    breaks, region = [0.0], []
+    for a in range(positions.size + 1):
+        hi = 1.0 if a == positions.size else positions[a]
+        cuts = hue_ramp.kinks(a) if 0 < a < positions.size else []
+        breaks += [*cuts, hi]
+        region += [a] * (len(cuts) + 1)
+    region = np.asarray(region)
+
+    def f(s, piece):
+        v = hue_ramp.region(s, region[piece])
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{hue_ramp.color_mode} blending of these stops gives NaN or inf "
+                             f"(in Blender too: HSL of a stop colour whose largest and "
+                             f"smallest channel add up to 2)")
+        v[:, :3] = np.maximum(v[:, :3], 0.0)
+        return v
+
+    # pieces meet at stops up to the float32 HSV/HSL round trip of the stop colour
+    return fit_piecewise_linear(f, breaks, tolerance, join_tolerance=_HUE_ROUND_TRIP)
 
 
 def _check_array(name, arr):
@@ -262,21 +549,22 @@ class TransferFunction:
     """A piecewise-linear RGBA transfer function of the scalar s in [0, 1].
 
     Build it with :meth:`from_ramp` (ColorRamp stops) or :meth:`from_knots` (already
-    piecewise linear, e.g. a sampled HSV ramp); the constructor itself does not validate.
+    piecewise linear); the constructor itself does not validate.
     Instances are immutable (arrays are read-only), hashable and compare by :meth:`digest`.
 
     Attributes: ``knots`` (M,), ``knot_rgba`` (M, 4), ``knot_tau`` (M,), ``extinction``,
-    ``colour_model``, ``interpolation``, ``stop_positions``/``stop_rgba`` (the source stops),
-    ``sampling_error`` (max abs deviation from Blender's curve, ramp units).
+    ``colour_model``, ``interpolation``, ``color_mode``/``hue_interpolation`` (Blender's
+    ColorRamp colour mode), ``stop_positions``/``stop_rgba`` (the source stops),
+    ``sampling_error`` (max abs deviation from Blender's curve, ramp units, any channel).
     """
 
     __slots__ = ("knots", "knot_rgba", "knot_tau", "extinction", "colour_model",
-                 "interpolation", "stop_positions", "stop_rgba", "sampling_error",
-                 "_hold_until", "_digest")
+                 "interpolation", "color_mode", "hue_interpolation", "stop_positions",
+                 "stop_rgba", "sampling_error", "_hold_until", "_digest")
 
     def __init__(self, knots, knot_rgba, *, extinction=1.0, colour_model="tau_c",
-                 interpolation="LINEAR", stop_positions=None, stop_rgba=None,
-                 sampling_error=0.0, hold_until=-1.0):
+                 interpolation="LINEAR", color_mode="RGB", hue_interpolation="NEAR",
+                 stop_positions=None, stop_rgba=None, sampling_error=0.0, hold_until=-1.0):
         # Internal constructor: inputs are already validated.
         self.knots = np.asarray(knots, dtype=np.float64)
         self.knot_rgba = np.asarray(knot_rgba, dtype=np.float64)
@@ -284,6 +572,8 @@ class TransferFunction:
         self.colour_model = colour_model
         self.knot_tau = self.extinction * self.knot_rgba[:, 3]
         self.interpolation = interpolation
+        self.color_mode = color_mode
+        self.hue_interpolation = hue_interpolation
         self.stop_positions = None if stop_positions is None else np.asarray(stop_positions)
         self.stop_rgba = None if stop_rgba is None else np.asarray(stop_rgba)
         self.sampling_error = float(sampling_error)
@@ -324,13 +614,22 @@ class TransferFunction:
 
     @classmethod
     def from_ramp(cls, positions, rgba, interpolation="LINEAR", extinction=1.0,
-                  colour_model="tau_c", *, curve_tolerance=_DEFAULT_CURVE_TOLERANCE):
+                  colour_model="tau_c", *, curve_tolerance=None, color_mode="RGB",
+                  hue_interpolation="NEAR", reference_length=1.0):
         """Transfer function from ColorRamp stops.
 
         positions: stop positions in [0, 1], non-decreasing (ties allowed: a jump, kept in the
         given order, like ``ColorRamp.elements``).  rgba: ``(K, 4)`` per stop, colour
         scene-linear >= 0, alpha >= 0.  interpolation: LINEAR, CONSTANT (exact) or EASE,
-        CARDINAL, B_SPLINE (sampled, max abs error <= ``curve_tolerance``).
+        CARDINAL, B_SPLINE (sampled).  color_mode: RGB, or HSV/HSL (Blender then blends hue,
+        saturation and value/lightness linearly whatever ``interpolation`` says; sampled) with
+        ``hue_interpolation`` NEAR, FAR, CW or CCW.
+
+        Sampled ramps are within ``curve_tolerance`` of Blender's curve in every colour channel
+        (default 2e-4 for RGB, 1e-3 for HSV/HSL, ramp units) and within
+        :func:`alpha_tolerance` ``= curve_tolerance / max(1, extinction * reference_length)``
+        in alpha, so the opacity error along a ray up to ``reference_length`` (Blender units)
+        long is within ``curve_tolerance`` at any extinction.
         Raises ValueError naming the problem for bad input.
         """
         extinction = cls._validate_common(extinction, colour_model)
@@ -338,6 +637,15 @@ class TransferFunction:
             raise ValueError(f"unknown interpolation {interpolation!r}; expected one of "
                              f"{INTERPOLATIONS}")
         interpolation = interpolation.upper()
+        if not isinstance(color_mode, str) or color_mode.upper() not in COLOR_MODES:
+            raise ValueError(f"unknown color mode {color_mode!r}; expected one of "
+                             f"{COLOR_MODES}")
+        color_mode = color_mode.upper()
+        if (not isinstance(hue_interpolation, str)
+                or hue_interpolation.upper() not in HUE_INTERPOLATIONS):
+            raise ValueError(f"unknown hue interpolation {hue_interpolation!r}; expected one "
+                             f"of {HUE_INTERPOLATIONS}")
+        hue_interpolation = hue_interpolation.upper()
         positions = np.asarray(positions, dtype=np.float64)
         if positions.ndim != 1:
             raise ValueError(f"positions must be one-dimensional, got shape {positions.shape}")
@@ -350,15 +658,34 @@ class TransferFunction:
             raise ValueError("positions must be sorted (non-decreasing; equal positions are a "
                              "jump)")
         rgba = cls._validate_rgba(rgba, positions.size, "stop")
+        if curve_tolerance is None:
+            curve_tolerance = (_DEFAULT_CURVE_TOLERANCE if color_mode == "RGB"
+                               else _DEFAULT_HUE_TOLERANCE)
+        try:
+            curve_tolerance = float(curve_tolerance)
+            reference_length = float(reference_length)
+        except (TypeError, ValueError):
+            raise ValueError("curve_tolerance and reference_length must be numbers") from None
         if not (math.isfinite(curve_tolerance) and curve_tolerance > 0.0):
             raise ValueError(f"curve_tolerance must be > 0, got {curve_tolerance}")
+        if not (math.isfinite(reference_length) and reference_length > 0.0):
+            raise ValueError(f"reference_length must be > 0, got {reference_length}")
+        tolerance = np.array([curve_tolerance] * 3
+                             + [alpha_tolerance(curve_tolerance, extinction, reference_length)])
 
         k = positions.size
         hold = -1.0
         err = 0.0
+        if color_mode != "RGB":
+            interpolation = "LINEAR"  # what Blender uses in these colour modes
         if k == 1:
             x = np.array([0.0, 1.0])
             v = np.stack([rgba[0], rgba[0]])
+        elif color_mode != "RGB":
+            x, v, errs = _sample_hue_ramp(
+                _HueRamp(positions, rgba, color_mode, hue_interpolation), tolerance)
+            err = float(np.max(errs))
+            hold = positions[0]
         elif interpolation == "LINEAR":
             x = np.concatenate([[0.0], positions, [1.0]])
             v = np.concatenate([rgba[:1], rgba, rgba[-1:]])
@@ -369,13 +696,14 @@ class TransferFunction:
             v = np.repeat(rgba, 2, axis=0)
             hold = positions[0]
         else:
-            xs, vs, err = _sample_ramp(positions, rgba, interpolation, curve_tolerance)
-            x, v = _merge_regions(xs, vs)
+            x, v, errs = _sample_ramp(positions, rgba, interpolation, tolerance)
+            err = float(np.max(errs))
             if interpolation == "EASE":
                 hold = positions[0]
         x, v = _drop_redundant_knots(x, v)
         return cls(x, v, extinction=extinction, colour_model=colour_model,
-                   interpolation=interpolation, stop_positions=positions.copy(),
+                   interpolation=interpolation, color_mode=color_mode,
+                   hue_interpolation=hue_interpolation, stop_positions=positions.copy(),
                    stop_rgba=rgba.copy(), sampling_error=err, hold_until=hold)
 
     @classmethod
@@ -400,7 +728,8 @@ class TransferFunction:
                    interpolation="KNOTS")
 
     def with_extinction(self, extinction):
-        """The same ramp with another extinction scale."""
+        """The same ramp with another extinction scale (the same knots: a sampled ramp keeps
+        the alpha tolerance of the extinction it was built with)."""
         extinction = self._validate_common(extinction, self.colour_model)
         return self._replace(extinction=extinction)
 
@@ -411,7 +740,8 @@ class TransferFunction:
 
     def _replace(self, **kw):
         args = dict(extinction=self.extinction, colour_model=self.colour_model,
-                    interpolation=self.interpolation, stop_positions=self.stop_positions,
+                    interpolation=self.interpolation, color_mode=self.color_mode,
+                    hue_interpolation=self.hue_interpolation, stop_positions=self.stop_positions,
                     stop_rgba=self.stop_rgba, sampling_error=self.sampling_error,
                     hold_until=self._hold_until)
         args.update(kw)
@@ -465,7 +795,8 @@ class TransferFunction:
         if self.stop_positions is None:
             return self.classify(s)
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, 1.0)
-        return blender_ramp_evaluate(self.stop_positions, self.stop_rgba, self.interpolation, s)
+        return blender_ramp_evaluate(self.stop_positions, self.stop_rgba, self.interpolation, s,
+                                     self.color_mode, self.hue_interpolation)
 
     # ---------------------------------------------------------------- identity
     def digest(self):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from core.transfer import (COLOUR_MODELS, INTERPOLATIONS, TransferFunction,
-                           blender_ramp_evaluate)
+                           alpha_tolerance, blender_ramp_evaluate, fit_piecewise_linear)
 
 SIX_POS = [0.09375, 0.25, 0.40625, 0.5, 0.78125, 0.90625]
 SIX_RGBA = [[0.9, 0.1, 0.0, 0.05], [1.0, 0.6, 0.2, 0.8], [0.2, 0.9, 0.3, 0.3],
@@ -387,3 +387,223 @@ def test_zero_extinction_is_zero():
     tf = TransferFunction.from_ramp([0.0, 1.0], RGBA2, extinction=0.0)
     assert tf.is_zero
     assert not np.any(tf.extinction_at(np.linspace(0, 1, 5)))
+
+
+# ------------------------------------------------------------------ HSV/HSL colour modes
+
+# ColorRamp.evaluate() of Blender 5.2 (bpy) at s = k/16 for the SIX ramp in the non-RGB colour
+# modes (Blender blends hue/saturation/value or lightness linearly there, whatever the
+# interpolation setting says).
+BLENDER_SIX_HUE = {
+    ("HSV", "NEAR"): [
+        (0.900000, 0.100000, 0.000000, 0.050000), (0.900000, 0.100000, 0.000000, 0.050000),
+        (0.920000, 0.203627, 0.036800, 0.200000), (0.960000, 0.406187, 0.115200, 0.500000),
+        (1.000000, 0.600000, 0.200000, 0.800000), (0.840655, 0.960000, 0.200533, 0.600000),
+        (0.334004, 0.920000, 0.200355, 0.400000), (0.138272, 0.933333, 0.664527, 0.533333),
+        (0.000000, 0.300000, 1.000000, 1.000000), (0.360658, 0.207407, 0.933333, 0.777778),
+        (0.732922, 0.385185, 0.866667, 0.555556), (0.800000, 0.533333, 0.737778, 0.333333),
+        (0.733333, 0.651852, 0.672675, 0.111111), (0.625000, 0.468750, 0.537109, 0.150000),
+        (0.363672, 0.118750, 0.475000, 0.450000), (0.100000, 0.000000, 0.400000, 0.600000),
+        (0.100000, 0.000000, 0.400000, 0.600000)],
+    ("HSV", "FAR"): [
+        (0.900000, 0.100000, 0.000000, 0.050000), (0.900000, 0.100000, 0.000000, 0.050000),
+        (0.910187, 0.036800, 0.920000, 0.200000), (0.115200, 0.960000, 0.744107, 0.500000),
+        (1.000000, 0.600000, 0.200000, 0.800000), (0.775558, 0.200533, 0.960000, 0.600000),
+        (0.200355, 0.909719, 0.920000, 0.400000), (0.933333, 0.664527, 0.138272, 0.533333),
+        (0.000000, 0.300000, 1.000000, 1.000000), (0.207407, 0.933333, 0.844609, 0.777778),
+        (0.385185, 0.866667, 0.411934, 0.555556), (0.737778, 0.800000, 0.533333, 0.333333),
+        (0.733333, 0.685350, 0.651852, 0.111111), (0.615234, 0.625000, 0.468750, 0.150000),
+        (0.118750, 0.408203, 0.475000, 0.450000), (0.100000, 0.000000, 0.400000, 0.600000),
+        (0.100000, 0.000000, 0.400000, 0.600000)],
+    ("HSL", "CW"): [
+        (0.900000, 0.100000, 0.000000, 0.050000), (0.900000, 0.100000, 0.000000, 0.050000),
+        (0.960000, 0.181333, 0.000000, 0.200000), (1.000000, 0.396889, 0.080000, 0.500000),
+        (1.000000, 0.600000, 0.200000, 0.800000), (0.842400, 0.962667, 0.197333, 0.600000),
+        (0.332597, 0.921778, 0.198222, 0.400000), (0.135802, 0.930864, 0.662058, 0.533333),
+        (0.000000, 0.300000, 1.000000, 1.000000), (0.339726, 0.190123, 0.898765, 0.777778),
+        (0.690398, 0.360494, 0.817284, 0.555556), (0.755556, 0.511111, 0.698519, 0.333333),
+        (0.713580, 0.641975, 0.660274, 0.111111), (0.667969, 0.681250, 0.468750, 0.150000),
+        (0.081250, 0.477344, 0.568750, 0.450000), (0.100000, 0.000000, 0.400000, 0.600000),
+        (0.100000, 0.000000, 0.400000, 0.600000)],
+    ("HSL", "CCW"): [
+        (0.900000, 0.100000, 0.000000, 0.050000), (0.900000, 0.100000, 0.000000, 0.050000),
+        (0.949334, 0.000000, 0.960000, 0.200000), (0.080000, 1.000000, 0.764889, 0.500000),
+        (1.000000, 0.600000, 0.200000, 0.800000), (0.776800, 0.197333, 0.962667, 0.600000),
+        (0.198222, 0.911441, 0.921778, 0.400000), (0.930864, 0.662058, 0.135802, 0.533333),
+        (0.000000, 0.300000, 1.000000, 1.000000), (0.190123, 0.898765, 0.812154, 0.777778),
+        (0.360494, 0.817284, 0.385871, 0.555556), (0.698519, 0.755556, 0.511111, 0.333333),
+        (0.713580, 0.671413, 0.641975, 0.111111), (0.681250, 0.468750, 0.561719, 0.150000),
+        (0.416406, 0.081250, 0.568750, 0.450000), (0.100000, 0.000000, 0.400000, 0.600000),
+        (0.100000, 0.000000, 0.400000, 0.600000)],
+}
+# tools/demo.py FIRE_RAMP
+FIRE_POS = [0.0, 0.2, 0.34, 0.36, 0.38, 0.5, 0.6, 0.62, 0.64, 0.8, 1.0]
+FIRE_RGBA = [(0.0, 0.0, 0.0, 0.0), (0.02, 0.02, 0.03, 0.03), (0.3, 0.02, 0.0, 0.05),
+             (1.0, 0.25, 0.02, 0.9), (0.3, 0.02, 0.0, 0.05), (0.5, 0.05, 0.01, 0.1),
+             (1.0, 0.4, 0.05, 0.2), (1.0, 0.8, 0.2, 1.0), (1.0, 0.5, 0.05, 0.25),
+             (1.0, 0.85, 0.4, 0.6), (1.0, 1.0, 0.9, 1.0)]
+HUES = ("NEAR", "FAR", "CW", "CCW")
+
+
+@pytest.mark.parametrize("mode, hue", sorted(BLENDER_SIX_HUE))
+@pytest.mark.parametrize("interp", ["LINEAR", "CONSTANT", "EASE"])
+def test_hue_blend_matches_recorded_colorramp(mode, hue, interp):
+    got = blender_ramp_evaluate(SIX_POS, SIX_RGBA, interp, S16, mode, hue)
+    np.testing.assert_allclose(got, np.array(BLENDER_SIX_HUE[mode, hue]), atol=2e-6)
+
+
+def _dense_with_kinks(tf):
+    # every knot (kinks and stops included) and points either side of it
+    s = np.concatenate([np.linspace(0.0, 1.0, 4097), tf.knots, tf.knots - 1e-7,
+                        tf.knots + 1e-7])
+    return np.clip(s, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("mode", ["HSV", "HSL"])
+@pytest.mark.parametrize("hue", HUES)
+@pytest.mark.parametrize("ramp_name, tol", [("six", None), ("fire", None), ("six", 1e-4),
+                                            ("random", None)])
+def test_hue_ramp_within_its_tolerance_of_blender(mode, hue, ramp_name, tol):
+    """Colour within curve_tolerance (1e-3 by default), alpha within
+    curve_tolerance / max(1, extinction): the piecewise-linear TF against Blender's curve."""
+    if ramp_name == "six":
+        pos, rgba = SIX_POS, SIX_RGBA
+    elif ramp_name == "fire":
+        pos, rgba = FIRE_POS, FIRE_RGBA
+    else:
+        rng = np.random.default_rng(7)
+        pos, rgba = np.sort(rng.random(9)), rng.random((9, 4))
+        pos[4] = pos[3]  # a tie
+        rgba[2, :3] *= 2.5  # HDR colour
+    extinction = 6.0
+    tf = TransferFunction.from_ramp(pos, rgba, "LINEAR", extinction, color_mode=mode,
+                                    hue_interpolation=hue, curve_tolerance=tol)
+    ctol = 1e-3 if tol is None else tol
+    atol = ctol / extinction
+    assert tf.sampling_error <= ctol
+    s = _dense_with_kinks(tf)
+    blender = np.maximum(blender_ramp_evaluate(pos, rgba, "LINEAR", s, mode, hue), 0.0)
+    err = np.abs(tf.classify(s) - blender).max(axis=0)
+    # + float32: Blender's rounding (and 1e-7 of slope at the probe points beside knots)
+    assert np.all(err[:3] <= ctol + 2e-5), err
+    assert err[3] <= atol + 2e-5
+    np.testing.assert_allclose(tf.evaluate_ramp(s), blender_ramp_evaluate(pos, rgba, "LINEAR",
+                                                                          s, mode, hue))
+    # the stops are knots
+    assert np.all(np.isin(np.float64(pos), tf.knots))
+
+
+@pytest.mark.parametrize("mode", ["HSV", "HSL"])
+def test_hue_fire_ramp_has_few_knots(mode):
+    intervals = len(FIRE_POS) - 1
+    for hue in HUES:
+        tf = TransferFunction.from_ramp(FIRE_POS, FIRE_RGBA, "LINEAR", 6.0, color_mode=mode,
+                                        hue_interpolation=hue)
+        # NEAR/CW stay within the reds; FAR/CCW turn once round the hue circle per interval
+        limit = 16 if hue in ("NEAR", "CW") else 32
+        assert tf.knots.size < limit * intervals, (hue, tf.knots.size)
+
+
+def test_hue_ramp_ignores_interpolation_like_blender():
+    base = TransferFunction.from_ramp(SIX_POS, SIX_RGBA, "LINEAR", color_mode="HSV")
+    assert base.interpolation == "LINEAR" and base.color_mode == "HSV"
+    for interp in INTERPOLATIONS:
+        tf = TransferFunction.from_ramp(SIX_POS, SIX_RGBA, interp, color_mode="hsv")
+        assert tf.digest() == base.digest()
+    # CONSTANT in HSV mode has no jumps: Blender blends
+    assert not np.any(np.diff(base.knots) == 0.0)
+
+
+@pytest.mark.parametrize("mode", ["HSV", "HSL"])
+def test_hue_ramp_tie_keeps_its_jump(mode):
+    tf = TransferFunction.from_ramp(TIE_POS, TIE_RGBA, "CONSTANT", color_mode=mode)
+    j = np.nonzero(np.diff(tf.knots) == 0.0)[0]
+    np.testing.assert_array_equal(tf.knots[j], [0.5])
+    left, right = blender_ramp_evaluate(TIE_POS, TIE_RGBA, "LINEAR", [0.5 - 1e-7, 0.5], mode)
+    np.testing.assert_allclose(tf.knot_rgba[j[0]], left, atol=2e-5)
+    np.testing.assert_allclose(tf.knot_rgba[j[0] + 1], right, atol=1e-6)
+    np.testing.assert_allclose(tf.classify([0.5])[0], right, atol=1e-6)
+
+
+def test_hsl_blend_of_bright_stops_is_clamped_and_degenerate_stops_refused():
+    pos = [0.0, 1.0]
+    bright = [[1.5, 0.4, 0.4, 1.0], [0.0, 0.0, 1.0, 1.0]]  # l = 0.95, s = 11
+    tf = TransferFunction.from_ramp(pos, bright, color_mode="HSL")
+    s = np.linspace(0.0, 1.0, 2001)
+    blender = blender_ramp_evaluate(pos, bright, "LINEAR", s, "HSL")
+    assert np.any(blender[:, :3] < -0.01)  # Blender's HSL blend goes negative here
+    assert np.all(tf.knot_rgba >= 0.0)
+    assert np.abs(tf.classify(s) - np.maximum(blender, 0.0)).max() <= 1e-3 + 1e-6
+    with pytest.raises(ValueError, match="NaN or inf"):  # max + min = 2: NaN in Blender too
+        TransferFunction.from_ramp(pos, [[1.5, 0.5, 0.5, 1.0], [0, 0, 1, 1]], color_mode="HSL")
+
+
+# ------------------------------------------------------------------ sampler and tolerance rule
+
+def test_fit_piecewise_linear_kinks_jumps_and_channels():
+    def f(x, piece):  # sin on piece 0, |x - 0.5| kink at the break 0.5, a jump at 0.75
+        return np.stack([np.where(piece == 2, 2.0, np.sin(6.0 * x)),
+                         np.abs(x - 0.5) + (piece == 2)], axis=1)
+
+    tol = np.array([1e-4, 1e-6])
+    x, v, err = fit_piecewise_linear(f, [0.0, 0.5, 0.75, 1.0], tol)
+    assert np.all(err <= tol)
+    assert np.isin(0.5, x) and np.sum(x == 0.75) == 2  # kink kept, jump as two knots
+    s = np.linspace(0.0, 1.0, 100001)
+    piece = np.searchsorted([0.5, 0.75], s, side="right")
+    jump = np.argmax(x == 0.75)  # the left knot of the jump
+    approx = np.stack([np.where(s < 0.75, np.interp(s, x[:jump + 1], v[:jump + 1, c]),
+                                np.interp(s, x[jump + 1:], v[jump + 1:, c]))
+                       for c in range(2)], axis=1)
+    assert np.all(np.abs(approx - f(s, piece)).max(axis=0) <= tol * 1.01)
+    # the linear channel needs no knots beyond the breaks, the curved one is subdivided
+    assert 4 < x.size < 200
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(breaks=[0.0]), "at least two"),
+    (dict(breaks=[[0.0, 1.0]]), "1-D"),
+    (dict(breaks=[0.0, 0.6, 0.4, 1.0]), "sorted"),
+    (dict(breaks=[0.5, 0.5]), "positive length"),
+    (dict(breaks=[0.0, np.nan]), "NaN"),
+    (dict(tolerance=0.0), "tolerance"),
+    (dict(tolerance=np.nan), "tolerance"),
+    (dict(tolerance=[1e-3, 1e-3]), "3 entries|2 entries"),
+    (dict(evaluate=lambda x, p: np.full((x.size, 1), np.nan)), "NaN or inf"),
+    (dict(evaluate=lambda x, p: x), "shape"),
+    (dict(join_tolerance=-1.0), "join_tolerance"),
+])
+def test_fit_piecewise_linear_rejects_bad_input(kwargs, message):
+    args = dict(evaluate=lambda x, p: np.stack([x, x * x, x ** 3], axis=1),
+                breaks=[0.0, 1.0], tolerance=1e-3)
+    join = kwargs.pop("join_tolerance", 0.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        fit_piecewise_linear(args["evaluate"], args["breaks"], args["tolerance"],
+                             join_tolerance=join)
+
+
+def test_alpha_tolerance_bounds_the_extinction_error():
+    assert alpha_tolerance(1e-3, 0.5) == 1e-3
+    assert alpha_tolerance(1e-3, 100.0) == pytest.approx(1e-5)
+    assert alpha_tolerance(1e-3, 100.0, reference_length=0.01) == 1e-3
+    rng = np.random.default_rng(3)
+    pos, rgba = np.sort(rng.random(6)), rng.random((6, 4))
+    s = np.linspace(0.0, 1.0, 20001)
+    for extinction in (1.0, 50.0):
+        tf = TransferFunction.from_ramp(pos, rgba, "EASE", extinction)
+        tau_err = np.abs(tf.extinction_at(s)
+                         - extinction * blender_ramp_evaluate(pos, rgba, "EASE", s)[:, 3])
+        assert tau_err.max() <= 2e-4 * 1.001  # optical depth error <= tol per unit length
+        assert np.abs(tf.classify(s) - tf.evaluate_ramp(s))[:, :3].max() <= 2e-4 * 1.001
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(color_mode="HSX"), "color mode"),
+    (dict(color_mode="HSV", hue_interpolation="SIDEWAYS"), "hue interpolation"),
+    (dict(color_mode="HSV", reference_length=0.0), "reference_length"),
+    (dict(color_mode="HSV", curve_tolerance=-1e-3), "tolerance"),
+])
+def test_from_ramp_rejects_bad_colour_mode_input(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        TransferFunction.from_ramp([0.0, 1.0], RGBA2, **kwargs)
