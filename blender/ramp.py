@@ -14,8 +14,12 @@ from ..core.transfer import TransferFunction
 RAMP_NODE = "PIV Ramp"
 # The hidden node tree owning a volume's ramp is named after the volume (kept on rename).
 RAMP_TREE_PREFIX = ".PIV Ramp "
-# Non-RGB ramps (HSV/HSL blending) are sampled through ColorRamp.evaluate this finely.
+# Fallback for a non-RGB ramp whose conversion disagrees with ColorRamp.evaluate: sample this
+# finely (slow to bake: the exact table's cost grows with the knots a segment crosses).
 EVALUATE_SAMPLES = 1025
+# How far the converted TF may be from ColorRamp.evaluate beyond its own sampling error:
+# Blender computes in float32 and evaluates at float32 positions.
+EVALUATE_SLACK = 2e-5
 
 
 def ensure_ramp_node(volume):
@@ -54,16 +58,52 @@ def set_ramp_stops(ramp, positions, rgba, interpolation="LINEAR"):
 
 
 def transfer_function_from_ramp(ramp, extinction=1.0, colour_model="tau_c"):
-    """A :class:`TransferFunction` equal to what Blender's ``ramp`` evaluates to."""
+    """A :class:`TransferFunction` equal to what Blender's ``ramp`` evaluates to.
+
+    Every colour mode goes through ``TransferFunction.from_ramp`` (RGB LINEAR/CONSTANT exact,
+    the rest sampled within its stated tolerance, docs/design.md §2).  Blender stays the
+    authority for HSV/HSL, whose blending core.transfer reimplements: the result is checked
+    against ``ramp.evaluate`` at every knot and knot-interval midpoint, and if it disagrees
+    (a Blender whose blending changed) the ramp is sampled densely instead, with a message.
+    """
+    elements = sorted(ramp.elements, key=lambda e: e.position)
+    tf = TransferFunction.from_ramp([e.position for e in elements],
+                                    [tuple(e.color) for e in elements],
+                                    interpolation=ramp.interpolation, extinction=extinction,
+                                    colour_model=colour_model, color_mode=ramp.color_mode,
+                                    hue_interpolation=ramp.hue_interpolation)
     if ramp.color_mode == "RGB":
-        elements = sorted(ramp.elements, key=lambda e: e.position)
-        return TransferFunction.from_ramp([e.position for e in elements],
-                                          [tuple(e.color) for e in elements],
-                                          interpolation=ramp.interpolation,
-                                          extinction=extinction, colour_model=colour_model)
-    s = np.linspace(0.0, 1.0, EVALUATE_SAMPLES)
-    rgba = np.array([ramp.evaluate(float(x)) for x in s])
-    return TransferFunction.from_knots(s, rgba, extinction=extinction, colour_model=colour_model)
+        return tf
+    error = deviation_from_blender(ramp, tf)
+    if error <= tf.sampling_error + EVALUATE_SLACK:
+        return tf
+    print(f"Pre-Integrated Volumes: {ramp.color_mode} ramp conversion is {error:.2g} off "
+          f"ColorRamp.evaluate; sampling it at {EVALUATE_SAMPLES} points instead", flush=True)
+    return sampled_transfer_function(ramp, extinction, colour_model)
+
+
+def _evaluate(ramp, s):
+    rgba = np.array([ramp.evaluate(float(x)) for x in s], dtype=np.float64)
+    rgba[:, :3] = np.maximum(rgba[:, :3], 0.0)  # as the converter: no negative emission
+    return rgba
+
+
+def deviation_from_blender(ramp, tf):
+    """Max abs difference between ``tf`` and ``ramp.evaluate`` at the knots of ``tf`` and the
+    midpoints of its knot intervals (where a chord is furthest from the curve)."""
+    x = tf.knots
+    # at the float32 positions ramp.evaluate really uses (beside a jump it matters)
+    s = np.unique(np.concatenate([x, 0.5 * (x[:-1] + x[1:])]).astype(np.float32))
+    s = s.astype(np.float64)
+    return float(np.max(np.abs(tf.classify(s) - _evaluate(ramp, s))))
+
+
+def sampled_transfer_function(ramp, extinction=1.0, colour_model="tau_c",
+                              samples=EVALUATE_SAMPLES):
+    """``ramp.evaluate`` sampled uniformly: correct for any ramp, but many knots."""
+    s = np.linspace(0.0, 1.0, samples)
+    return TransferFunction.from_knots(s, _evaluate(ramp, s), extinction=extinction,
+                                       colour_model=colour_model)
 
 
 def ramp_signature(ramp):
