@@ -25,9 +25,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.isotable import build_iso_table  # noqa: E402
 from core.preintegration import affected_blocks, build_table, update_table  # noqa: E402
-from core.transfer import TransferFunction  # noqa: E402
+from core.transfer import TransferFunction, blender_ramp_evaluate  # noqa: E402
 
 PAPER = {"exact": 20.0, "integral": 0.3}  # seconds for 256^2 (paper §3.5 / §6)
+# tools/demo.py FIRE_RAMP (that module needs bpy)
+FIRE_RAMP = ([0.0, 0.2, 0.34, 0.36, 0.38, 0.5, 0.6, 0.62, 0.64, 0.8, 1.0],
+             [(0.0, 0.0, 0.0, 0.0), (0.02, 0.02, 0.03, 0.03), (0.3, 0.02, 0.0, 0.05),
+              (1.0, 0.25, 0.02, 0.9), (0.3, 0.02, 0.0, 0.05), (0.5, 0.05, 0.01, 0.1),
+              (1.0, 0.4, 0.05, 0.2), (1.0, 0.8, 0.2, 1.0), (1.0, 0.5, 0.05, 0.25),
+              (1.0, 0.85, 0.4, 0.6), (1.0, 1.0, 0.9, 1.0)])
 
 
 def ramp(stops, interpolation="LINEAR", seed=0):
@@ -87,6 +93,21 @@ def main(argv=None):
            median_time(lambda: build_table(tf8, 1.0, 1024, "integral"), max(1, rep // 2)))
     record("from_ramp 8 stops EASE (sampling)",
            median_time(lambda: ramp(8, "EASE", seed=2), rep))
+
+    # The demo's fire ramp in RGB and HSV colour mode (NEAR hue), extinction 6 as in the demo.
+    # "1025 samples" is the former HSV conversion (ColorRamp.evaluate sampled uniformly).
+    fire_rgb = TransferFunction.from_ramp(*FIRE_RAMP, extinction=6.0)
+    fire_hsv = TransferFunction.from_ramp(*FIRE_RAMP, extinction=6.0, color_mode="HSV")
+    s = np.linspace(0.0, 1.0, 1025)
+    fire_dense = TransferFunction.from_knots(
+        s, blender_ramp_evaluate(*FIRE_RAMP, "LINEAR", s, "HSV"), extinction=6.0)
+    for label, tf, reps in (("RGB", fire_rgb, rep), ("HSV", fire_hsv, rep),
+                            ("HSV former", fire_dense, max(1, rep // 3))):
+        record(f"exact    256^2, fire {label} ({tf.knots.size} knots)",
+               median_time(lambda t=tf: build_table(t, 1.0, 256), reps))
+    record("from_ramp fire HSV (sampling)",
+           median_time(lambda: TransferFunction.from_ramp(*FIRE_RAMP, extinction=6.0,
+                                                          color_mode="HSV"), rep))
 
     # local update after editing one stop whose neighbours bracket a 10% range
     for lo, hi in ((0.9, 1.0), (0.45, 0.55)):
