@@ -800,12 +800,14 @@ class TransferFunction:
 
     # ---------------------------------------------------------------- identity
     def digest(self):
-        """Stable hex SHA-256 of what the tables depend on (knots, values, extinction, model)."""
+        """Stable hex SHA-256 of what the tables depend on (knots, values, extinction, model,
+        and which side of a jump the point value takes: equal digests are equal tables)."""
         if self._digest is None:
             h = hashlib.sha256()
-            h.update(b"piv-transfer-function-v1\0")
+            h.update(b"piv-transfer-function-v2\0")
             h.update(self.colour_model.encode("ascii") + b"\0")
             h.update(np.float64(self.extinction).astype("<f8").tobytes())
+            h.update(np.float64(self._hold_until).astype("<f8").tobytes())
             h.update(np.ascontiguousarray(self.knots, dtype="<f8").tobytes())
             h.update(np.ascontiguousarray(self.knot_rgba, dtype="<f8").tobytes())
             self._digest = h.hexdigest()
@@ -830,7 +832,8 @@ class TransferFunction:
         :func:`core.preintegration.update_table` after an edit.  Conservative: compares the
         knot sequences from both ends, so the range covers every knot interval that differs.
         """
-        if self.extinction != other.extinction or self.colour_model != other.colour_model:
+        if (self.extinction != other.extinction or self.colour_model != other.colour_model
+                or self._hold_until != other._hold_until):
             return (0.0, 1.0)
         xa, va = self.knots, self.knot_rgba
         xb, vb = other.knots, other.knot_rgba

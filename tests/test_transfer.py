@@ -304,8 +304,9 @@ def test_arrays_are_read_only():
 def test_digest_is_stable_and_content_based():
     args = ([0.0, 0.5, 1.0], [[1, 0, 0, 0], [0, 1, 0, 0.5], [0, 0, 1, 1]], "LINEAR", 2.0)
     tf = TransferFunction.from_ramp(*args)
-    # A literal: the digest is stored in EXR files and caches, it must not drift.
-    assert tf.digest() == "9ffcc6e931f4e8875ec9047c50be84190074c38325128a3637ea5963489c7de9"
+    # A literal: the digest is stored in EXR files and caches, it must not drift (v2 added
+    # the side a jump's point value takes).
+    assert tf.digest() == "09f9d76fa1c43e944a4c05190e840f005f2ecb9236b24a821305ff4c7d746a7b"
     assert TransferFunction.from_ramp(*args).digest() == tf.digest()
     assert tf == TransferFunction.from_ramp(*args) and hash(tf) == hash(tf.with_extinction(2.0))
     assert tf.with_extinction(2.5).digest() != tf.digest()
@@ -313,6 +314,20 @@ def test_digest_is_stable_and_content_based():
     other = TransferFunction.from_ramp([0.0, 0.5, 1.0], [[1, 0, 0, 0], [0, 1, 0, 0.51],
                                                          [0, 0, 1, 1]], "LINEAR", 2.0)
     assert other.digest() != tf.digest()
+
+
+def test_equal_digests_mean_equal_tables_at_a_jump():
+    """A CONSTANT ramp (0.3: A, 0.6: B) and a LINEAR one with both stops at 0.6 have the same
+    knots, but at s = 0.6 one takes B and the other A: their tables differ on that diagonal
+    entry, so their digests must differ too."""
+    from core.preintegration import build_table
+    a, b = (1, 0, 0, 1), (0, 0, 1, 0.5)
+    constant = TransferFunction.from_ramp([0.3, 0.6], [a, b], "CONSTANT", 2.0)
+    linear = TransferFunction.from_ramp([0.6, 0.6], [a, b], "LINEAR", 2.0)
+    assert np.array_equal(constant.knots, linear.knots)
+    assert not np.array_equal(build_table(constant, 0.1, 6), build_table(linear, 0.1, 6))
+    assert constant.digest() != linear.digest() and constant != linear
+    assert constant.changed_range(linear) is not None
 
 
 def test_changed_range_brackets_an_edit():
