@@ -1,0 +1,78 @@
+"""core.volume_settings: the frozen drawing settings (bpy-free) and, with bpy, the one place
+that reads them from a volume's ``piv`` (blender/settings.snapshot)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from core.shading import Isosurface, Lighting
+from core.volume_settings import VolumeSettings
+
+
+def test_defaults_are_the_panels_defaults_and_frozen():
+    settings = VolumeSettings()
+    assert (settings.technique, settings.classification, settings.mode,
+            settings.ray_samples, settings.table_size) == (
+        "RAYCAST", "PRE_INTEGRATED", "DVR", "VOXEL_PLANES", None)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        settings.technique = "VIEW_SLABS"
+
+
+@pytest.mark.parametrize("field, value", [("technique", "SLABS"), ("mode", "dvr"),
+                                          ("classification", "PRE"), ("table_size", 100),
+                                          ("sampling_rate", 0.0), ("sampling_rate", float("nan")),
+                                          ("table_method", "FAST"), ("ray_samples", "X")])
+def test_bad_values_are_refused_with_the_field_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        VolumeSettings(**{field: value})
+
+
+def test_drawn_mode_without_surfaces():
+    surface = (Isosurface(0.5),)
+    assert VolumeSettings(mode="MIXED").drawn_mode == "DVR"
+    assert VolumeSettings(mode="ISOSURFACES").drawn_mode is None
+    assert VolumeSettings(mode="MIXED", isosurfaces=surface).drawn_mode == "MIXED"
+    assert VolumeSettings(mode="ISOSURFACES", isosurfaces=surface, shading=True).shaded is False
+    assert VolumeSettings(shading=True).shaded
+
+
+def test_snapshot_reads_every_drawing_setting(addon):
+    """Each piv property is either in the snapshot or named here as not shaping a frame's
+    drawing (data source, ramp, bookkeeping): a new property must be placed."""
+    import bpy
+    from preintegrated_volumes.blender.settings import snapshot
+    import render_helpers as rh
+    not_drawing = {"enabled", "grid_name", "value_min", "value_max", "ramp_tree", "ramp_source",
+                   "ramp_material", "table_image", "iso_table_image", "last_bake_ms",
+                   "extinction", "colour_model",      # in the transfer function's digest
+                   "active_isosurface", "name", "rna_type"}
+    read = {"technique", "classification", "mode", "sampling_rate", "ray_samples", "jitter",
+            "table_size", "table_method", "shading", "ambient", "diffuse", "specular",
+            "shininess", "light_source", "light_object", "two_sided", "isosurfaces"}
+    properties = set(bpy.types.Volume.bl_rna.properties["piv"].fixed_type.properties.keys())
+    assert properties - not_drawing == read
+    obj = rh.add_volume(np.zeros((4, 4, 4), np.float32), technique="VIEW_SLABS",
+                        mode="MIXED", table_size="512", sampling_rate=2.0, shading=True)
+    piv = obj.data.piv
+    piv.ambient, piv.shininess, piv.two_sided = 0.4, 8.0, False
+    iso = piv.isosurfaces.add()
+    iso.value, iso.colour, iso.opacity = 0.25, (1.0, 0.5, 0.0), 0.75
+    off = piv.isosurfaces.add()
+    off.value, off.enabled = 0.75, False
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    bpy.context.collection.objects.link(sun)
+    sun.rotation_euler = (0.0, np.pi / 2, 0.0)      # its +Z (toward the light) is now +X
+    piv.light_source, piv.light_object = "OBJECT", sun
+    bpy.context.view_layer.update()
+    settings = snapshot(obj.data, bpy.context.evaluated_depsgraph_get(),
+                        np.array(obj.matrix_world))
+    np.testing.assert_allclose(settings.lighting.light_direction, (1.0, 0.0, 0.0), atol=1e-6)
+    lighting = settings.lighting
+    assert (lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess) == \
+        pytest.approx((0.4, 0.7, 0.3, 8.0), abs=1e-7) and lighting.two_sided is False
+    assert dataclasses.replace(settings, lighting=Lighting()) == VolumeSettings(
+        technique="VIEW_SLABS", mode="MIXED", table_size=512, sampling_rate=2.0, shading=True,
+        isosurfaces=(Isosurface(0.25, (1.0, 0.5, 0.0), 0.75),))
+    piv.light_source = "HEADLIGHT"
+    assert snapshot(obj.data).lighting.headlight
