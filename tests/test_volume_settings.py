@@ -42,6 +42,8 @@ def test_snapshot_reads_every_drawing_setting(addon):
     drawing (data source, ramp, bookkeeping): a new property must be placed."""
     import bpy
     from preintegrated_volumes.blender.settings import snapshot
+    from preintegrated_volumes.core.shading import Isosurface, Lighting
+    from preintegrated_volumes.core.volume_settings import VolumeSettings
     import render_helpers as rh
     not_drawing = {"enabled", "grid_name", "value_min", "value_max", "ramp_tree", "ramp_source",
                    "ramp_material", "table_image", "iso_table_image", "last_bake_ms",
