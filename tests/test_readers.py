@@ -530,6 +530,25 @@ def test_read_volume_dispatch(tmp_path):
     assert readers.SUPPORTED_EXTENSIONS == (".npy", ".raw", ".nrrd", ".nhdr")
 
 
+
+def test_registry_maps_extensions_and_names_to_readers():
+    assert readers.READERS == {"npy": read_npy, "raw": read_raw, "nrrd": read_nrrd}
+    assert readers.EXTENSIONS == {".npy": "npy", ".raw": "raw", ".nrrd": "nrrd", ".nhdr": "nrrd"}
+    assert tuple(readers.EXTENSIONS) == readers.SUPPORTED_EXTENSIONS
+    assert [f.name for f in readers.FORMATS] == list(readers.READERS)
+    for path, name in (("a.NPY", "npy"), ("/d/b.raw", "raw"), ("c.nhdr", "nrrd"),
+                       ("c.Nrrd", "nrrd"), ("x.vdb", None), ("noext", None)):
+        assert readers.format_of(path) == name, path
+
+
+def test_every_public_name_importable_from_the_package():
+    """``core.readers`` is a package; what callers import from it stays where it was."""
+    for name in readers.__all__:
+        assert hasattr(readers, name), name
+    from core.readers import constant_range, parse_dtype, NRRD_TYPES  # noqa: F401
+    assert readers.read_volume.__module__ == "core.readers.registry"
+
+
 def test_read_volume_errors(tmp_path):
     p = write(tmp_path / "vol.vdb", b"x")
     with raises_naming(p, "unsupported file type"):
@@ -556,7 +575,7 @@ def _peak_bytes(fn):
 
 @pytest.mark.parametrize("kind", ["raw", "nrrd_raw", "nrrd_gzip", "npy"])
 def test_reading_holds_at_most_two_copies(tmp_path, kind, monkeypatch):
-    monkeypatch.setattr(readers, "_CHUNK", 64 << 10)  # streamed chunks small against the data
+    monkeypatch.setattr(readers.nrrd, "_CHUNK", 64 << 10)  # streamed chunks small against the data
     n = (96, 80, 64)
     rng = np.random.default_rng(1)
     a = rng.integers(0, 60000, size=n).astype(np.float32)

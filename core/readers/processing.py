@@ -1,0 +1,130 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What is done with a volume once read: the data range that maps to the scalar s in [0, 1],
+normalisation, and box-filter downsampling (one rule for imports and for the renderer's
+texture limit). bpy-free; works on any 3D array, not only a :class:`VolumeFile`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_PERCENTILE_SAMPLES = 1 << 24
+
+
+def data_range(data, mode: str = "minmax", low: float = 0.5, high: float = 99.5) -> tuple:
+    """The (lo, hi) data range to map to the scalar s in [0, 1]; always ``lo < hi``.
+
+    ``mode="minmax"``: min and max. ``mode="percentile"``: the ``low`` and ``high``
+    percentiles (0 <= low < high <= 100), estimated from a regular subsample of at most
+    2**24 values for large arrays; when they coincide (mostly-constant data) the min/max
+    range is used instead. Non-finite values are ignored. Constant data follows
+    :func:`constant_range`. Raises ``ValueError`` for an empty or
+    all-non-finite array or bad arguments. Returns Python floats.
+    """
+    a = np.asarray(data)
+    if a.size == 0:
+        raise ValueError("data_range: empty data")
+    if a.dtype.kind not in "biuf":
+        raise ValueError(f"data_range: unsupported data type {a.dtype}")
+    if a.dtype.kind == "b":
+        a = a.view(np.uint8)
+    if mode not in ("minmax", "percentile"):
+        raise ValueError(f"data_range: mode must be 'minmax' or 'percentile', got {mode!r}")
+    with np.errstate(invalid="ignore"):
+        lo, hi = float(a.min()), float(a.max())
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        a = a[np.isfinite(a)]
+        if a.size == 0:
+            raise ValueError("data_range: no finite values")
+        lo, hi = float(a.min()), float(a.max())
+    if mode == "percentile":
+        low, high = float(low), float(high)
+        if not (0.0 <= low < high <= 100.0):
+            raise ValueError(f"data_range: need 0 <= low < high <= 100, got {low}, {high}")
+        flat = a.reshape(-1)
+        if flat.size > _PERCENTILE_SAMPLES:
+            flat = flat[:: -(-flat.size // _PERCENTILE_SAMPLES)]
+        if not np.isfinite(flat).all():
+            flat = flat[np.isfinite(flat)]
+        plo, phi = (float(v) for v in np.percentile(flat, [low, high]))
+        if plo < phi:
+            lo, hi = plo, phi
+    if not lo < hi:
+        lo, hi = constant_range(lo)
+    return lo, hi
+
+
+def constant_range(value: float) -> tuple:
+    """The range for a constant field ``value``: a positive constant (a uniform fog) maps to
+    the end of the ramp, s = 1, so it shows; zero (an empty field) stays at s = 0, and so
+    does a negative constant."""
+    value = float(value)
+    if value > 0.0:
+        return 0.0, value
+    return value, value + max(1.0, abs(value) * 2.0 ** -20)
+
+
+def normalise(data, lo: float, hi: float, *, out=None) -> np.ndarray:
+    """``clip((data - lo) / (hi - lo), 0, 1)`` as float32 (``lo < hi``). ``out`` may be
+    ``data`` itself (float32) to normalise in place."""
+    lo, hi = float(lo), float(hi)
+    if not hi > lo:
+        raise ValueError(f"normalise: need lo < hi, got {lo}, {hi}")
+    a = np.asarray(data)
+    if out is None:
+        out = np.empty(a.shape, dtype=np.float32)
+    np.subtract(a, lo, out=out, casting="unsafe")
+    np.multiply(out, 1.0 / (hi - lo), out=out, casting="unsafe")
+    np.clip(out, 0.0, 1.0, out=out)
+    return out
+
+
+def _factors(factor) -> tuple:
+    vals = (factor,) * 3 if np.isscalar(factor) else tuple(factor)
+    try:
+        ok = len(vals) == 3 and all(int(f) == f and int(f) >= 1 for f in vals)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"downsample factor must be a positive integer or three of them, got {factor!r}")
+    return tuple(int(f) for f in vals)
+
+
+def downsample(data, factor) -> np.ndarray:
+    """Integer box filter of a 3D array: the mean of each ``f x f x f`` block (float32).
+
+    ``factor`` is an int or a per-axis 3-tuple. The output has ``ceil(n / f)`` voxels per
+    axis; an axis not divisible by its factor is padded by replicating its last slice (edge
+    padding), so the last block averages real voxels with copies of the edge. Factor 1 on all
+    axes returns the data as C-contiguous float32 (no copy when it already is). Memory: the passes are
+    separable, one temporary of at most ``size / f`` values.
+    """
+    fx, fy, fz = _factors(factor)
+    a = np.asarray(data)
+    if a.ndim != 3 or a.size == 0:
+        raise ValueError(f"downsample needs a non-empty 3D array, got shape {a.shape}")
+    a = a.astype(np.float32, copy=False)
+    for axis, f in enumerate((fx, fy, fz)):
+        if f == 1:
+            continue
+        n = a.shape[axis]
+        m = -(-n // f)
+        base = np.arange(m) * f
+        acc = np.take(a, np.minimum(base, n - 1), axis=axis)
+        for i in range(1, f):
+            acc += np.take(a, np.minimum(base + i, n - 1), axis=axis)
+        acc /= f
+        a = acc
+    return np.ascontiguousarray(a)
+
+
+def downsample_factor_for(shape, max_edge: int) -> int:
+    """The smallest integer factor ``f >= 1`` with ``ceil(n / f) <= max_edge`` on every axis."""
+    max_edge = int(max_edge)
+    if max_edge < 1:
+        raise ValueError(f"max_edge must be >= 1, got {max_edge}")
+    dims = [int(n) for n in shape]
+    if not dims or min(dims) < 1:
+        raise ValueError(f"shape must be positive sizes, got {shape!r}")
+    return max(1, -(-max(dims) // max_edge))
