@@ -23,6 +23,7 @@ from core.readers import (
     data_range,
     downsample,
     downsample_factor_for,
+    downsample_factors,
     normalise,
     read_npy,
     read_nrrd,
@@ -695,6 +696,40 @@ def test_downsample_factor_for():
         assert max(-(-n // f) for n in shape) <= m < max(-(-n // (f - 1)) for n in shape) if f > 1 else True
     with pytest.raises(ValueError):
         downsample_factor_for((4, 4, 4), 0)
+
+
+
+def test_downsample_factors_per_axis_keep_thin_axes_whole():
+    assert downsample_factors((2048, 300, 4), 1024) == (2, 1, 1)
+    assert downsample_factors((1024, 1025, 1), 1024) == (1, 2, 1)
+    assert downsample_factors((5, 9, 100), 4) == (2, 3, 25)
+    for shape, m in [((513, 200, 7), 100), ((64, 64, 64), 7), ((1, 1, 1), 1)]:
+        factors = downsample_factors(shape, m)
+        assert all(-(-n // f) <= m for n, f in zip(shape, factors))
+        assert all(f == 1 or -(-n // (f - 1)) > m for n, f in zip(shape, factors))  # smallest
+        assert max(factors) == downsample_factor_for(shape, m)
+    for bad_shape, bad_edge in (((4, 4, 4), 0), ((4, 0, 4), 2), ((), 2)):
+        with pytest.raises(ValueError):
+            downsample_factors(bad_shape, bad_edge)
+
+
+def test_downsample_to_a_texture_limit_per_axis():
+    """What the renderer does for an oversized grid: per-axis factors, then the box filter;
+    every edge ends within the limit, thin axes untouched, the input left as it was."""
+    rng = np.random.default_rng(11)
+    dense = rng.random((37, 5, 12)).astype(np.float32)
+    before = dense.copy()
+    factors = downsample_factors(dense.shape, 8)
+    assert factors == (5, 1, 2)
+    small = downsample(dense, factors)
+    assert small.shape == (8, 5, 6) and small.dtype == np.float32 and small.flags.c_contiguous
+    np.testing.assert_allclose(small, _reference_box(dense, factors), rtol=1e-6, atol=1e-6)
+    assert np.array_equal(dense, before)
+    # Any layout and element type gives the same float32 result.
+    np.testing.assert_allclose(downsample(np.asfortranarray(dense.astype(np.float64)), factors),
+                               small, rtol=1e-6, atol=1e-7)
+    # Values stay within the input's range (a mean of real voxels and edge copies).
+    assert dense.min() <= small.min() and small.max() <= dense.max()
 
 
 def test_volume_file_downsampled_keeps_extent(tmp_path):

@@ -57,7 +57,7 @@ from .common import NRRD_TYPES, VolumeFile, VolumeReadError, parse_dtype
 from .npy import read_npy
 from .nrrd import read_nrrd
 from .processing import (constant_range, data_range, downsample, downsample_factor_for,
-                         normalise)
+                         downsample_factors, normalise)
 from .raw import read_raw
 from .registry import (EXTENSIONS, FORMATS, READERS, SUPPORTED_EXTENSIONS, VolumeFormat,
                        format_of, read_volume)
@@ -75,6 +75,7 @@ __all__ = [
     "normalise",
     "downsample",
     "downsample_factor_for",
+    "downsample_factors",
     "constant_range",
     "NRRD_TYPES",
     "VolumeFormat",

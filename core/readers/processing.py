@@ -119,12 +119,21 @@ def downsample(data, factor) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-def downsample_factor_for(shape, max_edge: int) -> int:
-    """The smallest integer factor ``f >= 1`` with ``ceil(n / f) <= max_edge`` on every axis."""
+def downsample_factors(shape, max_edge: int) -> tuple:
+    """Per-axis factors ``(fx, fy, fz)``, each the smallest ``f >= 1`` with
+    ``ceil(n / f) <= max_edge`` for that axis alone: axes already within ``max_edge`` stay
+    whole (a thin volume keeps its thin axis). What the renderer's texture limit uses with
+    :func:`downsample`."""
     max_edge = int(max_edge)
     if max_edge < 1:
         raise ValueError(f"max_edge must be >= 1, got {max_edge}")
     dims = [int(n) for n in shape]
     if not dims or min(dims) < 1:
         raise ValueError(f"shape must be positive sizes, got {shape!r}")
-    return max(1, -(-max(dims) // max_edge))
+    return tuple(max(1, -(-n // max_edge)) for n in dims)
+
+
+def downsample_factor_for(shape, max_edge: int) -> int:
+    """The smallest integer factor ``f >= 1`` with ``ceil(n / f) <= max_edge`` on every axis
+    (one factor for all axes: the largest of :func:`downsample_factors`)."""
+    return max(downsample_factors(shape, max_edge))
