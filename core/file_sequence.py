@@ -28,6 +28,21 @@ def frame_parts(path):
     return directory, m.group(1), m.group(2), m.group(3), ext
 
 
+def display_name(path, strip_frame=False):
+    """A name for what ``path`` holds: the file or folder name without extension; with
+    ``strip_frame`` a numbered file's name without its frame number and the separators
+    before it (``smoke_0042.vdb`` -> ``smoke``), kept whole when nothing else is left.
+    ``"Volume"`` when the name is empty."""
+    base = os.path.basename(os.path.normpath(path))
+    if not os.path.isdir(path):
+        base = os.path.splitext(base)[0]
+    parts = frame_parts(path) if strip_frame else None
+    if parts is not None:
+        trimmed = parts[1].rstrip("_.- ")
+        if trimmed:
+            base = trimmed
+    return base or "Volume"
+
 def numbered_path(path, number):
     """``path`` with its frame number (the last run of digits) replaced by ``number``, padded
     to the same width; ``path`` itself when it has no number."""

@@ -6,14 +6,17 @@ What each kind of file becomes (docs/design.md §3, §6):
 * ``.vdb`` is linked as it is: a new Volume datablock pointing at the file (no copy, spacing
   and transform kept). A file name ending in a frame number (``smoke_0042.vdb``) with
   neighbours of the same pattern becomes a sequence that follows the scene frame, with
-  Blender's own convention (the first file plays at frame 1). The data range comes from the
-  chosen grid of the selected file (``evalMinMax``, or sampled slices for percentiles).
+  Blender's own convention (the first file plays at frame 1; the run is
+  :func:`core.file_sequence.frame_sequence`). The grid and the data range (over every file
+  of the sequence) follow the one rule of :mod:`blender.vdb` (docs/design.md §4).
 * ``.npy``, ``.raw``, ``.nrrd`` / ``.nhdr`` are read by :mod:`core.readers`, optionally
   downsampled, and written to a VDB through :func:`api.add_volume`.
 * TIFF stacks (one multi-page file), several selected image slices, one numbered slice (its
-  neighbours are found), or a folder of images are read with Blender's bundled OpenImageIO,
-  one image per z slice (the first image is z = 0, image rows run top to bottom so row 0 is
-  the largest y), greyscale / the first channel / luminance, then written like the above.
+  neighbours are found), or a folder of images are read by :mod:`blender.image_stack`
+  (Blender's bundled OpenImageIO, one image per z slice), then written like the above.
+
+This module holds the operator, its rollback and its dialog; what a file holds is read by
+the modules above.
 
 An import either completes or changes nothing: on any error the objects, volumes, ramp node
 trees and VDB files it created are removed again, the error names the file at fault and the
@@ -23,7 +26,6 @@ operator returns ``{'CANCELLED'}``. Several files in one call are one transactio
 import os
 import traceback
 
-import numpy as np
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, IntVectorProperty, StringProperty)
@@ -31,34 +33,32 @@ from bpy_extras.io_utils import ImportHelper
 
 from .. import api
 from ..blender.ramp import ensure_ramp_node
-from ..core.readers import (VolumeFile, VolumeReadError, data_range, downsample_factor_for,
+from ..core.readers import (VolumeReadError, data_range, downsample_factor_for,
                             read_volume)
-from ..core.file_sequence import frame_parts, frame_sequence, natural_key
+from ..core.file_sequence import display_name, frame_sequence, natural_key
 from ..blender import vdb
+from ..blender.image_stack import (IMAGE_EXTENSIONS, STACK_EXTENSIONS, image_stack_paths,
+                                   is_folder, read_image_stack)
 from ..blender.volume_source import MAX_TEXTURE_EDGE
 
 VDB_EXTENSIONS = (".vdb",)
 READER_EXTENSIONS = (".nrrd", ".nhdr", ".npy", ".raw")
-STACK_EXTENSIONS = (".tif", ".tiff")
-# Slices of an image sequence may be any format OpenImageIO reads in Blender's build.
-IMAGE_EXTENSIONS = (".tif", ".tiff", ".png", ".exr", ".jpg", ".jpeg", ".bmp", ".tga", ".webp")
 # What the FileHandler accepts (dropping a single PNG/JPEG is left to Blender's image drop).
 HANDLER_EXTENSIONS = VDB_EXTENSIONS + READER_EXTENSIONS + STACK_EXTENSIONS
 FILTER_GLOB = ";".join("*" + e for e in HANDLER_EXTENSIONS + IMAGE_EXTENSIONS[2:])
 
-_LUMINANCE = (0.2126, 0.7152, 0.0722)  # Rec. 709 / scene-linear sRGB primaries
 _AUTO_GRID = "__AUTO__"
 
 
 # ------------------------------------------------------------------------------------------
-# file names: kinds, frame numbers, natural order
+# file kinds
 
 
 def file_kind(path):
     """'VDB', 'READER', 'IMAGE', 'FOLDER' or None (unknown / nothing selected)."""
     if not path:
         return None
-    if path.endswith(("/", "\\")) or os.path.isdir(path):
+    if is_folder(path):
         return "FOLDER"
     ext = os.path.splitext(path)[1].lower()
     if ext in VDB_EXTENSIONS:
@@ -68,19 +68,6 @@ def file_kind(path):
     if ext in IMAGE_EXTENSIONS:
         return "IMAGE"
     return None
-
-
-def _display_name(path, strip_frame=False):
-    """Object name from a file or folder name, without extension (and frame number)."""
-    base = os.path.basename(os.path.normpath(path))
-    if not os.path.isdir(path):
-        base = os.path.splitext(base)[0]
-    parts = frame_parts(path) if strip_frame else None
-    if parts is not None:
-        trimmed = parts[1].rstrip("_.- ")
-        if trimmed:
-            base = trimmed
-    return base or "Volume"
 
 
 # ------------------------------------------------------------------------------------------
@@ -125,141 +112,6 @@ def grid_enum_items(path):
 
 def _grid_items(self, _context):
     return grid_enum_items(_operator_first_path(self))
-
-
-# ------------------------------------------------------------------------------------------
-# image stacks through OpenImageIO
-
-
-def _oiio():
-    bpy.utils.expose_bundled_modules()
-    import OpenImageIO
-    return OpenImageIO
-
-
-def _open_image(oiio, path):
-    if not os.path.isfile(path):
-        raise VolumeReadError(path, "file not found")
-    inp = oiio.ImageInput.open(path)
-    if not inp:
-        raise VolumeReadError(path, f"cannot open image ({oiio.geterror() or 'unknown error'})")
-    return inp
-
-
-def _image_slices(oiio, paths):
-    """[(path, subimage, width, height, nchannels, channel names)] for every page of every
-    file, in order; all pages must have the same size and channel count."""
-    slices = []
-    for path in paths:
-        inp = _open_image(oiio, path)
-        try:
-            sub = 0
-            while inp.seek_subimage(sub, 0):
-                spec = inp.spec()
-                slices.append((path, sub, spec.width, spec.height, spec.nchannels,
-                               tuple(spec.channelnames)))
-                sub += 1
-        finally:
-            inp.close()
-        if not sub:
-            raise VolumeReadError(path, "image has no readable pages")
-    first = slices[0]
-    for path, sub, w, h, c, _names in slices[1:]:
-        if (w, h, c) != first[2:5]:
-            page = f" (page {sub + 1})" if sub else ""
-            raise VolumeReadError(
-                path, f"slice{page} is {w}x{h} with {c} channel(s), but "
-                      f"{os.path.basename(first[0])} is {first[2]}x{first[3]} with "
-                      f"{first[4]} channel(s): all slices must match")
-    return slices
-
-
-def _channel_plan(nchannels, names, channel):
-    """(chbegin, chend, weights or None) for reading one scalar from a pixel."""
-    upper = [n.upper() for n in names]
-    if channel == "LUMINANCE":
-        if "Y" in upper:  # a luminance channel stored as such
-            i = upper.index("Y")
-            return i, i + 1, None
-        if nchannels >= 3:
-            return 0, 3, np.asarray(_LUMINANCE, dtype=np.float32)
-    return 0, 1, None
-
-
-def read_image_stack(paths, spacing=(1.0, 1.0, 1.0), channel="LUMINANCE", progress=None):
-    """A :class:`VolumeFile` from image slices: every page of every file in ``paths`` is one
-    z slice, in order. ``data[x, y, z] = image_z[height - 1 - y, x]`` (image rows run top
-    to bottom, Blender's y up). Integer images keep their stored values (0..255 for 8 bit);
-    ``channel`` is 'LUMINANCE' (Rec. 709 weights of RGB, or a Y channel) or 'FIRST'."""
-    oiio = _oiio()
-    paths = [os.fspath(p) for p in paths]
-    if not paths:
-        raise ValueError("no image slices given")
-    slices = _image_slices(oiio, paths)
-    _, _, w, h, c, names = slices[0]
-    chbegin, chend, weights = _channel_plan(c, names, channel)
-    data = np.empty((w, h, len(slices)), dtype=np.float32)
-    dtype = None
-    inp, current = None, None
-    try:
-        for z, (path, sub, *_rest) in enumerate(slices):
-            if path != current:
-                if inp is not None:
-                    inp.close()
-                inp, current = _open_image(oiio, path), path
-            if not inp.seek_subimage(sub, 0):
-                raise VolumeReadError(path, f"cannot read page {sub + 1} ({inp.geterror()})")
-            pixels = inp.read_image(sub, 0, chbegin, chend, oiio.UNKNOWN)
-            error = inp.geterror()
-            if pixels is None or error:
-                raise VolumeReadError(path, f"cannot read image data, truncated or corrupt file "
-                                            f"({error or 'no pixels'})")
-            pixels = np.asarray(pixels)
-            dtype = dtype or pixels.dtype.str
-            pixels = pixels.reshape(h, w, chend - chbegin).astype(np.float32, copy=False)
-            plane = pixels[..., 0] if weights is None else pixels @ weights
-            if not np.isfinite(plane).all():
-                raise VolumeReadError(path, "image contains non-finite values (NaN or inf)")
-            data[:, :, z] = plane[::-1, :].T
-            if progress is not None:
-                progress(z + 1, len(slices))
-    finally:
-        if inp is not None:
-            inp.close()
-    voxel = tuple(float(s) for s in spacing)
-    meta = {"format": "image_stack", "dtype": dtype, "shape": data.shape,
-            "files": paths, "channels": list(names[chbegin:chend])}
-    return VolumeFile(data, voxel, paths[0], (float(data.min()), float(data.max())), meta)
-
-
-def image_stack_paths(path):
-    """The slices an image selection stands for: a folder -> all images in it (natural
-    order); a multi-page TIFF -> itself; a numbered slice -> its contiguous run."""
-    if file_kind(path) == "FOLDER":
-        folder = path
-        try:
-            names = [n for n in os.listdir(folder) if not n.startswith(".")
-                     and os.path.splitext(n)[1].lower() in IMAGE_EXTENSIONS
-                     and os.path.isfile(os.path.join(folder, n))]
-        except OSError as error:
-            raise VolumeReadError(folder, f"cannot list folder ({error})") from None
-        if not names:
-            raise VolumeReadError(folder, "folder holds no image slices "
-                                          f"({', '.join(IMAGE_EXTENSIONS)})")
-        return [os.path.join(folder, n) for n in sorted(names, key=natural_key)]
-    oiio = _oiio()
-    inp = _open_image(oiio, path)
-    try:
-        pages = 1 if not inp.seek_subimage(1, 0) else 2
-    finally:
-        inp.close()
-    if pages > 1:
-        return [path]
-    _first, run = frame_sequence(path)
-    if len(run) < 2:
-        raise VolumeReadError(path, "a single 2D image is not a volume: choose a multi-page "
-                                    "TIFF, several slices, a numbered slice or a folder")
-    return run
 
 
 # ------------------------------------------------------------------------------------------
@@ -528,9 +380,9 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
         lo, hi = data_range(volume_file.data, mode, low, high)
         progress(0.8, 1)
         if kind == "IMAGES" and file_kind(path) != "FOLDER" and len(extra) > 1:
-            name = _display_name(extra[0], strip_frame=True)
+            name = display_name(extra[0], strip_frame=True)
         else:
-            name = _display_name(path)
+            name = display_name(path)
         snapshot.watch_cache()
         obj = api.add_volume(volume_file.data, name=name, voxel_size=volume_file.voxel_size,
                              value_range=(lo, hi))
@@ -554,7 +406,7 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
                 f"{path}: grid {name!r} ({'x'.join(map(str, shape))} voxels) exceeds the "
                 f"{MAX_TEXTURE_EDGE}³ texture limit and is drawn at 1/{suggest} resolution")
 
-        display = _display_name(path, strip_frame=first is not None)
+        display = display_name(path, strip_frame=first is not None)
         volume = bpy.data.volumes.new(display)
         filepath = files[0] if first is not None else path
         if self.use_relative_path and bpy.data.filepath:

@@ -435,6 +435,30 @@ def test_mismatched_or_truncated_slices_fail_cleanly(cache_dir, tmp_path):
     _fails(empty, cache_dir, match="no image slices", filepath=str(empty) + os.sep)
 
 
+
+def test_image_stack_reader_orientation_channels_and_progress(addon, tmp_path):
+    """blender/image_stack.py on its own: page order is z, row 0 is the top (largest y)."""
+    from preintegrated_volumes.blender import image_stack
+    pages = [np.arange(12, dtype=np.uint8).reshape(3, 4) + 20 * k for k in range(2)]
+    path = tmp_path / "pages.tif"
+    _write_pages(path, pages, "uint8")
+    assert image_stack.image_stack_paths(str(path)) == [str(path)]  # multi-page: itself
+    calls = []
+    vf = image_stack.read_image_stack([path], (0.5, 1.0, 2.0), "FIRST",
+                                      progress=lambda d, t: calls.append((d, t)))
+    np.testing.assert_array_equal(vf.data, _stack(pages))
+    assert vf.data[0, 2, 0] == pages[0][0, 0]  # top-left pixel: x = 0, largest y
+    assert vf.voxel_size == (0.5, 1.0, 2.0) and vf.value_range == (0.0, 31.0)
+    assert vf.metadata["format"] == "image_stack" and vf.metadata["files"] == [str(path)]
+    assert calls == [(1, 2), (2, 2)]
+    for k in (2, 10, 1):  # numbered slices: the run, in natural order
+        _write_image(tmp_path / f"s_{k}.png", np.full((2, 2), k, np.uint8), "uint8")
+    assert image_stack.image_stack_paths(str(tmp_path / "s_2.png")) == \
+        [str(tmp_path / f"s_{k}.png") for k in (1, 2)]
+    assert image_stack.is_folder(str(tmp_path)) and image_stack.is_folder("nowhere/")
+    assert not image_stack.is_folder(str(path)) and not image_stack.is_folder("")
+
+
 # ------------------------------------------------------------------------------------------
 # drag and drop, undo, UI, registration
 

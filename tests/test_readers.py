@@ -743,6 +743,27 @@ def test_volume_file_downsampled_keeps_extent(tmp_path):
     assert small.metadata["downsample"] == (2, 2, 2) and small.metadata["original_shape"] == (4, 3, 2)
 
 
+
+# ------------------------------------------------------------------------------------------
+# names of numbered files (core/file_sequence.py, used by File > Import)
+
+
+def test_display_name_of_files_folders_and_sequences(tmp_path):
+    from core.file_sequence import display_name
+    assert display_name("/data/ct_scan.npy") == "ct_scan"
+    assert display_name("/data/smoke_0042.vdb") == "smoke_0042"
+    assert display_name("/data/smoke_0042.vdb", strip_frame=True) == "smoke"
+    assert display_name("/data/fire.v2-0007.vdb", strip_frame=True) == "fire.v2"
+    assert display_name("/data/0042.vdb", strip_frame=True) == "0042"  # nothing else left
+    assert display_name("/data/__0042.vdb", strip_frame=True) == "__0042"
+    assert display_name("/data/plain.vdb", strip_frame=True) == "plain"  # no number
+    folder = tmp_path / "slices.v1"
+    folder.mkdir()
+    assert display_name(str(folder) + os.sep) == "slices.v1"  # a folder keeps its dots
+    assert display_name(str(tmp_path / "stack.tif")) == "stack"
+    assert display_name("/") == "Volume"
+
+
 # ------------------------------------------------------------------------------------------
 
 
