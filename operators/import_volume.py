@@ -33,7 +33,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from .. import api
 from ..blender.ramp import ensure_ramp_node
-from ..core.readers import (VolumeReadError, data_range, downsample_factor_for,
+from ..core.readers import (VolumeReadError, data_range, downsample_factor_for, format_of,
                             read_volume)
 from ..core.file_sequence import display_name, frame_sequence, natural_key
 from ..blender import vdb
@@ -42,6 +42,8 @@ from ..blender.image_stack import (IMAGE_EXTENSIONS, STACK_EXTENSIONS, image_sta
 from ..blender.volume_source import MAX_TEXTURE_EDGE
 
 VDB_EXTENSIONS = (".vdb",)
+# core.readers' formats (core.readers.SUPPORTED_EXTENSIONS), in the order the dialog's
+# filter and the messages list them.
 READER_EXTENSIONS = (".nrrd", ".nhdr", ".npy", ".raw")
 # What the FileHandler accepts (dropping a single PNG/JPEG is left to Blender's image drop).
 HANDLER_EXTENSIONS = VDB_EXTENSIONS + READER_EXTENSIONS + STACK_EXTENSIONS
@@ -63,7 +65,7 @@ def file_kind(path):
     ext = os.path.splitext(path)[1].lower()
     if ext in VDB_EXTENSIONS:
         return "VDB"
-    if ext in READER_EXTENSIONS:
+    if format_of(path) is not None:  # a format core.readers reads
         return "READER"
     if ext in IMAGE_EXTENSIONS:
         return "IMAGE"
@@ -350,15 +352,15 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
         spacing = tuple(self.spacing)
         if kind == "IMAGES":
             return read_image_stack(extra, spacing, self.image_channel, progress)
-        ext = os.path.splitext(path)[1].lower()
-        if ext == ".raw":
+        fmt = format_of(path)
+        if fmt == "raw":
             return read_volume(path, shape=tuple(self.raw_dimensions), dtype=self.raw_dtype,
                                endianness=self.raw_endianness,
                                header_bytes=self.raw_header_bytes, spacing=spacing,
                                order=self.raw_axis_order)
-        if ext == ".npy":
+        if fmt == "npy":
             return read_volume(path, spacing=spacing)
-        return read_volume(path)
+        return read_volume(path)  # NRRD: the header gives the spacing
 
     def _write_volume(self, kind, path, extra, warnings, snapshot, progress):
         mode, low, high = self._range_options()
@@ -486,7 +488,7 @@ class _Snapshot:
 def draw_options(layout, op):
     """The operator's options, showing only what the selected file type uses."""
     kind = file_kind(_operator_first_path(op))
-    ext = os.path.splitext(_operator_first_path(op) or "")[1].lower()
+    fmt = format_of(_operator_first_path(op) or "")
     layout.use_property_split = True
     layout.use_property_decorate = False
 
@@ -498,7 +500,7 @@ def draw_options(layout, op):
             body.prop(op, "grid_name")
             body.prop(op, "use_sequence")
             body.prop(op, "use_relative_path")
-    if kind is None or ext == ".raw":
+    if kind is None or fmt == "raw":
         header, body = layout.panel("PIV_import_raw", default_closed=False)
         header.label(text="RAW")
         if body:
@@ -515,7 +517,7 @@ def draw_options(layout, op):
     header, body = layout.panel("PIV_import_data", default_closed=False)
     header.label(text="Data")
     if body:
-        if kind != "VDB" and ext not in (".nrrd", ".nhdr"):
+        if kind != "VDB" and fmt != "nrrd":
             body.prop(op, "spacing")
         body.prop(op, "range_mode")
         if op.range_mode == "PERCENTILE":

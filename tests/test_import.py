@@ -485,6 +485,14 @@ def test_file_handler_and_dropped_files(cache_dir, tmp_path):
     assert {o.name for o in bpy.context.selected_objects} == {"a.001", "b"}
 
 
+
+def test_operator_accepts_exactly_the_core_reader_formats(mod):
+    from preintegrated_volumes.core import readers
+    assert set(mod.READER_EXTENSIONS) == set(readers.SUPPORTED_EXTENSIONS)
+    for ext in readers.SUPPORTED_EXTENSIONS:
+        assert mod.file_kind("/d/x" + ext.upper()) == "READER"
+
+
 def test_undo_removes_the_imported_volume(cache_dir, tmp_path):
     """Runs through Blender's undo stack in background mode: the operator is called with
     undo=True (positional), which is what pushes its undo step from Python."""
