@@ -42,9 +42,15 @@ def list_grids(path):
     return [(str(m.name), str(m.valueTypeName)) for m in metas]
 
 
+def scalar_grids(grids):
+    """The ``(name, value type)`` pairs of ``grids`` (:func:`list_grids`) that can become a
+    scalar field, in file order."""
+    return [(name, kind) for name, kind in grids if kind in SCALAR_GRID_TYPES]
+
+
 def default_grid(grids):
     """``density`` if it is a scalar grid, else the first scalar grid, else None."""
-    scalar = [name for name, kind in grids if kind in SCALAR_GRID_TYPES]
+    scalar = [name for name, _kind in scalar_grids(grids)]
     if "density" in scalar:
         return "density"
     return scalar[0] if scalar else None

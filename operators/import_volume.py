@@ -80,9 +80,9 @@ _grid_items_cache = {}
 
 
 def grid_enum_items(path):
-    """EnumProperty items: 'Automatic' (see :func:`default_grid`) then the scalar grids of
-    ``path`` in file order (only 'Automatic' when it cannot be read). Cached: Blender needs
-    the strings kept alive."""
+    """EnumProperty items: 'Automatic' (:func:`blender.vdb.default_grid`) then the scalar
+    grids of ``path`` in file order (only 'Automatic' when it cannot be read). Cached:
+    Blender needs the strings kept alive."""
     key = None
     if path and os.path.isfile(path) and file_kind(path) == "VDB":
         try:
@@ -98,7 +98,7 @@ def grid_enum_items(path):
             grids = vdb.list_grids(path)
         except VolumeReadError:
             grids = []
-        scalar = [(n, k) for n, k in grids if k in vdb.SCALAR_GRID_TYPES]
+        scalar = vdb.scalar_grids(grids)
         auto = vdb.default_grid(grids)
     else:
         auto = None

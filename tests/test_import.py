@@ -312,6 +312,17 @@ def test_vdb_is_linked_with_grid_choice(cache_dir, tmp_path, mod):
     _assert_volume(bpy.context.active_object, temperature, (0.1, 0.1, 0.1))
 
 
+
+def test_scalar_grids_and_default_grid_are_one_rule(addon):
+    from preintegrated_volumes.blender import vdb
+    grids = [("velocity", "vec3s"), ("temperature", "float"), ("density", "double"),
+             ("flags", "int32")]
+    assert vdb.scalar_grids(grids) == [("temperature", "float"), ("density", "double")]
+    assert vdb.default_grid(grids) == "density"
+    assert vdb.default_grid(grids[:2]) == "temperature"  # no density: first scalar grid
+    assert vdb.default_grid([("density", "vec3s")]) is None  # a vector 'density' is no field
+
+
 def test_vdb_percentile_range(cache_dir, tmp_path):
     density = np.arange(1, 5 * 4 * 6 + 1, dtype=np.float32).reshape(5, 4, 6)
     path = tmp_path / "ramp.vdb"
