@@ -73,7 +73,7 @@ def file_kind(path):
 
 
 # ------------------------------------------------------------------------------------------
-# OpenVDB grids
+# the dialog's grid list (grids and the rule from blender/vdb.py)
 
 
 _grid_items_cache = {}
