@@ -23,6 +23,7 @@ from core.readers import (
     data_range,
     downsample,
     downsample_factor_for,
+    downsample_factors,
     normalise,
     read_npy,
     read_nrrd,
@@ -530,6 +531,25 @@ def test_read_volume_dispatch(tmp_path):
     assert readers.SUPPORTED_EXTENSIONS == (".npy", ".raw", ".nrrd", ".nhdr")
 
 
+
+def test_registry_maps_extensions_and_names_to_readers():
+    assert readers.READERS == {"npy": read_npy, "raw": read_raw, "nrrd": read_nrrd}
+    assert readers.EXTENSIONS == {".npy": "npy", ".raw": "raw", ".nrrd": "nrrd", ".nhdr": "nrrd"}
+    assert tuple(readers.EXTENSIONS) == readers.SUPPORTED_EXTENSIONS
+    assert [f.name for f in readers.FORMATS] == list(readers.READERS)
+    for path, name in (("a.NPY", "npy"), ("/d/b.raw", "raw"), ("c.nhdr", "nrrd"),
+                       ("c.Nrrd", "nrrd"), ("x.vdb", None), ("noext", None)):
+        assert readers.format_of(path) == name, path
+
+
+def test_every_public_name_importable_from_the_package():
+    """``core.readers`` is a package; what callers import from it stays where it was."""
+    for name in readers.__all__:
+        assert hasattr(readers, name), name
+    from core.readers import constant_range, parse_dtype, NRRD_TYPES  # noqa: F401
+    assert readers.read_volume.__module__ == "core.readers.registry"
+
+
 def test_read_volume_errors(tmp_path):
     p = write(tmp_path / "vol.vdb", b"x")
     with raises_naming(p, "unsupported file type"):
@@ -556,7 +576,7 @@ def _peak_bytes(fn):
 
 @pytest.mark.parametrize("kind", ["raw", "nrrd_raw", "nrrd_gzip", "npy"])
 def test_reading_holds_at_most_two_copies(tmp_path, kind, monkeypatch):
-    monkeypatch.setattr(readers, "_CHUNK", 64 << 10)  # streamed chunks small against the data
+    monkeypatch.setattr(readers.nrrd, "_CHUNK", 64 << 10)  # streamed chunks small against the data
     n = (96, 80, 64)
     rng = np.random.default_rng(1)
     a = rng.integers(0, 60000, size=n).astype(np.float32)
@@ -678,6 +698,40 @@ def test_downsample_factor_for():
         downsample_factor_for((4, 4, 4), 0)
 
 
+
+def test_downsample_factors_per_axis_keep_thin_axes_whole():
+    assert downsample_factors((2048, 300, 4), 1024) == (2, 1, 1)
+    assert downsample_factors((1024, 1025, 1), 1024) == (1, 2, 1)
+    assert downsample_factors((5, 9, 100), 4) == (2, 3, 25)
+    for shape, m in [((513, 200, 7), 100), ((64, 64, 64), 7), ((1, 1, 1), 1)]:
+        factors = downsample_factors(shape, m)
+        assert all(-(-n // f) <= m for n, f in zip(shape, factors))
+        assert all(f == 1 or -(-n // (f - 1)) > m for n, f in zip(shape, factors))  # smallest
+        assert max(factors) == downsample_factor_for(shape, m)
+    for bad_shape, bad_edge in (((4, 4, 4), 0), ((4, 0, 4), 2), ((), 2)):
+        with pytest.raises(ValueError):
+            downsample_factors(bad_shape, bad_edge)
+
+
+def test_downsample_to_a_texture_limit_per_axis():
+    """What the renderer does for an oversized grid: per-axis factors, then the box filter;
+    every edge ends within the limit, thin axes untouched, the input left as it was."""
+    rng = np.random.default_rng(11)
+    dense = rng.random((37, 5, 12)).astype(np.float32)
+    before = dense.copy()
+    factors = downsample_factors(dense.shape, 8)
+    assert factors == (5, 1, 2)
+    small = downsample(dense, factors)
+    assert small.shape == (8, 5, 6) and small.dtype == np.float32 and small.flags.c_contiguous
+    np.testing.assert_allclose(small, _reference_box(dense, factors), rtol=1e-6, atol=1e-6)
+    assert np.array_equal(dense, before)
+    # Any layout and element type gives the same float32 result.
+    np.testing.assert_allclose(downsample(np.asfortranarray(dense.astype(np.float64)), factors),
+                               small, rtol=1e-6, atol=1e-7)
+    # Values stay within the input's range (a mean of real voxels and edge copies).
+    assert dense.min() <= small.min() and small.max() <= dense.max()
+
+
 def test_volume_file_downsampled_keeps_extent(tmp_path):
     p = write(tmp_path / "v.raw", xfast(XYZ, "<f4"))
     vf = read_raw(p, (NX, NY, NZ), "float32", spacing=(1.0, 2.0, 0.5))
@@ -687,6 +741,27 @@ def test_volume_file_downsampled_keeps_extent(tmp_path):
     assert small.voxel_size == (2.0, 3.0, 1.0)
     assert small.value_range == (float(small.data.min()), float(small.data.max()))
     assert small.metadata["downsample"] == (2, 2, 2) and small.metadata["original_shape"] == (4, 3, 2)
+
+
+
+# ------------------------------------------------------------------------------------------
+# names of numbered files (core/file_sequence.py, used by File > Import)
+
+
+def test_display_name_of_files_folders_and_sequences(tmp_path):
+    from core.file_sequence import display_name
+    assert display_name("/data/ct_scan.npy") == "ct_scan"
+    assert display_name("/data/smoke_0042.vdb") == "smoke_0042"
+    assert display_name("/data/smoke_0042.vdb", strip_frame=True) == "smoke"
+    assert display_name("/data/fire.v2-0007.vdb", strip_frame=True) == "fire.v2"
+    assert display_name("/data/0042.vdb", strip_frame=True) == "0042"  # nothing else left
+    assert display_name("/data/__0042.vdb", strip_frame=True) == "__0042"
+    assert display_name("/data/plain.vdb", strip_frame=True) == "plain"  # no number
+    folder = tmp_path / "slices.v1"
+    folder.mkdir()
+    assert display_name(str(folder) + os.sep) == "slices.v1"  # a folder keeps its dots
+    assert display_name(str(tmp_path / "stack.tif")) == "stack"
+    assert display_name("/") == "Volume"
 
 
 # ------------------------------------------------------------------------------------------
