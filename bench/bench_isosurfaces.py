@@ -1,4 +1,4 @@
-"""Isosurface benchmark (issue 5): frame time against the number of isosurfaces.
+"""Isosurface benchmark: frame time against the number of isosurfaces.
 
 The paper's claim (§5.3): with an isosurface table the cost does not depend on the number of
 surfaces, because every segment does one table lookup whatever the count. For 1, 4, 16 and

@@ -62,7 +62,7 @@ smooth ramp is converged to 1.5e-4 already at 1/8 voxel. Runtime at the default 
 with pixels x steps; about half of it is TF evaluation). For 64^3+ volumes at 512x512 pass a
 coarser ``step`` and state its measured change on halving.
 
-Isosurfaces, shading and mixed mode (issue 5)
+Isosurfaces, shading and mixed mode
 ---------------------------------------------
 The lighting model (gradients, normals, Blinn-Phong factor ``f``) is defined in
 ``core.shading``; this renderer applies it as follows.

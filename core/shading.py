@@ -1,4 +1,4 @@
-"""Shading model shared by the CPU reference renderer and the GPU renderer (issue 5), bpy-free.
+"""Shading model shared by the CPU reference renderer and the GPU renderer, bpy-free.
 
 Everything here is the *binding* definition of lighting in this project: the GPU shaders
 implement exactly these formulas and are checked against ``core.reference``.

@@ -1,4 +1,4 @@
-"""Reference renderer: isosurfaces, shaded DVR and mixed mode (issue 5, bpy-free).
+"""Reference renderer: isosurfaces, shaded DVR and mixed mode (bpy-free).
 
 Closed forms (opaque head-on surface, nested semi-transparent layers, DVR slab with a
 surface inside, shaded DVR of a constant-gradient field) are checked to 1e-5..1e-3 as
