@@ -63,7 +63,7 @@ with pixels x steps; about half of it is TF evaluation). For 64^3+ volumes at 51
 coarser ``step`` and state its measured change on halving.
 
 Isosurfaces, shading and mixed mode
----------------------------------------------
+-----------------------------------
 The lighting model (gradients, normals, Blinn-Phong factor ``f``) is defined in
 ``core.shading``; this renderer applies it as follows.
 
