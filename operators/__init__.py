@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Operators: import, bake, export, add effect, isosurface list (bpy layer, kept thin)."""
+"""Operators: enable a volume, read its range, isosurface list, table bake and EXR export, matching
+material, file clean-up, and File > Import (bpy layer, kept thin)."""
 
 from . import volume_ops
 from . import import_volume

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""GPU drawing: render engine, viewport draw handler, GPU resource caches."""
+"""GPU drawing: render engine, viewport draw handler and the per-volume GPU textures."""
 
 from . import engine, viewport
 

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""N-panel, UI lists, preset menus, file handler."""
+"""The 3D viewport's N-panel (Volumes tab) and its isosurface list; the import file handler lives
+with its operator in operators/import_volume.py."""
 
 from . import panel
 
