@@ -342,6 +342,14 @@ class TableBaker:
             self._thread = None
             self._stopping = False
 
+    def prune(self, live_owners):
+        """Forget what is kept per owner for owners that no longer exist."""
+        with self._lock:
+            for owner in [o for o in self._latest if o not in live_owners]:
+                del self._latest[owner]
+            for owner in [o for o in self._errors if o not in live_owners]:
+                del self._errors[owner]
+
     def forget(self, owner=None):
         with self._lock:
             if owner is None:

@@ -10,7 +10,8 @@ from mathutils import Matrix
 
 from ..core import render_plan
 from ..core.camera import Camera
-from ..blender import volume_source
+from ..core.table_cache import baker
+from ..blender import ramp, volume_source
 from ..blender.ramp import volume_transfer_function
 from . import resources, volume_draw
 
@@ -245,3 +246,5 @@ def forget_deleted(live_names):
     """Free GPU and CPU caches of volumes that were deleted."""
     resources.cache.prune(live_names)
     volume_source.forget(live_names)
+    ramp.forget(live_names)
+    baker.prune(live_names)

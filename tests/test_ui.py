@@ -261,7 +261,8 @@ def test_register_unregister_twice_with_volumes_leaves_nothing_behind(addon):
         from preintegrated_volumes.core.table_cache import baker
         assert not bpy.app.timers.is_registered(tables._update_settled)
         assert not bpy.app.timers.is_registered(addon.renderer.viewport._poll_baker)
-        assert len(resources.cache) == 0 and len(baker.cache) == 0
+        from preintegrated_volumes.blender import ramp
+        assert len(resources.cache) == 0 and len(baker.cache) == 0 and not ramp._tf_cache
         assert not any(t.name == "PIV table baker" for t in threading.enumerate())
         addon.register()
     now = {name: len(getattr(bpy.app.handlers, name)) for name in handlers}
