@@ -56,6 +56,7 @@ class FramePlan:
     slab_spacing: float = 0.0    # in q units (world distance)
     slab_count: int = 0          # instances to draw (0 for the ray caster)
     max_segments: int = 0        # loop bound for the ray caster
+    split: bool = False          # ray caster: every segment integrated as its two halves
 
 
 def box_corners(box_min, box_size):
@@ -117,8 +118,15 @@ def _slab_range(plane, corners_object, spacing, anchor):
     return anchor + k_far * spacing, k_far - k_near + 1
 
 
+def splits_segments(technique, ray_samples, classification, mode="DVR", enabled=True):
+    """Whether the ray caster integrates each segment as its two halves (the midpoint split
+    of ``plan_frame``): voxel-plane samples, pre-integrated DVR or mixed, switch on."""
+    return (bool(enabled) and technique == "RAYCAST" and ray_samples == "VOXEL_PLANES"
+            and classification == "PRE_INTEGRATED" and mode != "ISOSURFACES")
+
+
 def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
-               sampling_rate=1.0, ray_samples="RAY"):
+               sampling_rate=1.0, ray_samples="RAY", split=False):
     """Everything the shaders need besides textures, for one volume and one camera.
 
     ``camera`` is a :class:`core.camera.Camera`; ``object_matrix`` maps object to world;
@@ -126,7 +134,13 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     caster only): ``"RAY"`` fixed steps from the box entry, or ``"VOXEL_PLANES"`` samples
     where the ray crosses the planes through voxel centres of the object-aligned stack
     facing the view: trilinear reconstruction is bilinear there and linear between planes
-    along the stack axis, which is what pre-integration assumes.
+    along the stack axis, so no sample skips a kink of that axis.
+
+    ``split`` (ray caster with ``"VOXEL_PLANES"`` only, see :func:`splits_segments`): along
+    a ray the trilinear scalar is still cubic between the planes (all three coordinates
+    change), not linear as pre-integration assumes, so the shader also samples each
+    segment's midpoint and integrates the two halves; the table stack then holds half
+    lengths (same layer count, half the lengths), since no whole segment is looked up.
     """
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
@@ -170,9 +184,15 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     table = _stretch_layers(spacing, stretch)
     if technique == "RAYCAST":
         # Same planes, marched per pixel: slab_count 0, segments capped at the stack's
-        # longest length where a ray runs nearly parallel to the planes.
+        # longest length where a ray runs nearly parallel to the planes (the cap is the
+        # whole segment's; with ``split`` the stack holds halves, so the cap is twice the
+        # longest layer).
+        split = bool(split)
+        if split:
+            table = TableLengths(0.5 * table.first, 0.5 * table.spacing, table.count)
         return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, 0,
-                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4)
+                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4,
+                         split=split)
     return FramePlan(technique, spacing, table, tuple(plane), far_front, spacing, count)
 
 
