@@ -168,9 +168,15 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         items=(("RAY", "Fixed Steps", "Segments of fixed length from where the ray enters"),
                ("VOXEL_PLANES", "Voxel Planes",
                 "Segments end on the planes through voxel centres of the axis facing the "
-                "view: trilinear data is linear between them, as pre-integration assumes "
-                "(more accurate for sharp transfer functions; no jitter)")),
+                "view, where trilinear data has its kinks along that axis (more accurate "
+                "for sharp transfer functions; no jitter)")),
         description="Where the ray caster places its samples")
+    split_segments: BoolProperty(
+        name="Split Segments", default=True, update=_tag_redraw,
+        description="Sample each ray segment's midpoint as well and integrate its two halves: "
+                    "the trilinear scalar is curved between voxel planes, not linear as "
+                    "pre-integration assumes (voxel-plane ray casting, pre-integrated; "
+                    "one more voxel fetch per segment)")
     jitter: BoolProperty(
         name="Jitter", default=False, update=_tag_redraw,
         description="Offset each pixel's first ray segment to turn wood-grain banding into "

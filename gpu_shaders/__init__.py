@@ -62,9 +62,11 @@ MODES = ("DVR", "ISOSURFACES", "MIXED")
 PARAMS_FLOATS = 2 * 16 + 11 * 4
 
 
-def volume_shader(technique, classification, mode="DVR", shading=False):
+def volume_shader(technique, classification, mode="DVR", shading=False, split=False):
     """The volume shader for one technique, classification, mode and shading switch: each a
-    compiled variant, so a scene pays only for the features it uses."""
+    compiled variant, so a scene pays only for the features it uses. ``split`` (ray caster,
+    pre-integrated, not isosurface mode): every segment is integrated as its two halves, with
+    the midpoint sampled (``raycast_frag.glsl``, ``core.render_plan.plan_frame``)."""
     import gpu
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
@@ -75,6 +77,8 @@ def volume_shader(technique, classification, mode="DVR", shading=False):
     shading = bool(shading) and mode != "ISOSURFACES"
     uses_gradients = shading or mode != "DVR"
     uses_scalar = classification != "PRE_CLASSIFIED" or mode != "DVR"
+    split = (bool(split) and technique == "RAYCAST" and classification == "PRE_INTEGRATED"
+             and mode != "ISOSURFACES")
 
     body = "raycast_frag" if technique == "RAYCAST" else "slab_frag"
 
@@ -85,6 +89,7 @@ def volume_shader(technique, classification, mode="DVR", shading=False):
         info.define("CLASSIFICATION", str(CLASSIFICATIONS.index(classification)))
         info.define("MODE", str(MODES.index(mode)))
         info.define("SHADING", "1" if shading else "0")
+        info.define("SPLIT_SEGMENTS", "1" if split else "0")
         info.typedef_source(source("volume_params"))
         info.uniform_buf(0, "VolumeParams", "params")
         info.vertex_in(0, "VEC2", "position")
@@ -110,4 +115,4 @@ def volume_shader(technique, classification, mode="DVR", shading=False):
         return gpu.shader.create_from_info(info)
 
     # Both slab stacks share one fragment program; only their plane function differs.
-    return cached_shader(("volume", body, classification, mode, shading), build)
+    return cached_shader(("volume", body, classification, mode, shading, split), build)

@@ -14,7 +14,31 @@ float next_plane_distance(Ray ray, float t, float q_origin, float q_rate)
   float next = (q_rate > 0.0) ? floor(k + 1e-4) + 1.0 : ceil(k - 1e-4) - 1.0;
   float q_next = params.slab_range.x + next * spacing;
   float longest = params.table_lengths.x + (params.segment.z - 1.0) * params.table_lengths.y;
+#if SPLIT_SEGMENTS
+  longest *= 2.0; /* the stack holds half segments */
+#endif
   return min((q_next - q) / q_rate, longest);
+}
+
+/* One segment of the march. Pre-integration assumes the scalar linear from the front to the
+ * back sample, but the trilinear scalar along a ray is cubic between the voxel-centre planes
+ * (and kinked where the ray crosses a cell face). With SPLIT_SEGMENTS the midpoint is
+ * sampled as well and the two halves are integrated as segments of their own, each with one
+ * table fetch: three to four times less error for one more voxel fetch (docs/design.md §5).
+ * Always, not only where the midpoint departs from linear: a SIMD GPU (and llvmpipe) pays
+ * for a branch that any pixel of a group takes, and most groups have one. */
+vec4 ray_segment(Ray ray, vec3 p_front, vec3 p_back, float s_front, float s_back,
+                 float length)
+{
+#if SPLIT_SEGMENTS
+  vec3 p_mid = 0.5 * (p_front + p_back); /* the map to object space is affine */
+  float s_mid = scalar_at(p_mid);
+  vec4 front = integrate_segment(ray, p_front, p_mid, s_front, s_mid, 0.5 * length);
+  vec4 back = integrate_segment(ray, p_mid, p_back, s_mid, s_back, 0.5 * length);
+  return front + (1.0 - front.a) * back;
+#else
+  return integrate_segment(ray, p_front, p_back, s_front, s_back, length);
+#endif
 }
 
 void main()
@@ -49,7 +73,7 @@ void main()
     t_back = min(t_back, t_end);
     vec3 p_back = object_point(ray, t_back);
     float s_back = scalar_at(p_back);
-    vec4 segment = integrate_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front);
+    vec4 segment = ray_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front);
     result += (1.0 - result.a) * segment;
     if (result.a >= params.viewport.z || t_back >= t_end) {
       break;

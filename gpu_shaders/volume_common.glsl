@@ -127,6 +127,21 @@ vec4 table_fetch(float sf, float sb, float layer)
   return texture(preintegration_table, vec3(uv, layer));
 }
 
+#  if SPLIT_SEGMENTS
+/* Pre-integrated segment of any length, one fetch: the nearest table layer, rescaled to the
+ * exact length by the partial-segment rule. The split ray caster looks up half segments in
+ * a stack of half lengths, so inside the stack the length is within half a layer step
+ * (render_plan.LAYER_STEP / 2 = 12.5 %) of a layer; the blend of two layers below would
+ * double the table work for no visible gain (measured in docs/design.md §5), and a SIMD
+ * GPU or llvmpipe pays for both sides of its branch. */
+vec4 preintegrated_segment(float sf, float sb, float length)
+{
+  float layer = clamp(floor((length - params.table_lengths.x) / params.table_lengths.y + 0.5),
+                      0.0, params.segment.z - 1.0);
+  float layer_length = params.table_lengths.x + layer * params.table_lengths.y;
+  return rescale_segment(table_fetch(sf, sb, layer), length / layer_length);
+}
+#  else
 /* Pre-integrated segment of any length: the two table layers around `length`, each
  * rescaled to the exact length by the partial-segment rule, blended linearly. */
 vec4 preintegrated_segment(float sf, float sb, float length)
@@ -146,6 +161,7 @@ vec4 preintegrated_segment(float sf, float sb, float length)
   vec4 b = rescale_segment(table_fetch(sf, sb, upper), length / upper_length);
   return mix(a, b, blend);
 }
+#  endif
 #endif
 
 #if CLASSIFICATION == POST_CLASSIFIED && MODE != MODE_ISOSURFACES

@@ -71,7 +71,11 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
             matrix = data.object_matrix(world)
             plan = render_plan.plan_frame(
                 settings.technique, camera, matrix, data.box_min, data.box_size,
-                data.voxel_size, settings.sampling_rate, settings.ray_samples)
+                data.voxel_size, settings.sampling_rate, settings.ray_samples,
+                render_plan.splits_segments(settings.technique, settings.ray_samples,
+                                            settings.classification,
+                                            resources.effective_mode(settings),
+                                            settings.split_segments))
             textures = resources.cache.textures_for(volume.name_full).update(
                 data, volume_transfer_function(volume), settings, plan,
                 resolved_table_size(volume), interactive)

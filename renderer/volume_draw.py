@@ -49,7 +49,7 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth, mode="DV
     plan = textures.plan
     shading = settings.shading and mode != "ISOSURFACES"
     shader = gpu_shaders.volume_shader(settings.technique, settings.classification, mode,
-                                       shading)
+                                       shading, plan.split)
     params = pack_params(plan, camera, object_matrix, textures.box_min, textures.box_size,
                          textures.table_size, settings.jitter,
                          (settings.ambient, settings.diffuse, settings.specular,

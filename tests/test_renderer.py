@@ -363,8 +363,9 @@ def test_viewport_rebakes_fast_while_editing_and_exactly_once_settled(addon, gpu
 
 
 def test_voxel_plane_ray_caster_cuts_rays_like_the_object_aligned_stack(addon):
-    """Same planes, same segments: the single-pass ray caster with voxel-plane samples gives
-    the object-aligned slab image (to 1e-4; measured ~1e-6) with early termination."""
+    """Same planes, same segments: the single-pass ray caster with voxel-plane samples and
+    without the midpoint split gives the object-aligned slab image (to 1e-4; measured ~1e-6)
+    with early termination."""
     from preintegrated_volumes.core import fields
     positions, rgba = fields.random_high_frequency_ramp(seed=3, stops=12)
     obj = rh.add_volume(fields.spherical_harmonic(16), voxel_size=1 / 8,
@@ -375,8 +376,40 @@ def test_voxel_plane_ray_caster_cuts_rays_like_the_object_aligned_stack(addon):
     for technique in ("OBJECT_SLABS", "RAYCAST"):
         _set(obj, technique, "PRE_INTEGRATED", 1.0)
         obj.data.piv.ray_samples = "VOXEL_PLANES"
+        obj.data.piv.split_segments = False
         images[technique] = rh.render(48, 48)[0]
     assert _metrics().max_abs(images["OBJECT_SLABS"], images["RAYCAST"]) < 1e-4
+
+
+@pytest.mark.parametrize("rotation, mode, bound", [((0, 0, 0), "DVR", 0.4),
+                                                   ((0.3, 0.1, 0.6), "DVR", 0.4),
+                                                   ((0.3, 0.1, 0.6), "MIXED", 0.5)])
+def test_midpoint_split_cuts_the_linear_scalar_error(addon, rotation, mode, bound):
+    """Between voxel-centre planes the trilinear scalar along a ray is cubic, not linear as a
+    table lookup assumes. Splitting every segment at its sampled midpoint (the default)
+    brings the Fig. 10 case at one sample per voxel closer to the converged reference:
+    RMSE at most ``bound`` times the unsplit one (measured 0.25 axis-aligned, 0.30 rotated,
+    0.37 rotated and mixed with an isosurface, whose crossing stays linear per half)."""
+    from preintegrated_volumes.core import fields
+    metrics = _metrics()
+    positions, rgba = fields.random_high_frequency_ramp(seed=0, stops=24)
+    obj = rh.add_volume(fields.spherical_harmonic(16), voxel_size=1 / 8,
+                        ramp=(positions, rgba), extinction=4.0, mode=mode)
+    if mode == "MIXED":
+        iso = obj.data.piv.isosurfaces.add()
+        iso.value, iso.colour, iso.opacity = 0.6, (1.0, 1.0, 1.0), 0.5
+    obj.rotation_euler = rotation
+    rh.place_camera((0.3, -4.5, 0.8), lens=50)
+    _set(obj, "RAYCAST", "PRE_INTEGRATED", 1.0)
+    assert obj.data.piv.ray_samples == "VOXEL_PLANES" and obj.data.piv.split_segments
+    errors, reference = {}, None
+    for split in (False, True):
+        obj.data.piv.split_segments = split
+        pixels, camera = rh.render(48, 48)
+        if reference is None:
+            reference = rh.reference(obj, camera)
+        errors[split] = metrics.rmse(pixels, reference)
+    assert errors[True] <= bound * errors[False], errors
 
 
 def test_refused_texture_is_retried_at_half_resolution(addon, monkeypatch):

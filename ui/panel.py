@@ -111,6 +111,9 @@ class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
         column.active = piv.technique == "RAYCAST"
         column.prop(piv, "ray_samples")
         row = column.row()
+        row.active = piv.ray_samples == "VOXEL_PLANES" and piv.classification == "PRE_INTEGRATED"
+        row.prop(piv, "split_segments")
+        row = column.row()
         row.active = piv.ray_samples == "RAY"
         row.prop(piv, "jitter")
         column = layout.column()
