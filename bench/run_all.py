@@ -1,8 +1,10 @@
 """`make bench`: the table benchmark (bench/bench_tables.py, when present), the renderer
-benchmark (bench/bench_renderer.py) and the isosurface-count benchmark
-(bench/bench_isosurfaces.py), each in its own process, then where the outputs went.
+benchmark (bench/bench_renderer.py), the ray caster's midpoint split side by side
+(bench/bench_split.py) and the isosurface-count benchmark (bench/bench_isosurfaces.py),
+each in its own process, then where the outputs went.
 
     .venv/bin/python bench/run_all.py [--quick] [--out DIR] [--skip-tables] [--skip-renderer]
+                                      [--skip-split] [--skip-isosurfaces]
 
 Options are handed to each benchmark only where its ``--help`` lists them, so a script with
 other options still runs with its defaults: ``--quick`` as ``--quick`` (or ``--repeats 1``),
@@ -61,6 +63,7 @@ def main(argv=None):
     parser.add_argument("--out", help="output folder handed to each benchmark")
     parser.add_argument("--skip-tables", action="store_true")
     parser.add_argument("--skip-renderer", action="store_true")
+    parser.add_argument("--skip-split", action="store_true")
     parser.add_argument("--skip-isosurfaces", action="store_true")
     args = parser.parse_args(argv)
 
@@ -72,6 +75,8 @@ def main(argv=None):
         results["tables"] = run_benchmark("tables", HERE / "bench_tables.py", args, out)
     if not args.skip_renderer:
         results["renderer"] = run_benchmark("renderer", HERE / "bench_renderer.py", args, out)
+    if not args.skip_split:
+        results["split"] = run_benchmark("split", HERE / "bench_split.py", args, out)
     if not args.skip_isosurfaces:
         results["isosurfaces"] = run_benchmark("isosurfaces", HERE / "bench_isosurfaces.py",
                                                args, out)
@@ -90,6 +95,10 @@ def main(argv=None):
     if results.get("renderer"):
         for file_name in ("renderer.json", "renderer.md", "error_vs_time.png"):
             path = out_renderer / file_name
+            print(f"  {path}{'' if path.exists() else '  (missing)'}")
+    if results.get("split"):
+        for file_name in ("split.json", "split.md"):
+            path = out / file_name
             print(f"  {path}{'' if path.exists() else '  (missing)'}")
     if results.get("isosurfaces"):
         for file_name in ("isosurfaces.json", "isosurfaces.md"):
