@@ -5,8 +5,8 @@ pre-integrated) integrates every segment between two voxel-centre planes as its 
 with the scalar sampled at the midpoint (``split_segments``, on by default). This script
 measures it against the same ray caster without the split on the renderer benchmark's scene
 (``bench_renderer.py``: ``fields.spherical_harmonic(n)`` in a box of edge 2, the random 24-stop
-ramp, extinction 4, camera at (0.3, -4.5, 0.8), 50 mm), one sample per voxel, through
-``PIV_RENDER``:
+ramp, extinction 4, camera at (0.3, -4.5, 0.8), 50 mm), one sample per voxel (``--rate``),
+through ``PIV_RENDER``:
 
 - two volume objects with the same data, one split and one not, each with its own textures
   and tables, so the frames can alternate (``--rounds`` rounds of one frame each) without a
@@ -46,6 +46,8 @@ def parse_args(argv=None):
     parser.add_argument("--sizes", type=br._ints, default=(16, 64),
                         help="volume edges in voxels (default 16,64)")
     parser.add_argument("--resolution", type=int, default=256, help="frame edge (256)")
+    parser.add_argument("--rate", type=float, default=1.0,
+                        help="sampling rate, segments per voxel (default 1)")
     parser.add_argument("--rounds", type=int, default=15,
                         help="alternating frames per variant after the warm-up (default 15)")
     parser.add_argument("--reference-step", type=float, default=br.REFERENCE_STEP,
@@ -70,7 +72,7 @@ def measure_size(n, args, log):
     for name, split in VARIANTS:
         obj = rh.add_volume(field, voxel_size=br.BOX_EDGE / n, ramp=(positions, rgba),
                             extinction=br.EXTINCTION, technique="RAYCAST",
-                            classification="PRE_INTEGRATED", sampling_rate=1.0,
+                            classification="PRE_INTEGRATED", sampling_rate=args.rate,
                             ray_samples="VOXEL_PLANES", split_segments=split)
         objects[name] = obj
     rh.place_camera(br.EYE, lens=br.LENS)
@@ -97,7 +99,7 @@ def measure_size(n, args, log):
         f"max change on halving {convergence['max_abs_change_rgba']:.2e}")
     rows = []
     for name, split in VARIANTS:
-        row = {"size": n, "variant": name, "split_segments": split,
+        row = {"size": n, "variant": name, "split_segments": split, "sampling_rate": args.rate,
                "frame_ms": statistics.median(times[name]), "frame_ms_min": min(times[name]),
                "frame_ms_all": [round(t, 2) for t in times[name]],
                "rmse": metrics.rmse(pixels[name], reference),
@@ -122,7 +124,8 @@ def write_markdown(report, path):
              f"- GPU: {report['gpu'].get('renderer', '?')}"
              + (" (software rasteriser: frame times are CPU times)"
                 if report["gpu"].get("software_rasteriser") else "") + ".",
-             f"- {report['resolution']}² pixels, one sample per voxel, {report['rounds']} "
+             f"- {report['resolution']}² pixels, {report['rate']:g} sample(s) per voxel, "
+             f"{report['rounds']} "
              "alternating frames per variant after a warm-up each; load average (1 min) "
              f"{report['load_average_1min_start']} at the start, "
              f"{report['load_average_1min_end']} at the end.", "",
@@ -148,7 +151,7 @@ def main(argv=None):
     addon.register()
     report = {"created": _dt.datetime.now().isoformat(timespec="seconds"),
               "command": " ".join([Path(sys.executable).name, *sys.argv]),
-              "resolution": args.resolution, "rounds": args.rounds,
+              "resolution": args.resolution, "rounds": args.rounds, "rate": args.rate,
               "load_average_1min_start": br._load_average()}
     try:
         report["gpu"] = br.gpu_info()

@@ -188,7 +188,8 @@ def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
     ramp, about 15 slabs across. Where samples lie on the planes through voxel centres —
     object-aligned slabs (the paper's setting) and the ray caster's default voxel-plane
     sampling — pre-integrated at 1 sample per voxel is at least as close to the reference as
-    post-classified at 4 per voxel (RMSE measured 2.70e-3 vs 3.43e-3). Samples off those
+    post-classified at 4 per voxel (RMSE measured 2.70e-3 slabs, 6.95e-4 ray caster with its
+    midpoint split, vs 3.43e-3). Samples off those
     planes (view-aligned slabs, fixed-step rays) meet trilinear kinks between samples, which
     pre-integration's linear-scalar assumption cannot see: there pre-integration at 1 per
     voxel halves the error of post-classification at 1 per voxel (measured 1.2e-2 vs 2.4e-2)
