@@ -10,6 +10,7 @@ from ..core import render_plan
 from ..core.table_cache import EDIT_SETTLE_SECONDS, baker
 from . import volume_source
 from .ramp import RAMP_TREE_PREFIX, volume_transfer_function
+from .settings import snapshot
 
 # Without readable voxel data a table is baked for this many voxels across the object.
 FALLBACK_VOXELS = 64
@@ -20,20 +21,20 @@ TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
 
 
-def table_range(obj, data=None):
+def table_range(obj, data=None, settings=None):
     """(first, last) segment lengths of the volume's stack, as the renderer plans it. A table
     depends only on the ramp and these lengths, so without readable voxel data (file missing
     or not yet baked) the object's size over FALLBACK_VOXELS stands in for the voxel."""
     world = np.array(obj.matrix_world)
-    piv = obj.data.piv
+    settings = settings or snapshot(obj.data)
     if data is not None:
         matrix, voxel = data.object_matrix(world), data.voxel_size
     else:
         corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
         extent = float((corners.max(axis=0) - corners.min(axis=0)).max()) or 1.0
         matrix, voxel = world, (extent / FALLBACK_VOXELS,) * 3
-    return render_plan.table_range(piv.technique, matrix, voxel, piv.sampling_rate,
-                                   piv.ray_samples)
+    return render_plan.table_range(settings.technique, matrix, voxel, settings.sampling_rate,
+                                   settings.ray_samples, settings.splits)
 
 
 def _object_data(obj):
@@ -45,19 +46,20 @@ def _object_data(obj):
 
 
 def table_request(obj, method=None):
-    """(tf, first, last, size or None for Auto, method): what the volume's stack depends on."""
-    piv = obj.data.piv
-    first, last = table_range(obj, _object_data(obj))
-    size = None if piv.table_size == "AUTO" else int(piv.table_size)
-    return volume_transfer_function(obj.data), first, last, size, method or piv.table_method
+    """(tf, first, last, size or None for Auto, method, length rule): what the volume's
+    stack depends on."""
+    settings = snapshot(obj.data)
+    first, last = table_range(obj, _object_data(obj), settings)
+    return (volume_transfer_function(obj.data), first, last, settings.table_size,
+            method or settings.table_method, settings.length_rule)
 
 
 def _iso_table(obj, size):
-    surfaces = obj.data.piv.enabled_isosurfaces()
+    surfaces = snapshot(obj.data).isosurfaces
     if not surfaces:
         return None
     from ..core.isotable import build_iso_table
-    return build_iso_table([s.value for s in surfaces], [tuple(s.colour) for s in surfaces],
+    return build_iso_table([s.value for s in surfaces], [s.colour for s in surfaces],
                            [s.opacity for s in surfaces], size)
 
 

@@ -51,6 +51,10 @@ class VolumeData:
         world = np.asarray(world, dtype=np.float64)
         return world if self.grid_matrix is None else world @ self.grid_matrix
 
+    def world_centre(self, world):
+        """The box centre in world space."""
+        return self.centred_matrix(world)[:3, 3]
+
     def centred_matrix(self, world):
         """World matrix of the same box centred on its origin (core.volume.VolumeGrid)."""
         centre = np.eye(4)

@@ -75,6 +75,7 @@ class FramePlan:
     slab_spacing: float = 0.0    # in q units (world distance)
     slab_count: int = 0          # instances to draw (0 for the ray caster)
     max_segments: int = 0        # loop bound for the ray caster
+    split: bool = False          # ray caster: every segment integrated as its two halves
 
 
 def box_corners(box_min, box_size):
@@ -114,9 +115,11 @@ def _axis_spacings(object_matrix, voxel_size, sampling_rate):
             / np.linalg.norm(gradients, axis=1))
 
 
-def table_range(technique, object_matrix, voxel_size, sampling_rate=1.0, ray_samples="RAY"):
+def table_range(technique, object_matrix, voxel_size, sampling_rate=1.0, ray_samples="RAY",
+                split=False):
     """(first, last) segment lengths a technique's table stack serves for this volume,
-    independent of the camera (so a camera change never re-bakes)."""
+    independent of the camera (so a camera change never re-bakes). ``split``: the ray
+    caster's midpoint split looks up half segments, so the range is halved."""
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
     d = nominal_segment_length(object_matrix, voxel_size, sampling_rate)
@@ -125,7 +128,9 @@ def table_range(technique, object_matrix, voxel_size, sampling_rate=1.0, ray_sam
     if technique == "VIEW_SLABS":
         return d, d * VIEW_SLAB_MAX_STRETCH
     spacings = _axis_spacings(object_matrix, voxel_size, sampling_rate)
-    return float(spacings.min()), float(spacings.max() * OBJECT_SLAB_MAX_STRETCH)
+    scale = 0.5 if split and technique == "RAYCAST" and ray_samples == "VOXEL_PLANES" else 1.0
+    return (float(spacings.min() * scale),
+            float(spacings.max() * OBJECT_SLAB_MAX_STRETCH * scale))
 
 
 def _slab_range(plane, corners_object, spacing, anchor):
@@ -136,8 +141,15 @@ def _slab_range(plane, corners_object, spacing, anchor):
     return anchor + k_far * spacing, k_far - k_near + 1
 
 
+def splits_segments(technique, ray_samples, classification, mode="DVR", enabled=True):
+    """Whether the ray caster integrates each segment as its two halves (the midpoint split
+    of ``plan_frame``): voxel-plane samples, pre-integrated DVR or mixed, switch on."""
+    return (bool(enabled) and technique == "RAYCAST" and ray_samples == "VOXEL_PLANES"
+            and classification == "PRE_INTEGRATED" and mode != "ISOSURFACES")
+
+
 def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
-               sampling_rate=1.0, ray_samples="RAY"):
+               sampling_rate=1.0, ray_samples="RAY", split=False):
     """Everything the shaders need besides textures, for one volume and one camera.
 
     ``camera`` is a :class:`core.camera.Camera`; ``object_matrix`` maps object to world;
@@ -145,7 +157,13 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     caster only): ``"RAY"`` fixed steps from the box entry, or ``"VOXEL_PLANES"`` samples
     where the ray crosses the planes through voxel centres of the object-aligned stack
     facing the view: trilinear reconstruction is bilinear there and linear between planes
-    along the stack axis, which is what pre-integration assumes.
+    along the stack axis, so no sample skips a kink of that axis.
+
+    ``split`` (ray caster with ``"VOXEL_PLANES"`` only, see :func:`splits_segments`): along
+    a ray the trilinear scalar is still cubic between the planes (all three coordinates
+    change), not linear as pre-integration assumes, so the shader also samples each
+    segment's midpoint and integrates the two halves; the table stack then holds half
+    lengths (same layer count, half the lengths), since no whole segment is looked up.
     """
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
@@ -158,7 +176,8 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
 
     if ray_samples not in ("RAY", "VOXEL_PLANES"):
         raise ValueError(f"unknown ray_samples {ray_samples!r}")
-    lengths = table_range(technique, object_matrix, voxel_size, sampling_rate, ray_samples)
+    lengths = table_range(technique, object_matrix, voxel_size, sampling_rate, ray_samples,
+                          split)
     if technique == "RAYCAST" and ray_samples == "RAY":
         return FramePlan(technique, d, lengths, max_segments=int(math.ceil(diagonal / d)) + 2)
 
@@ -186,9 +205,12 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     far_front, count = _slab_range(plane, corners, spacing, anchor)
     if technique == "RAYCAST":
         # Same planes, marched per pixel: slab_count 0, segments capped at the stack's
-        # longest length where a ray runs nearly parallel to the planes.
+        # longest length where a ray runs nearly parallel to the planes (the cap is the
+        # whole segment's; with ``split`` the stack holds halves, so the cap is twice the
+        # longest layer).
         return FramePlan(technique, spacing, lengths, tuple(plane), far_front, spacing, 0,
-                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4)
+                         max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4,
+                         split=bool(split))
     return FramePlan(technique, spacing, lengths, tuple(plane), far_front, spacing, count)
 
 

@@ -146,6 +146,7 @@ class TableRequest:
     last: float
     size: object
     method: str
+    rule: str = "ratio"
     not_before: float = 0.0
     key: TableKey = None
     progress: float = 0.0
@@ -155,8 +156,8 @@ class TableRequest:
 
     def same_as(self, other):
         return (other is not None and self.tf.digest() == other.tf.digest()
-                and (self.first, self.last, self.size, self.method)
-                == (other.first, other.last, other.size, other.method))
+                and (self.first, self.last, self.size, self.method, self.rule)
+                == (other.first, other.last, other.size, other.method, other.rule))
 
 
 class TableBaker:
@@ -177,17 +178,17 @@ class TableBaker:
         self.bake_ms = {}       # key -> milliseconds its bake took
 
     # ------------------------------------------------------------------ synchronous use
-    def choose(self, tf, first, last, size, method):
-        return self.choices.choose(tf, first, last, size, method.lower())
+    def choose(self, tf, first, last, size, method, rule="ratio"):
+        return self.choices.choose(tf, first, last, size, method.lower(), rule)
 
-    def key_for(self, tf, first, last, size, method):
-        choice = self.choose(tf, first, last, size, method)
+    def key_for(self, tf, first, last, size, method, rule="ratio"):
+        choice = self.choose(tf, first, last, size, method, rule)
         return TableKey.of(tf, choice.size, method, choice.lengths), choice
 
-    def bake_now(self, owner, tf, first, last, size, method):
+    def bake_now(self, owner, tf, first, last, size, method, rule="ratio"):
         """(key, stack, choice) for the request, baked in the calling thread unless cached or
         being baked by the worker (then waited for)."""
-        key, choice = self.key_for(tf, first, last, size, method)
+        key, choice = self.key_for(tf, first, last, size, method, rule)
         stack = self.cache.get(key)
         if stack is not None:
             return key, stack, choice
@@ -226,11 +227,11 @@ class TableBaker:
         return stack
 
     # ------------------------------------------------------------------ the worker
-    def submit(self, owner, tf, first, last, size, method, delay=0.0):
+    def submit(self, owner, tf, first, last, size, method, rule="ratio", delay=0.0):
         """Ask for a stack without waiting. Replaces the owner's pending request and cancels
         its running one when it asks for something else. Returns the request."""
         request = TableRequest(owner, tf, float(first), float(last), size, method.lower(),
-                               self.clock() + delay)
+                               rule, self.clock() + delay)
         with self._lock:
             running = self._running
             if running is not None and running.owner == owner:
@@ -311,7 +312,7 @@ class TableBaker:
                     return
             try:
                 request.key, _choice = self.key_for(request.tf, request.first, request.last,
-                                                    request.size, request.method)
+                                                    request.size, request.method, request.rule)
                 if self.cache.get(request.key) is None:
                     self._bake(request.owner, request.tf, request.key, request)
             except Cancelled:

@@ -118,10 +118,18 @@ def layer_lengths(first, last, count):
     return tuple(float(v) for v in np.linspace(first, last, count))
 
 
-def layer_errors(tf, first, last, counts, sf, sb):
+LENGTH_RULES = ("ratio", "nearest")
+
+
+def layer_errors(tf, first, last, counts, sf, sb, rule="ratio"):
     """Measured error of the length rule for stacks of each of ``counts`` layers over
-    ``first``..``last``: at the middle of every bracket (ratio rule on its two layers) and,
-    for one layer, at ``last`` (rescaled from the layer). One batched evaluation."""
+    ``first``..``last``, at the middle of every bracket and, for one layer, at ``last``.
+    ``rule`` is the shader's: ``"ratio"`` rescales both bracketing layers by the
+    partial-segment rule and blends them (``preintegration.lookup_length``), ``"nearest"``
+    rescales the nearest layer only (the split ray caster's one fetch per half). One
+    batched evaluation."""
+    if rule not in LENGTH_RULES:
+        raise ValueError(f"unknown length rule {rule!r}; expected one of {LENGTH_RULES}")
     stacks = [np.asarray(layer_lengths(first, last, count)) for count in counts]
     probes = []   # (stack index, probe length, bracket k, weight)
     for q, lengths in enumerate(stacks):
@@ -141,7 +149,7 @@ def layer_errors(tf, first, last, counts, sf, sb):
     for q, length, k, w in probes:
         lengths = stacks[q]
         estimate = partial_segment(values[index[float(lengths[k])]], length / lengths[k])
-        if w > 0.0:
+        if w > 0.0 and rule == "ratio":
             estimate = ((1.0 - w) * estimate
                         + w * partial_segment(values[index[float(lengths[k + 1])]],
                                               length / lengths[k + 1]))
@@ -156,10 +164,11 @@ def predicted_seconds(tf, size, layers):
 
 
 def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_BOUND,
-                 budget=BAKE_BUDGET_SECONDS):
+                 budget=BAKE_BUDGET_SECONDS, rule="ratio"):
     """The table stack for ``tf`` serving segment lengths ``first``..``last`` (world units):
     ``size`` None chooses it (smallest of SIZES within ``bound``, capped by ``budget``), an
-    int keeps it. The layer count is always the smallest within ``bound``."""
+    int keeps it. The layer count is always the smallest within ``bound`` for the shader's
+    length ``rule`` (see :func:`layer_errors`)."""
     if not (math.isfinite(first) and first > 0.0):
         raise ValueError(f"first length must be finite and > 0, got {first}")
     if not (math.isfinite(last) and last >= first):
@@ -176,7 +185,7 @@ def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_B
         size_error = bilinear_errors(tf, first, [size], sf, sb)[0]
     counts = [c for c in range(1, MAX_LAYERS + 1)
               if c == 1 or predicted_seconds(tf, size, c) <= budget]
-    errors = layer_errors(tf, first, last, counts, sf, sb)
+    errors = layer_errors(tf, first, last, counts, sf, sb, rule)
     passing = [q for q, error in enumerate(errors) if error <= bound]
     q = passing[0] if passing else len(counts) - 1
     count = counts[q]
@@ -194,20 +203,21 @@ class ChoiceCache:
         self._lock = threading.Lock()
 
     @staticmethod
-    def key(tf, first, last, size, method):
-        return (tf.digest(), round(float(first), 9), round(float(last), 9), size, method)
+    def key(tf, first, last, size, method, rule="ratio"):
+        return (tf.digest(), round(float(first), 9), round(float(last), 9), size, method,
+                rule)
 
-    def get(self, tf, first, last, size, method):
+    def get(self, tf, first, last, size, method, rule="ratio"):
         with self._lock:
-            return self._entries.get(self.key(tf, first, last, size, method))
+            return self._entries.get(self.key(tf, first, last, size, method, rule))
 
-    def choose(self, tf, first, last, size, method):
-        key = self.key(tf, first, last, size, method)
+    def choose(self, tf, first, last, size, method, rule="ratio"):
+        key = self.key(tf, first, last, size, method, rule)
         with self._lock:
             found = self._entries.get(key)
         if found is not None:
             return found
-        choice = choose_table(tf, first, last, size, method)
+        choice = choose_table(tf, first, last, size, method, rule=rule)
         with self._lock:
             if len(self._entries) >= self._capacity:
                 self._entries.pop(next(iter(self._entries)))

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+from .render_plan import splits_segments
 from .shading import Isosurface, Lighting
 
 TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
@@ -46,6 +47,7 @@ class VolumeSettings:
     shading: bool = False
     lighting: Lighting = field(default_factory=Lighting)
     isosurfaces: tuple = ()
+    split_segments: bool = True
 
     def __post_init__(self):
         _one_of("technique", self.technique, TECHNIQUES)
@@ -62,6 +64,7 @@ class VolumeSettings:
         object.__setattr__(self, "sampling_rate", rate)
         object.__setattr__(self, "jitter", bool(self.jitter))
         object.__setattr__(self, "shading", bool(self.shading))
+        object.__setattr__(self, "split_segments", bool(self.split_segments))
         if not isinstance(self.lighting, Lighting):
             raise ValueError("lighting must be a core.shading.Lighting")
         surfaces = tuple(self.isosurfaces)
@@ -81,6 +84,19 @@ class VolumeSettings:
     def shaded(self):
         """Whether the volume part is lit (isosurfaces always are)."""
         return self.shading and self.drawn_mode != "ISOSURFACES"
+
+    @property
+    def splits(self):
+        """Whether the ray caster integrates each segment as its two halves
+        (``render_plan.splits_segments``)."""
+        return splits_segments(self.technique, self.ray_samples, self.classification,
+                               self.drawn_mode or "ISOSURFACES", self.split_segments)
+
+    @property
+    def length_rule(self):
+        """How the shader serves lengths between table layers (``table_plan.layer_errors``):
+        the split ray caster rescales the nearest layer, everything else blends two."""
+        return "nearest" if self.splits else "ratio"
 
     @property
     def lighting_weights(self):

@@ -41,15 +41,6 @@ class TextureAllocationError(RuntimeError):
     textures, so this is how the limit is found)."""
 
 
-def effective_mode(settings):
-    """The mode actually drawn: isosurface modes without an enabled surface fall back to DVR
-    (MIXED) or draw nothing (ISOSURFACES returns None)."""
-    mode = settings.mode
-    if mode != "DVR" and not settings.enabled_isosurfaces():
-        return "DVR" if mode == "MIXED" else None
-    return mode
-
-
 def scalar_format(table_size):
     """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser."""
     return "R16F" if table_size <= 256 else "R32F"
@@ -79,20 +70,15 @@ def gradient_texture(scalar, voxel_size):
 
 def iso_textures(isosurfaces, size):
     """The isosurface table (paper §5.3) as two nearest-filtered textures: straight RGB +
-    opacity of the first surface crossed, and the interpolation weight IP."""
+    opacity of the first surface crossed, and the interpolation weight IP.
+    ``isosurfaces``: ``core.shading.Isosurface`` values."""
     from ..core.isotable import build_iso_table
-    values = [iso[0] for iso in isosurfaces]
-    colours = [iso[1] for iso in isosurfaces]
-    opacities = [iso[2] for iso in isosurfaces]
-    table = build_iso_table(values, colours, opacities, size)
+    table = build_iso_table([iso.value for iso in isosurfaces],
+                            [iso.colour for iso in isosurfaces],
+                            [iso.opacity for iso in isosurfaces], size)
     colour_opacity, weight = table.packed()
     return (table_texture(colour_opacity, "RGBA32F", filtered=False),
             table_texture(weight, "R32F", filtered=False))
-
-
-def isosurface_key(settings):
-    return tuple((round(iso.value, 7), tuple(round(c, 6) for c in iso.colour),
-                  round(iso.opacity, 6)) for iso in settings.enabled_isosurfaces())
 
 
 @dataclass
@@ -144,8 +130,8 @@ class VolumeTextures:
 
     def _table_request(self, tf, settings, plan):
         first, last = plan.table_range
-        size = None if settings.table_size == "AUTO" else int(settings.table_size)
-        return tf, first, last, size, settings.table_method
+        return (tf, first, last, settings.table_size, settings.table_method,
+                "nearest" if plan.split else "ratio")
 
     def _start_table(self, tf, settings, plan, owner, interactive):
         """Final renders: choose the stack and start its bake; returns what
@@ -153,7 +139,7 @@ class VolumeTextures:
         request = self._table_request(tf, settings, plan)
         if not interactive:
             # The worker chooses and bakes while this thread uploads the other textures.
-            choice = baker.choices.get(*request[:4], request[4].lower())
+            choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
             if choice is not None:
                 key = TableKey.of(tf, choice.size, request[4], choice.lengths)
                 stack = baker.cache.get(key)
@@ -166,7 +152,7 @@ class VolumeTextures:
             if self.last_digest is not None:
                 self.last_change = now
             self.last_digest = digest
-        choice = baker.choices.get(*request[:4], request[4].lower())
+        choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
         if choice is not None:
             key = TableKey.of(tf, choice.size, request[4], choice.lengths)
             stack = baker.cache.get(key)
@@ -213,13 +199,14 @@ class VolumeTextures:
         self._use_stack(key, stack, choice)
 
     def update(self, data, tf, settings, plan, owner="", interactive=False):
-        """Rebuild whatever the inputs changed; cheap when nothing did. ``interactive``:
-        drawing for the viewport, which never waits for a table bake. ``owner``: the name
-        table bakes are tracked under (the datablock's ``name_full``)."""
+        """Rebuild whatever the inputs changed; cheap when nothing did. ``settings``: a
+        ``core.volume_settings.VolumeSettings``; ``interactive``: drawing for the viewport,
+        which never waits for a table bake; ``owner``: the name table bakes are tracked
+        under (the datablock's ``name_full``)."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
         classification = settings.classification
-        mode = effective_mode(settings)
+        mode = settings.drawn_mode
         voxels = data.scalar.size
         started = None
         if mode != "ISOSURFACES" and classification == "PRE_INTEGRATED":
@@ -233,9 +220,9 @@ class VolumeTextures:
             self._refresh("gradient", (data.key,),
                           lambda: gradient_texture(data.scalar, data.voxel_size), voxels * 8)
         if mode != "DVR":
-            key = (isosurface_key(settings), self.iso_table_size)
+            key = (settings.isosurfaces, self.iso_table_size)
             self._refresh("iso", key,
-                          lambda: iso_textures(key[0], self.iso_table_size),
+                          lambda: iso_textures(settings.isosurfaces, self.iso_table_size),
                           self.iso_table_size ** 2 * 20)
         if classification == "POST_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("transfer_function", tf.digest(),

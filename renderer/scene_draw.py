@@ -13,6 +13,7 @@ from ..core.camera import Camera
 from ..core.table_cache import baker
 from ..blender import ramp, volume_source
 from ..blender.ramp import volume_transfer_function
+from ..blender.settings import snapshot
 from . import resources, volume_draw
 
 
@@ -61,19 +62,22 @@ class FrameStats:
 
 
 def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing):
-    """(textures, box-to-world matrix) of one volume, or None: nothing due this frame, or
-    the reason appended to ``missing`` (data that cannot be read) or ``warnings``. A texture
-    the GPU refuses is retried at half resolution."""
-    settings = volume.piv
+    """(textures, box-to-world matrix, settings) of one volume, or None: nothing due this
+    frame, or the reason appended to ``missing`` (data that cannot be read) or ``warnings``.
+    A texture the GPU refuses is retried at half resolution."""
     while True:
         try:
             data = volume_source.load_object_data(obj, depsgraph)
             if data is None:
                 return None
+            settings = snapshot(volume, depsgraph, data.world_centre(world))
+            if settings.drawn_mode is None:
+                return None   # isosurface mode with no enabled surface: nothing to draw
             matrix = data.object_matrix(world)
             plan = render_plan.plan_frame(
                 settings.technique, camera, matrix, data.box_min, data.box_size,
-                data.voxel_size, settings.sampling_rate, settings.ray_samples)
+                data.voxel_size, settings.sampling_rate, settings.ray_samples,
+                settings.splits)
             textures = resources.cache.textures_for(volume.name_full).update(
                 data, volume_transfer_function(volume), settings, plan, volume.name_full,
                 interactive)
@@ -93,7 +97,7 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
         warnings.extend(data.warnings)
         if textures.warning:
             warnings.append(f"{volume.name}: {textures.warning}")
-        return textures, matrix
+        return textures, matrix, settings
 
 
 def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
@@ -108,17 +112,12 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     FrameStats.provisional = False
     progress = []
     for obj, volume, world in items:
-        settings = volume.piv
-        mode = resources.effective_mode(settings)
-        if mode is None:
-            continue  # isosurface mode with no enabled surface: nothing to draw
         prepared = _prepare(obj, volume, camera, world, depsgraph, interactive, warnings,
                             missing)
         if prepared is None:
             continue
-        textures, matrix = prepared
-        volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth, mode,
-                                light_direction(settings, depsgraph, matrix))
+        textures, matrix, settings = prepared
+        volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth)
         gpu_bytes += sum(textures.gpu_bytes.values())
         FrameStats.provisional |= textures.provisional
         if textures.bake_progress is not None:
@@ -133,23 +132,6 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
         for warning in warnings:
             report({"WARNING"}, warning)
     return tuple(missing)
-
-
-def light_direction(settings, depsgraph, volume_matrix):
-    """World direction toward the light, None for the headlight. Suns shine along their -Z;
-    point, spot and area lights are taken from the volume's centre (one direction per volume
-    keeps the cost independent of the light type)."""
-    light = settings.light_object
-    if settings.light_source != "OBJECT" or light is None or light.type != "LIGHT":
-        return None
-    light = light.evaluated_get(depsgraph)
-    matrix = numpy_matrix(light.matrix_world)
-    if light.data.type == "SUN":
-        direction = matrix[:3, 2]
-    else:
-        direction = matrix[:3, 3] - volume_matrix[:3, 3]
-    norm = np.linalg.norm(direction)
-    return None if norm < 1e-12 else tuple(direction / norm)
 
 
 def _volume_only(material):

@@ -44,19 +44,19 @@ def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitt
     return values
 
 
-def draw_volume(textures, settings, camera, object_matrix, scene_depth, mode="DVR",
-                light_direction=None):
+def draw_volume(textures, settings, camera, object_matrix, scene_depth):
     """Draw one volume. ``textures`` is a :class:`renderer.resources.VolumeTextures` built
-    for ``settings`` and the plan's table lengths; ``camera`` a :class:`core.camera.Camera`
-    matching the bound target; ``scene_depth`` a DEPTH texture of the opaque scene."""
+    for ``settings`` (a ``core.volume_settings.VolumeSettings``) and the plan's table
+    lengths; ``camera`` a :class:`core.camera.Camera` matching the bound target;
+    ``scene_depth`` a DEPTH texture of the opaque scene."""
     plan = textures.plan
-    shading = settings.shading and mode != "ISOSURFACES"
+    mode = settings.drawn_mode
+    shading = settings.shaded
     shader = gpu_shaders.volume_shader(settings.technique, settings.classification, mode,
-                                       shading)
+                                       shading, plan.split)
     params = pack_params(plan, camera, object_matrix, textures.box_min, textures.box_size,
-                         textures.table_size, settings.jitter,
-                         (settings.ambient, settings.diffuse, settings.specular,
-                          settings.shininess), light_direction, settings.two_sided,
+                         textures.table_size, settings.jitter, settings.lighting_weights,
+                         settings.lighting.light_direction, settings.lighting.two_sided,
                          textures.iso_table_size, textures.table_lengths)
     ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", params.size, params))
     x0, y0, x1, y1 = render_plan.screen_rectangle(

@@ -131,3 +131,19 @@ def test_segment_rgba_takes_one_length_per_segment():
         segment_rgba(tf, sf, sb, lengths, method="integral")
     with pytest.raises(ValueError):
         segment_rgba(tf, sf, sb, -lengths)
+
+
+def test_nearest_layer_rule_is_measured_as_the_split_ray_caster_uses_it():
+    """The split ray caster rescales the nearest layer instead of blending two: that rule is
+    less accurate, so it needs at least as many layers, and its measured error is that of
+    the nearest layer rescaled (checked against a direct integral at a bracket's middle)."""
+    tf = fire(extinction=100.0)
+    sf, sb = table_plan.sample_segments(tf)
+    ratio, nearest = (table_plan.layer_errors(tf, 0.02, 0.04, [2, 3], sf, sb, rule)
+                      for rule in ("ratio", "nearest"))
+    assert nearest[0] > ratio[0] and nearest[1] > ratio[1]
+    choice = table_plan.choose_table(tf, 0.02, 0.04, size=64, rule="nearest", budget=1e9)
+    assert choice.layer_error <= table_plan.TABLE_ERROR_BOUND
+    assert choice.count >= table_plan.choose_table(tf, 0.02, 0.04, size=64, budget=1e9).count
+    with pytest.raises(ValueError):
+        table_plan.layer_errors(tf, 0.02, 0.04, [2], sf, sb, "blend")

@@ -28,6 +28,14 @@ def test_bad_values_are_refused_with_the_field_named(field, value):
         VolumeSettings(**{field: value})
 
 
+def test_split_and_length_rule():
+    assert VolumeSettings().splits and VolumeSettings().length_rule == "nearest"
+    for other in (dict(split_segments=False), dict(ray_samples="RAY"),
+                  dict(technique="VIEW_SLABS"), dict(classification="POST_CLASSIFIED")):
+        assert not VolumeSettings(**other).splits
+        assert VolumeSettings(**other).length_rule == "ratio"
+
+
 def test_drawn_mode_without_surfaces():
     surface = (Isosurface(0.5),)
     assert VolumeSettings(mode="MIXED").drawn_mode == "DVR"
@@ -51,7 +59,8 @@ def test_snapshot_reads_every_drawing_setting(addon):
                    "active_isosurface", "name", "rna_type"}
     read = {"technique", "classification", "mode", "sampling_rate", "ray_samples", "jitter",
             "table_size", "table_method", "shading", "ambient", "diffuse", "specular",
-            "shininess", "light_source", "light_object", "two_sided", "isosurfaces"}
+            "shininess", "light_source", "light_object", "two_sided", "isosurfaces",
+            "split_segments"}
     properties = set(bpy.types.Volume.bl_rna.properties["piv"].fixed_type.properties.keys())
     assert properties - not_drawing == read
     obj = rh.add_volume(np.zeros((4, 4, 4), np.float32), technique="VIEW_SLABS",
@@ -67,8 +76,7 @@ def test_snapshot_reads_every_drawing_setting(addon):
     sun.rotation_euler = (0.0, np.pi / 2, 0.0)      # its +Z (toward the light) is now +X
     piv.light_source, piv.light_object = "OBJECT", sun
     bpy.context.view_layer.update()
-    settings = snapshot(obj.data, bpy.context.evaluated_depsgraph_get(),
-                        np.array(obj.matrix_world))
+    settings = snapshot(obj.data, bpy.context.evaluated_depsgraph_get())
     np.testing.assert_allclose(settings.lighting.light_direction, (1.0, 0.0, 0.0), atol=1e-6)
     lighting = settings.lighting
     assert (lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess) == \
