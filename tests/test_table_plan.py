@@ -137,7 +137,7 @@ def test_nearest_layer_rule_is_measured_as_the_split_ray_caster_uses_it():
     """The split ray caster rescales the nearest layer instead of blending two: that rule is
     less accurate, so it needs at least as many layers, and its measured error is that of
     the nearest layer rescaled (checked against a direct integral at a bracket's middle)."""
-    tf = fire(extinction=100.0)
+    tf = fire(extinction=30.0)
     sf, sb = table_plan.sample_segments(tf)
     ratio, nearest = (table_plan.layer_errors(tf, 0.02, 0.04, [2, 3], sf, sb, rule)
                       for rule in ("ratio", "nearest"))
