@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from core import preintegration as pi
 from core.preintegration import (affected_blocks, build_table, build_table_reference,
                                  build_table_stack, length_bracket, lookup_length,
                                  partial_segment, reference_segments, segment_rgba,
                                  stack_lengths, update_table)
+from core.preintegration.pieces import _phi, _piece
 from core.transfer import TransferFunction
 
 
@@ -73,8 +73,8 @@ def test_piece_quadrature_against_fine_simpson():
     ones = np.ones_like(d0)
     cf = np.tile([1.0, 0.0, 0.0], (d0.size, 1))
     cb = np.tile([0.0, 1.0, 0.0], (d0.size, 1))
-    col_tc, alpha = pi._piece("tau_c", ones, d0, d1, cf, cb)
-    col_as, _ = pi._piece("associated", ones, d0, d1, cf, cb)
+    col_tc, alpha = _piece("tau_c", ones, d0, d1, cf, cb)
+    col_as, _ = _piece("associated", ones, d0, d1, cf, cb)
     # reference: composite Simpson on [0, t*] with D(t*) = 60 (e^-60 is negligible)
     big = a + b > 60
     root = np.sqrt(np.maximum(a * a + 240.0 * b, 0))
@@ -503,7 +503,7 @@ def test_partial_segment_is_exact_for_homogeneous_segments():
                 if model == "tau_c":
                     col = c[None, :] * alpha[:, None]
                 else:
-                    col = c[None, :] * (length * pi._phi(tau * length))[:, None]
+                    col = c[None, :] * (length * _phi(tau * length))[:, None]
                 return np.column_stack([col, alpha])
             got = partial_segment(slab(d), r)
             np.testing.assert_allclose(got, slab(r * d), rtol=1e-7, atol=1e-300)

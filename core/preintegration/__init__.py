@@ -1,0 +1,218 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Pre-integration tables (paper §3.4-3.5), bpy-free numpy.
+
+``build_table(tf, segment_length=d, size=N, method=...)`` returns a float32 array
+``table[i_f, i_b] = (R, G, B, alpha)``: the premultiplied colour and opacity of a ray segment of
+length ``d`` whose scalar runs linearly from the front value ``sf = i_f/(N-1)`` to the back
+value ``sb = i_b/(N-1)`` (docs/design.md §2).  On the GPU sample it at texel centres:
+``uv = ((i_b + 0.5)/N, (i_f + 0.5)/N)`` for ``s = i/(N-1)``, i.e. ``u = (sb*(N-1) + 0.5)/N``.
+
+One module per concern; :data:`METHODS` maps a method name to its implementation and
+:func:`build_table`, :class:`TableBuilder`, :func:`update_table` and :func:`segment_rgba`
+dispatch through it:
+
+* :mod:`.exact` -- ``"exact"``: full self-attenuation, exact for the piecewise-linear TF
+  (reference grade); the piece maths is in :mod:`.pieces`.
+* :mod:`.integral` -- ``"integral"``: the paper's integral functions (eq. 8-10), no
+  self-attenuation inside a segment; fast, for provisional tables.
+* :mod:`.lengths` -- varying segment length (partial segments, length stacks, lookup rule).
+* :mod:`.brute_force` -- float64 sub-stepping reference (tests only).
+* :mod:`.checks`, :mod:`.knots` -- argument checks, knot arrays.
+
+Local update (paper §3.5): :func:`update_table` recomputes only entries whose scalar range
+``[min(sf, sb), max(sf, sb)]`` meets the edited range ``[s_lo, s_hi]``; every computation is
+local to the entry's own scalar range, so the result is bit-identical to a full rebuild.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .brute_force import build_table_reference, reference_segments
+from .checks import _check_choice, _check_length, _check_size, _check_tf
+from .exact import _exact_segments, _ExactGrid
+from .integral import (DEFAULT_INTEGRAL_COLOUR, INTEGRAL_COLOURS, _integral_segments,
+                       _IntegralGrid)
+from .knots import _Knots
+from .lengths import (build_table_stack, length_bracket, lookup_length, partial_segment,
+                      stack_lengths)
+
+__all__ = [
+    "METHODS", "INTEGRAL_COLOURS", "build_table", "segment_rgba", "build_table_reference",
+    "reference_segments", "update_table", "affected_blocks", "build_table_stack",
+    "stack_lengths", "length_bracket", "TableBuilder", "lookup_length", "partial_segment",
+]
+
+
+@dataclass(frozen=True)
+class Method:
+    """One pre-integration method.
+
+    ``grid(tf, d, n, colour)``: an object whose ``rgba_block(r0, r1, c0, c1)`` returns those
+    entries of the float32 table (each entry computed from its own scalar range only, so any
+    blocking is bit-identical to a full build).  ``segments(knots, sf, sb, d, colour, guard)``:
+    float64 ``(colour (M, 3), alpha (M,))`` of arbitrary flat segments.
+    ``per_segment_lengths``: whether ``segments`` accepts an array ``d`` (one per segment).
+    """
+
+    grid: Callable
+    segments: Callable
+    per_segment_lengths: bool
+
+
+METHODS = {
+    "exact": Method(grid=lambda tf, d, n, colour: _ExactGrid(tf, d, n),
+                    segments=lambda k, sf, sb, d, colour, guard: _exact_segments(k, sf, sb, d),
+                    per_segment_lengths=True),
+    "integral": Method(grid=_IntegralGrid, segments=_integral_segments,
+                       per_segment_lengths=False),
+}
+
+
+def _check_method(method):
+    return _check_choice(method, METHODS, "method")
+
+
+def _check_colour(colour):
+    return _check_choice(colour, INTEGRAL_COLOURS, "integral colour")
+
+
+def _grid(tf, d, n, method, colour):
+    return METHODS[method].grid(tf, d, n, colour)
+
+
+def build_table(tf, segment_length=1.0, size=256, method="exact", *,
+                colour=DEFAULT_INTEGRAL_COLOUR):
+    """Pre-integration table, float32 ``(size, size, 4)``; ``table[i_f, i_b]`` = premultiplied
+    RGBA of a segment of length ``segment_length`` from ``sf = i_f/(size-1)`` to
+    ``sb = i_b/(size-1)``.
+
+    method: ``"exact"`` (self-attenuated, exact for the piecewise-linear TF) or ``"integral"``
+    (paper eq. 8-10; ``colour`` selects ``"alpha_dk_dt"`` (default) or the paper's ``"eq9"``).
+    """
+    _check_tf(tf)
+    d = _check_length(segment_length)
+    n = _check_size(size)
+    _check_method(method)
+    _check_colour(colour)
+    with np.errstate(all="ignore"):  # masked-out lanes may over/underflow harmlessly
+        return _grid(tf, d, n, method, colour).rgba_block(0, n, 0, n)
+
+
+class TableBuilder:
+    """:func:`build_table` in pieces, for long bakes that report progress or stop early:
+    ``rows(r0, r1)`` returns rows ``r0:r1`` of the table, bit-identical to the same rows of
+    ``build_table`` (every entry is computed from its own scalar range)."""
+
+    def __init__(self, tf, segment_length=1.0, size=256, method="exact", *,
+                 colour=DEFAULT_INTEGRAL_COLOUR):
+        _check_tf(tf)
+        self.size = _check_size(size)
+        _check_method(method)
+        _check_colour(colour)
+        self._grid = _grid(tf, _check_length(segment_length), self.size, method, colour)
+
+    def rows(self, r0, r1):
+        if not 0 <= r0 < r1 <= self.size:
+            raise ValueError(f"rows {r0}:{r1} outside a table of {self.size}")
+        with np.errstate(all="ignore"):
+            return self._grid.rgba_block(r0, r1, 0, self.size)
+
+
+def affected_blocks(size, s_lo, s_hi):
+    """Disjoint index rectangles ``(row_slice, col_slice)`` covering exactly the entries whose
+    ``[min(sf, sb), max(sf, sb)]`` meets ``[s_lo, s_hi]`` (closed, slightly conservative).
+
+    Also handy for partial texture uploads after :func:`update_table`.
+    """
+    n = _check_size(size)
+    s_lo, s_hi = float(s_lo), float(s_hi)
+    if not (math.isfinite(s_lo) and math.isfinite(s_hi)):
+        raise ValueError("s_lo/s_hi must be finite")
+    if s_lo > s_hi:
+        raise ValueError(f"s_lo must be <= s_hi, got {s_lo} > {s_hi}")
+    s_lo, s_hi = max(s_lo, 0.0), min(s_hi, 1.0)
+    if s_lo > s_hi:
+        return []
+    lo = max(int(math.ceil(s_lo * (n - 1) - 1e-9)), 0)
+    hi = min(int(math.floor(s_hi * (n - 1) + 1e-9)), n - 1)
+    # hi >= lo - 1 always; when the range falls between two grid values (hi == lo - 1) the
+    # same three rectangles are still exact (the third one is then empty).
+    blocks = [
+        (slice(0, hi + 1), slice(lo, n)),          # min <= hi and max >= lo, front <= hi
+        (slice(hi + 1, n), slice(0, hi + 1)),      # front > hi, back <= hi
+        (slice(lo, hi + 1), slice(0, lo)),         # lo <= front <= hi, back < lo
+    ]
+    return [(r, c) for r, c in blocks if r.stop > r.start and c.stop > c.start]
+
+
+def update_table(table, tf_new, segment_length, s_lo, s_hi, method="exact", *,
+                 colour=DEFAULT_INTEGRAL_COLOUR):
+    """Local update (paper §3.5), in place: after the TF changed only on ``[s_lo, s_hi]``,
+    recompute the entries whose scalar range meets it.  Returns ``table``.
+
+    The result is bit-identical to ``build_table(tf_new, ...)`` (given ``table`` was built
+    from a TF equal to ``tf_new`` outside the range); see
+    :meth:`TransferFunction.changed_range` for the range of an edit.
+    """
+    _check_tf(tf_new)
+    d = _check_length(segment_length)
+    _check_method(method)
+    _check_colour(colour)
+    table = np.asarray(table)
+    if table.ndim != 3 or table.shape[0] != table.shape[1] or table.shape[2] != 4:
+        raise ValueError(f"table must have shape (N, N, 4), got {table.shape}")
+    if table.dtype != np.float32 or not table.flags.writeable:
+        raise ValueError("table must be a writeable float32 array (as build_table returns)")
+    n = _check_size(table.shape[0])
+    blocks = affected_blocks(n, s_lo, s_hi)
+    if not blocks:
+        return table
+    with np.errstate(all="ignore"):
+        grid = _grid(tf_new, d, n, method, colour)
+        for rs, cs in blocks:
+            table[rs, cs] = grid.rgba_block(rs.start, rs.stop, cs.start, cs.stop)
+    return table
+
+
+def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
+                 colour=DEFAULT_INTEGRAL_COLOUR, guard=1.0 / 1024.0):
+    """Premultiplied RGBA (float64, ``(..., 4)``) of segments with arbitrary front/back scalars.
+
+    Same mathematics as :func:`build_table` without the table grid (so no quantisation of
+    ``sf``/``sb``).  ``guard``: near-diagonal threshold of the integral method
+    (``|sb - sf| < guard`` -> homogeneous slab at the midpoint; ``1/(4N)`` for an N table).
+    The exact method needs no guard: piece lengths are ratios <= 1 of ``d``.
+    Cost grows with (segments x knot intervals crossed); for millions of segments on ramps
+    with many knots, a table lookup is the fast path.
+    ``segment_length`` may be an array broadcast with ``sf``/``sb`` (exact method only): one
+    call then measures several lengths at once.
+    """
+    _check_tf(tf)
+    _check_method(method)
+    _check_colour(colour)
+    sf = np.clip(np.asarray(sf, dtype=np.float64), 0.0, 1.0)
+    sb = np.clip(np.asarray(sb, dtype=np.float64), 0.0, 1.0)
+    if np.ndim(segment_length) == 0:
+        d = _check_length(segment_length)
+        sf, sb = np.broadcast_arrays(sf, sb)
+    else:
+        if not METHODS[method].per_segment_lengths:
+            takes = " or ".join(f"method={name!r}" for name, m in METHODS.items()
+                                if m.per_segment_lengths)
+            raise ValueError(f"per-segment lengths need {takes}")
+        d = np.asarray(segment_length, dtype=np.float64)
+        if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
+            raise ValueError("segment lengths must be finite and > 0")
+        sf, sb, d = np.broadcast_arrays(sf, sb, d)
+        d = d.ravel()
+    shape = sf.shape
+    sf, sb = sf.ravel(), sb.ravel()
+    with np.errstate(all="ignore"):
+        c, a = METHODS[method].segments(_Knots(tf), sf, sb, d, colour, float(guard))
+    out = np.concatenate([np.maximum(c, 0.0), np.clip(a, 0.0, 1.0)[:, None]], axis=1)
+    return out.reshape(shape + (4,))

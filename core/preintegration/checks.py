@@ -1,0 +1,43 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Argument checks shared by the table builders: each raises ValueError (TypeError for a
+wrong transfer-function type) naming the argument."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..transfer import TransferFunction
+
+
+def _check_tf(tf):
+    if not isinstance(tf, TransferFunction):
+        raise TypeError(f"expected a TransferFunction, got {type(tf).__name__}")
+
+
+def _check_length(d, name="segment_length"):
+    try:
+        d = float(d)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {d!r}") from None
+    if not math.isfinite(d):
+        raise ValueError(f"{name} is NaN or inf")
+    if d <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {d}")
+    return d
+
+
+def _check_size(size):
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise ValueError(f"size must be an integer, got {size!r}")
+    size = int(size)
+    if size < 2:
+        raise ValueError(f"size must be >= 2, got {size}")
+    return size
+
+
+def _check_choice(value, choices, what):
+    if value not in choices:
+        raise ValueError(f"unknown {what} {value!r}; expected one of {tuple(choices)}")
+    return value
