@@ -62,6 +62,40 @@ def test_build_table_wants_a_transfer_function():
         build_table([[0, 0, 0, 0]], 1.0, 8)
 
 
+@pytest.mark.parametrize("method", ["exact", "integral"])
+@pytest.mark.parametrize("sf, sb, name", [
+    (float("nan"), 0.5, "sf"), (0.5, float("nan"), "sb"), (float("inf"), 0.5, "sf"),
+    (0.5, -float("inf"), "sb"), (-1e-6, 0.5, "sf"), (0.5, 1.0 + 1e-6, "sb"),
+    ([0.1, 1.5], 0.5, "sf"),
+])
+def test_segment_rgba_rejects_bad_scalars(method, sf, sb, name):
+    """NaN/inf or out-of-range scalars are an error naming the argument, not a NaN result or
+    a silent clip."""
+    with pytest.raises(ValueError, match=name):
+        segment_rgba(ramp(4), sf, sb, 1.0, method)
+    with pytest.raises(ValueError, match=name):
+        reference_segments(ramp(4), sf, sb, 1.0, substeps=16)
+
+
+def test_segment_rgba_clips_float_noise_only():
+    """Within 1e-9 of [0, 1] a scalar is float noise: clipped, same result as the bound."""
+    tf = ramp(6)
+    got = segment_rgba(tf, [-1e-10, 0.3], [1.0 + 1e-10, 1.0 + 5e-10], 1.0)
+    np.testing.assert_array_equal(got, segment_rgba(tf, [0.0, 0.3], [1.0, 1.0], 1.0))
+
+
+@pytest.mark.parametrize("rgba, message", [
+    ([0.1, 0.2, float("nan"), 0.5], "rgba"), ([0.1, 0.2, 0.3, float("inf")], "rgba"),
+    ([0.1, 0.2, 0.3, 1.0 + 1e-6], "alpha"), ([0.1, 0.2, 0.3, -1e-6], "alpha"),
+])
+def test_partial_segment_rejects_bad_rgba(rgba, message):
+    with pytest.raises(ValueError, match=message):
+        partial_segment(np.array([rgba]), 0.5)
+    # float noise on alpha is clipped: same as the bound
+    np.testing.assert_array_equal(partial_segment(np.array([[0.1, 0.2, 0.3, 1.0 + 1e-10]]), 0.5),
+                                  partial_segment(np.array([[0.1, 0.2, 0.3, 1.0]]), 0.5))
+
+
 # ------------------------------------------------------------------ exactness
 
 def test_piece_quadrature_against_fine_simpson():

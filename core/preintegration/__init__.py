@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 
 from .brute_force import build_table_reference, reference_segments
-from .checks import _check_choice, _check_length, _check_size, _check_tf
+from .checks import _check_choice, _check_length, _check_size, _check_tf, _check_unit
 from .exact import _exact_segments, _ExactGrid
 from .integral import (DEFAULT_INTEGRAL_COLOUR, INTEGRAL_COLOURS, _integral_segments,
                        _IntegralGrid)
@@ -184,7 +184,8 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
     """Premultiplied RGBA (float64, ``(..., 4)``) of segments with arbitrary front/back scalars.
 
     Same mathematics as :func:`build_table` without the table grid (so no quantisation of
-    ``sf``/``sb``).  ``guard``: near-diagonal threshold of the integral method
+    ``sf``/``sb``).  ``sf``/``sb`` must be finite and in [0, 1] (up to 1e-9 of float noise,
+    which is clipped), else ValueError.  ``guard``: near-diagonal threshold of the integral method
     (``|sb - sf| < guard`` -> homogeneous slab at the midpoint; ``1/(4N)`` for an N table).
     The exact method needs no guard: piece lengths are ratios <= 1 of ``d``.
     Cost grows with (segments x knot intervals crossed); for millions of segments on ramps
@@ -195,8 +196,8 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
     _check_tf(tf)
     _check_method(method)
     _check_colour(colour)
-    sf = np.clip(np.asarray(sf, dtype=np.float64), 0.0, 1.0)
-    sb = np.clip(np.asarray(sb, dtype=np.float64), 0.0, 1.0)
+    sf = _check_unit(sf, "sf")
+    sb = _check_unit(sb, "sb")
     if np.ndim(segment_length) == 0:
         d = _check_length(segment_length)
         sf, sb = np.broadcast_arrays(sf, sb)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import _check_length, _check_size, _check_tf
+from .checks import _check_length, _check_size, _check_tf, _check_unit
 from .pieces import _phi
 
 
@@ -17,8 +17,8 @@ def reference_segments(tf, sf, sb, segment_length, substeps=4096, *, chunk=64):
     """
     _check_tf(tf)
     d = _check_length(segment_length)
-    sf = np.clip(np.asarray(sf, dtype=np.float64), 0.0, 1.0)
-    sb = np.clip(np.asarray(sb, dtype=np.float64), 0.0, 1.0)
+    sf = _check_unit(sf, "sf")
+    sb = _check_unit(sb, "sb")
     sf, sb = np.broadcast_arrays(sf, sb)
     shape = sf.shape
     sf, sb = sf.ravel(), sb.ravel()

@@ -37,6 +37,25 @@ def _check_size(size):
     return size
 
 
+# Scalars (and opacities) this far outside [0, 1] are float noise: clipped, not an error.
+SCALAR_SLACK = 1e-9
+
+
+def _check_unit(values, name):
+    """float64 array of ``values`` in [0, 1]: ValueError naming ``name`` for NaN/inf or for
+    values outside [0, 1] by more than :data:`SCALAR_SLACK` (within it they are clipped)."""
+    try:
+        x = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {values!r}") from None
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} is NaN or inf")
+    if x.size and (x.min() < -SCALAR_SLACK or x.max() > 1.0 + SCALAR_SLACK):
+        raise ValueError(f"{name} must lie in [0, 1], got values in "
+                         f"[{x.min():.17g}, {x.max():.17g}]")
+    return np.clip(x, 0.0, 1.0)
+
+
 def _check_choice(value, choices, what):
     if value not in choices:
         raise ValueError(f"unknown {what} {value!r}; expected one of {tuple(choices)}")

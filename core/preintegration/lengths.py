@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .checks import _check_length
+from .checks import _check_length, _check_unit
 from .integral import DEFAULT_INTEGRAL_COLOUR
 
 
@@ -32,16 +32,21 @@ def partial_segment(rgba, r):
     Precision caveat: ``1 - alpha`` below the float resolution (6e-8 in float32, 1.1e-16 in
     float64) is lost, so shrinking (``r < 1``) a nearly opaque entry has an opacity error up
     to ``eps**r`` (float32: 0.016 at r = 0.25, 2.4e-4 at r = 0.5); otherwise opacity is exact.
-    Returns the dtype of ``rgba`` (float32 stays float32).
+    ``rgba`` must be finite with alpha in [0, 1] (up to 1e-9 of float noise, clipped), else
+    ValueError.  Returns the dtype of ``rgba`` (float32 stays float32).
     """
     arr = np.asarray(rgba)
     dtype = arr.dtype if np.issubdtype(arr.dtype, np.floating) else np.float64
     x = arr.astype(np.float64)
+    if x.ndim < 1 or x.shape[-1] != 4:
+        raise ValueError(f"rgba must have shape (..., 4), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("rgba is NaN or inf")
     r = np.asarray(r, dtype=np.float64)
     if not np.all(np.isfinite(r)) or np.any(r < 0.0):
         raise ValueError("r must be finite and >= 0")
     shape = np.broadcast_shapes(x.shape[:-1], r.shape)
-    alpha = np.broadcast_to(np.clip(x[..., 3], 0.0, 1.0), shape)
+    alpha = np.broadcast_to(_check_unit(x[..., 3], "rgba alpha"), shape)
     r_b = np.broadcast_to(r, shape)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_t = np.log1p(-alpha)  # -inf for alpha == 1
