@@ -346,6 +346,22 @@ def test_huge_optical_depth(model, method):
             break
 
 
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_associated_colour_survives_astronomical_optical_depth(method):
+    """Past optical depth ~1.3e154 per piece ``a*a`` overflows in the t* root; the colour must
+    stay at its dense limit (emission/extinction at the front), not drop to 0."""
+    homogeneous = TransferFunction.from_ramp([0.5], [[0.2, 0.6, 1.0, 0.7]], extinction=1e100,
+                                             colour_model="associated")
+    dense_limit = np.array([0.2, 0.6, 1.0]) / 0.7
+    limit = build_table(ramp(8, extinction=1e100, model="associated", seed=4), 1.0, 32, method)
+    for ext in (1e160, 1e250, 1e290):
+        table = build_table(homogeneous.with_extinction(ext), 1.0, 16, method)
+        np.testing.assert_allclose(table[..., :3], np.broadcast_to(dense_limit, (16, 16, 3)),
+                                   rtol=1e-6)
+        table = build_table(ramp(8, extinction=ext, model="associated", seed=4), 1.0, 32, method)
+        np.testing.assert_allclose(table, limit, rtol=1e-6, atol=1e-7)
+
+
 @pytest.mark.parametrize("model", ["tau_c", "associated"])
 @pytest.mark.parametrize("method", ["exact", "integral"])
 def test_all_zero_ramp_gives_all_zero_table(model, method):

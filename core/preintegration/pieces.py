@@ -37,6 +37,8 @@ _GL_NODES = tuple((float(0.5 * (x + 1.0)), float(0.5 * w)) for x, w in zip(_gl_x
 # accuracy stated in the module docstring, at half the cost. The choice is per entry, so a local update stays
 # bit-identical to a full build.
 _THIN_DEPTH = 2.0
+# Above this |a| (or sqrt|4bC|) the t* root is computed scaled (a*a overflows at ~1.3e154).
+_ROOT_SCALE_LIMIT = 1e150
 _gl8_x, _gl8_w = np.polynomial.legendre.leggauss(8)
 _GL_NODES_THIN = tuple((float(0.5 * (x + 1.0)), float(0.5 * w))
                        for x, w in zip(_gl8_x, _gl8_w))
@@ -72,7 +74,7 @@ def _piece(model, length, tau_f, tau_b, col_f, col_b):
     # Integrate only where D(t) <= cutoff; beyond it exp(-D) < e^-25 is negligible.
     big = depth > _DEPTH_CUTOFF
     if np.any(big):
-        root = np.sqrt(np.maximum(a * a + 4.0 * b * _DEPTH_CUTOFF, 0.0))
+        root = _cutoff_root(a, b)
         denom = np.where(big, a + root, 1.0)
         tstar = np.where(big, 2.0 * _DEPTH_CUTOFF / denom, 1.0)
     else:
@@ -94,6 +96,26 @@ def _piece(model, length, tau_f, tau_b, col_f, col_b):
         front = np.maximum(p0 - p1, 0.0)
         colour = (col_f * front[..., None] + col_b * p1[..., None]) * length[..., None]
     return colour, alpha
+
+
+def _cutoff_root(a, b):
+    """``sqrt(a^2 + 4*b*C)`` (C = the depth cutoff, clamped at 0) without overflow.
+
+    ``a*a`` overflows past ``|a|`` ~ 1.3e154 (then t* = 0 and an associated piece lost its
+    colour); there the root is taken of the radicand scaled by
+    ``s = max(|a|, sqrt|4bC|)``.  Other lanes keep the plain expression, bit for bit."""
+    scale = np.maximum(np.abs(a), 2.0 * np.sqrt(np.abs(b) * _DEPTH_CUTOFF))
+    huge = scale > _ROOT_SCALE_LIMIT
+    if not np.any(huge):
+        return np.sqrt(np.maximum(a * a + 4.0 * b * _DEPTH_CUTOFF, 0.0))
+    a_plain, b_plain = np.where(huge, 0.0, a), np.where(huge, 0.0, b)
+    root = np.asarray(np.sqrt(np.maximum(a_plain * a_plain + 4.0 * b_plain * _DEPTH_CUTOFF,
+                                         0.0)))
+    s = scale[huge]
+    a_s = a[huge] / s
+    root[huge] = s * np.sqrt(np.maximum(a_s * a_s + (4.0 * _DEPTH_CUTOFF / s) * (b[huge] / s),
+                                        0.0))
+    return root
 
 
 def _gauss_sum(na, nb, thick, *terms):
