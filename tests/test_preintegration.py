@@ -132,6 +132,46 @@ def test_piece_quadrature_against_fine_simpson():
         assert abs(col_as[i, 1] - psi1) <= 1e-6 * psi1 + 1e-15
 
 
+def _piece_integrals_reference(a, b, subintervals=400):
+    """A, Psi0, Psi1 of D(t) = a t + b t^2 on [0, 1]: composite 20-point Gauss-Legendre on
+    [0, T], D(T) = 60 (the tail beyond is < e^-60); float64-exact here (see the test)."""
+    depth, cut = a + b, 60.0
+    end = 2 * cut / (a + np.sqrt(max(a * a + 4 * b * cut, 0.0))) if depth > cut else 1.0
+    x, w = np.polynomial.legendre.leggauss(20)
+    edges = np.linspace(0.0, end, subintervals + 1)
+    h = np.diff(edges)[:, None]
+    t = (edges[:-1, None] + 0.5 * h * (x + 1)).ravel()
+    w = (0.5 * h * w).ravel()
+    depth_t = a * t + b * t * t
+    return (np.sum(w * -np.expm1(-depth_t)) + (1.0 - end), np.sum(w * np.exp(-depth_t)),
+            np.sum(w * t * np.exp(-depth_t)))
+
+
+def test_piece_quadrature_where_tau_falls_to_zero_at_the_cutoff():
+    """The hardest case of the 16-point rule: tau falls from 50 to ~0 across a unit piece, so
+    D reaches the cutoff 25 right at its end (~50 e-foldings on [0, t*]).  Measured there:
+    abs error of A 3.4e-9, relative error of Psi0 1.7e-7 and of Psi1 1.8e-6 (the bounds in
+    core/preintegration/pieces.py)."""
+    tau_f = np.repeat(np.linspace(45.0, 55.0, 41), 3)
+    tau_b = np.tile([0.0, 1e-3, 0.1], 41)
+    n = tau_f.size
+    cf = np.tile([1.0, 0.0, 0.0], (n, 1))
+    cb = np.tile([0.0, 1.0, 0.0], (n, 1))
+    col_tc, _ = _piece("tau_c", np.ones(n), tau_f, tau_b, cf, cb)
+    col_as, _ = _piece("associated", np.ones(n), tau_f, tau_b, cf, cb)
+    worst = np.zeros(3)
+    for i in range(n):
+        a, b = tau_f[i], 0.5 * (tau_b[i] - tau_f[i])
+        big_a, psi0, psi1 = _piece_integrals_reference(a, b)
+        finer = _piece_integrals_reference(a, b, 1600)
+        assert np.allclose((big_a, psi0, psi1), finer, rtol=1e-14, atol=0)
+        worst = np.maximum(worst, [abs(col_tc[i, 0] - big_a),
+                                   abs(col_as[i, 0] + col_as[i, 1] - psi0) / psi0,
+                                   abs(col_as[i, 1] - psi1) / psi1])
+    assert worst[0] <= 4e-9 and worst[1] <= 2e-7 and worst[2] <= 2e-6
+    assert worst[2] > 1e-6  # the case really is the worst one documented
+
+
 REFERENCE_CASES = {
     "linear8": dict(k=8, extinction=5.0),
     "linear8_dense": dict(k=8, extinction=12.0, seed=3),

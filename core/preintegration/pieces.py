@@ -17,10 +17,15 @@ functions (not in numpy, and ill-conditioned where the quadratic term vanishes) 
 integrated with Gauss-Legendre on ``[0, t*]``, where ``t*`` is where ``D`` reaches 25
 (``t* = 1`` when it never does; beyond ``t*`` the integrand is 1 resp. <= e^-25): 8 nodes
 where the piece's optical depth is <= 2, 16 elsewhere.  The integrand is then entire with at
-most ~50 e-foldings, so the rule converges: measured max abs error of ``A`` 2e-10 and max
-relative error of ``Psi0``/``Psi1`` 8e-9/9e-8 over optical depths 0..1e4 (tests check 1e-5
-against the brute force).  The form is safe by construction: ``0 <= A <= alpha``, so colour
-is >= 0 and <= alpha*max(c); no division by alpha or by the piece length anywhere.
+most ~50 e-foldings on ``[0, t*]`` (25 where tau does not fall along the piece), so the rule
+converges.  Measured against a float64-exact composite rule, tau_f and tau_b over 0..1e4:
+the worst case is tau falling from ~50 to 0 across the piece, so that ``D`` reaches the
+cutoff right at its end (50 e-foldings): max abs error of ``A`` 3.4e-9, max relative error of
+``Psi0``/``Psi1`` 1.7e-7/1.8e-6.  Away from it far less (grid of depths 0..1e4 in the tests:
+7e-13 and 5.5e-11/4.8e-10; the 8-node pieces of depth <= 2: 1.6e-11 and 4.8e-11/2e-10).
+Tests check the worst case, and 1e-5 against the brute force.  The form is safe by
+construction: ``0 <= A <= alpha``, so colour is >= 0 and <= alpha*max(c); no division by
+alpha or by the piece length anywhere.
 """
 
 from __future__ import annotations
