@@ -7,10 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from core.preintegration import (affected_blocks, build_table, build_table_reference,
-                                 build_table_stack, length_bracket, lookup_length,
-                                 partial_segment, reference_segments, segment_rgba,
-                                 stack_lengths, update_table)
+from core.preintegration import (TableBuilder, affected_blocks, build_table,
+                                 build_table_reference, build_table_stack, length_bracket,
+                                 lookup_length, partial_segment, reference_segments,
+                                 segment_rgba, stack_lengths, update_table)
 from core.preintegration.pieces import _phi, _piece
 from core.transfer import TransferFunction
 
@@ -400,6 +400,45 @@ def test_associated_colour_survives_astronomical_optical_depth(method):
                                    rtol=1e-6)
         table = build_table(ramp(8, extinction=ext, model="associated", seed=4), 1.0, 32, method)
         np.testing.assert_allclose(table, limit, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("model", ["tau_c", "associated"])
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_overflowing_optical_depth_is_a_value_error(model, method):
+    """Finite extinction x segment length past float64's range (1e300 x 1e8, 1e200 x 1e150)
+    is an input error naming both, from every entry point -- not a FloatingPointError or NaN
+    segments.  Up to optical depth 1e300 per segment everything is finite."""
+    for ext, d in ((1e300, 1e8), (1e200, 1e150), (1e307, 1e3)):
+        tf = ramp(8, extinction=ext, model=model, seed=4)
+        for call in (lambda: build_table(tf, d, 16, method),
+                     lambda: TableBuilder(tf, d, 16, method).rows(0, 4),
+                     lambda: update_table(np.zeros((16, 16, 4), np.float32), tf, d, 0.2, 0.3,
+                                          method),
+                     lambda: segment_rgba(tf, [0.1, 0.9], [0.9, 0.1], d, method),
+                     lambda: build_table_stack(tf, [1.0, d], 8, method)):
+            with pytest.raises(ValueError, match="extinction.*segment_length"):
+                call()
+    if method == "exact":
+        with pytest.raises(ValueError, match="extinction.*segment_length"):
+            segment_rgba(tf, [0.1, 0.9], [0.9, 0.1], [1.0, 1e150])
+    tf = ramp(8, extinction=1e299, model=model, seed=4)  # depth <= 1e299: fine
+    assert np.all(np.isfinite(build_table(tf, 1.0, 16, method)))
+    assert np.all(np.isfinite(segment_rgba(tf, [0.1, 0.9, 0.5], [0.9, 0.1, 0.5], 1.0, method)))
+
+
+def test_colour_beyond_float32_is_a_value_error():
+    """eq. 9 colour grows with extinction x length; past 3.4e38 the float32 table cannot hold
+    it: an error naming the inputs (float64 segments still have it)."""
+    tf = ramp(8, extinction=1e39, seed=4)
+    with pytest.raises(ValueError, match="float32.*extinction.*segment_length"):
+        build_table(tf, 1.0, 16, "integral", colour="eq9")
+    assert np.all(np.isfinite(segment_rgba(tf, 0.1, 0.9, 1.0, "integral", colour="eq9")))
+    # emission without absorption (associated): the colour itself is that large
+    glow = TransferFunction.from_ramp([0.0, 1.0], [[1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 0.0]],
+                                      extinction=1e39, colour_model="associated")
+    for method in ("exact", "integral"):
+        with pytest.raises(ValueError, match="float32.*extinction.*segment_length"):
+            build_table(glow, 1.0, 8, method)
 
 
 @pytest.mark.parametrize("model", ["tau_c", "associated"])

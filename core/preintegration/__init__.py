@@ -33,13 +33,15 @@ from typing import Callable
 import numpy as np
 
 from .brute_force import build_table_reference, reference_segments
-from .checks import _check_choice, _check_length, _check_size, _check_tf, _check_unit
+from .checks import (_check_choice, _check_depth, _check_length, _check_size, _check_tf,
+                     _check_unit)
 from .exact import _exact_segments, _ExactGrid
 from .integral import (DEFAULT_INTEGRAL_COLOUR, INTEGRAL_COLOURS, _integral_segments,
                        _IntegralGrid)
 from .knots import _Knots
 from .lengths import (build_table_stack, length_bracket, lookup_length, partial_segment,
                       stack_lengths)
+from .pieces import _Float32RangeError
 
 __all__ = [
     "METHODS", "INTEGRAL_COLOURS", "build_table", "segment_rgba", "build_table_reference",
@@ -85,6 +87,27 @@ def _grid(tf, d, n, method, colour):
     return METHODS[method].grid(tf, d, n, colour)
 
 
+def _check_request(tf, segment_length, method, colour):
+    """Checks shared by the table entry points; returns the segment length as a float."""
+    _check_tf(tf)
+    d = _check_length(segment_length)
+    _check_method(method)
+    _check_colour(colour)
+    _check_depth(tf, d)
+    return d
+
+
+def _entries(grid, tf, d, colour, r0, r1, c0, c1):
+    """``grid.rgba_block``; a colour beyond float32 becomes a ValueError naming the inputs."""
+    try:
+        with np.errstate(all="ignore"):  # masked-out lanes may over/underflow harmlessly
+            return grid.rgba_block(r0, r1, c0, c1)
+    except _Float32RangeError:
+        hint = "; colour='eq9' is unbounded, 'alpha_dk_dt' is not" if colour == "eq9" else ""
+        raise ValueError(f"a segment's colour exceeds the float32 range (3.4e38) at extinction "
+                         f"{tf.extinction:g} and segment_length {d:g}{hint}") from None
+
+
 def build_table(tf, segment_length=1.0, size=256, method="exact", *,
                 colour=DEFAULT_INTEGRAL_COLOUR):
     """Pre-integration table, float32 ``(size, size, 4)``; ``table[i_f, i_b]`` = premultiplied
@@ -94,13 +117,11 @@ def build_table(tf, segment_length=1.0, size=256, method="exact", *,
     method: ``"exact"`` (self-attenuated, exact for the piecewise-linear TF) or ``"integral"``
     (paper eq. 8-10; ``colour`` selects ``"alpha_dk_dt"`` (default) or the paper's ``"eq9"``).
     """
-    _check_tf(tf)
-    d = _check_length(segment_length)
+    d = _check_request(tf, segment_length, method, colour)
     n = _check_size(size)
-    _check_method(method)
-    _check_colour(colour)
-    with np.errstate(all="ignore"):  # masked-out lanes may over/underflow harmlessly
-        return _grid(tf, d, n, method, colour).rgba_block(0, n, 0, n)
+    with np.errstate(all="ignore"):
+        grid = _grid(tf, d, n, method, colour)
+    return _entries(grid, tf, d, colour, 0, n, 0, n)
 
 
 class TableBuilder:
@@ -110,17 +131,15 @@ class TableBuilder:
 
     def __init__(self, tf, segment_length=1.0, size=256, method="exact", *,
                  colour=DEFAULT_INTEGRAL_COLOUR):
-        _check_tf(tf)
+        d = _check_request(tf, segment_length, method, colour)
         self.size = _check_size(size)
-        _check_method(method)
-        _check_colour(colour)
-        self._grid = _grid(tf, _check_length(segment_length), self.size, method, colour)
+        self._args = tf, d, colour
+        self._grid = _grid(tf, d, self.size, method, colour)
 
     def rows(self, r0, r1):
         if not 0 <= r0 < r1 <= self.size:
             raise ValueError(f"rows {r0}:{r1} outside a table of {self.size}")
-        with np.errstate(all="ignore"):
-            return self._grid.rgba_block(r0, r1, 0, self.size)
+        return _entries(self._grid, *self._args, r0, r1, 0, self.size)
 
 
 def affected_blocks(size, s_lo, s_hi):
@@ -159,10 +178,7 @@ def update_table(table, tf_new, segment_length, s_lo, s_hi, method="exact", *,
     from a TF equal to ``tf_new`` outside the range); see
     :meth:`TransferFunction.changed_range` for the range of an edit.
     """
-    _check_tf(tf_new)
-    d = _check_length(segment_length)
-    _check_method(method)
-    _check_colour(colour)
+    d = _check_request(tf_new, segment_length, method, colour)
     table = np.asarray(table)
     if table.ndim != 3 or table.shape[0] != table.shape[1] or table.shape[2] != 4:
         raise ValueError(f"table must have shape (N, N, 4), got {table.shape}")
@@ -174,8 +190,8 @@ def update_table(table, tf_new, segment_length, s_lo, s_hi, method="exact", *,
         return table
     with np.errstate(all="ignore"):
         grid = _grid(tf_new, d, n, method, colour)
-        for rs, cs in blocks:
-            table[rs, cs] = grid.rgba_block(rs.start, rs.stop, cs.start, cs.stop)
+    for rs, cs in blocks:
+        table[rs, cs] = _entries(grid, tf_new, d, colour, rs.start, rs.stop, cs.start, cs.stop)
     return table
 
 
@@ -211,9 +227,12 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
             raise ValueError("segment lengths must be finite and > 0")
         sf, sb, d = np.broadcast_arrays(sf, sb, d)
         d = d.ravel()
+    _check_depth(tf, d)
     shape = sf.shape
     sf, sb = sf.ravel(), sb.ravel()
     with np.errstate(all="ignore"):
         c, a = METHODS[method].segments(_Knots(tf), sf, sb, d, colour, float(guard))
     out = np.concatenate([np.maximum(c, 0.0), np.clip(a, 0.0, 1.0)[:, None]], axis=1)
+    if np.any(np.isnan(out)):
+        raise FloatingPointError("pre-integration produced NaN (please report the TF)")
     return out.reshape(shape + (4,))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import _check_length, _check_size, _check_tf, _check_unit
+from .checks import _check_depth, _check_length, _check_size, _check_tf, _check_unit
 from .pieces import _phi
 
 
@@ -17,6 +17,7 @@ def reference_segments(tf, sf, sb, segment_length, substeps=4096, *, chunk=64):
     """
     _check_tf(tf)
     d = _check_length(segment_length)
+    _check_depth(tf, d)
     sf = _check_unit(sf, "sf")
     sb = _check_unit(sb, "sb")
     sf, sb = np.broadcast_arrays(sf, sb)

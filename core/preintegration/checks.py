@@ -37,6 +37,25 @@ def _check_size(size):
     return size
 
 
+# Largest optical depth of a segment (max knot tau x length) the integrators take: float64
+# reaches 1.8e308, and sums inside a piece (a + root, 4*b*cutoff) need the headroom.
+MAX_OPTICAL_DEPTH = 1e300
+
+
+def _check_depth(tf, d):
+    """ValueError naming extinction and segment_length when a segment of length ``d`` (a
+    number or an array of lengths) can reach an optical depth beyond
+    :data:`MAX_OPTICAL_DEPTH`."""
+    tau_max = float(np.max(tf.knot_tau)) if tf.knot_tau.size else 0.0
+    d_max = float(np.max(d))
+    depth = tau_max * d_max  # Python floats: overflow gives inf, no exception
+    if not depth <= MAX_OPTICAL_DEPTH:
+        raise ValueError(f"extinction {tf.extinction:g} x segment_length {d_max:g} gives "
+                         f"optical depths up to {depth:g} per segment, beyond the "
+                         f"{MAX_OPTICAL_DEPTH:g} float64 pre-integration handles; lower the "
+                         f"extinction or the segment length")
+
+
 # Scalars (and opacities) this far outside [0, 1] are float noise: clipped, not an error.
 SCALAR_SLACK = 1e-9
 

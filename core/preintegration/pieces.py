@@ -153,5 +153,12 @@ def _finish(colour, alpha, out=None):
     np.clip(colour, 0.0, None, out=rgba[..., :3], casting="same_kind")
     np.clip(alpha, 0.0, 1.0, out=rgba[..., 3], casting="same_kind")
     if not np.all(np.isfinite(rgba)):
+        if not np.any(np.isnan(rgba)):
+            # inf only from values beyond float32 (the optical depth was checked up front)
+            raise _Float32RangeError("a segment's colour exceeds the float32 range")
         raise FloatingPointError("pre-integration produced NaN/inf (please report the TF)")
     return rgba
+
+
+class _Float32RangeError(ValueError):
+    """A table entry's colour is too large for float32 (the caller names the inputs)."""
