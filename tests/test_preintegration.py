@@ -3,6 +3,7 @@ varying segment lengths (bpy-free).  Tolerances are stated at each assertion."""
 
 import functools
 import time
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -592,6 +593,45 @@ def test_affected_blocks_cover_exactly_the_overlapping_entries(s_lo, s_hi):
     mx = np.maximum(s[:, None], s[None, :])
     expect = (mn <= s_hi) & (mx >= s_lo)
     np.testing.assert_array_equal(mask, expect)
+
+
+@pytest.mark.parametrize("method", ["exact", "integral"])
+@pytest.mark.parametrize("s_lo, s_hi", [(0.1, 0.9), (0.25, 0.65), (0.0, 1.0)])
+def test_wide_update_rebuilds_in_place_bit_identically(method, s_lo, s_hi):
+    """Past half the entries an update rebuilds the whole table into ``table``; the result is
+    the full build bit for bit, also for a table that is not C-contiguous."""
+    before, after = edited_pair(stop=3)
+    n = 80
+    full = build_table(after, 0.7, n, method)
+    for order in ("C", "F"):
+        table = np.array(build_table(before, 0.7, n, method), order=order)
+        assert update_table(table, after, 0.7, s_lo, s_hi, method) is table
+        np.testing.assert_array_equal(table.view(np.uint32), full.view(np.uint32))
+
+
+def _peak_mib(call):
+    tracemalloc.start()
+    try:
+        call()
+        return tracemalloc.get_traced_memory()[1] / 2 ** 20
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_update_needs_no_more_memory_than_a_build(method):
+    """A wide integral update peaked at ~5x a full build (381 MiB at 2048^2); wide updates now
+    rebuild in place and narrow ones work in bounded chunks."""
+    n = 512
+    for stop, s_lo, s_hi in ((3, 0.1, 0.9), (3, 0.25, 0.65), (6, 0.72, 0.92), (7, 0.8, 1.0),
+                             (0, 0.0, 0.05)):
+        before, after = edited_pair(stop=stop)
+        build = _peak_mib(lambda: build_table(after, 1.0, n, method))
+        table = build_table(before, 1.0, n, method)
+        peak = _peak_mib(lambda: update_table(table, after, 1.0, s_lo, s_hi, method))
+        assert peak <= build, (s_lo, s_hi, peak, build)
+        np.testing.assert_array_equal(table.view(np.uint32),
+                                      build_table(after, 1.0, n, method).view(np.uint32))
 
 
 def test_local_update_is_faster_than_a_rebuild():

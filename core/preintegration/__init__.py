@@ -44,9 +44,10 @@ from .lengths import (build_table_stack, length_bracket, lookup_length, partial_
 from .pieces import _Float32RangeError
 
 __all__ = [
-    "METHODS", "INTEGRAL_COLOURS", "build_table", "segment_rgba", "build_table_reference",
-    "reference_segments", "update_table", "affected_blocks", "build_table_stack",
-    "stack_lengths", "length_bracket", "TableBuilder", "lookup_length", "partial_segment",
+    "METHODS", "INTEGRAL_COLOURS", "REBUILD_AREA", "build_table", "segment_rgba",
+    "build_table_reference", "reference_segments", "update_table", "affected_blocks",
+    "build_table_stack", "stack_lengths", "length_bracket", "TableBuilder", "lookup_length",
+    "partial_segment",
 ]
 
 
@@ -65,6 +66,9 @@ class Method:
     segments: Callable
     per_segment_lengths: bool
 
+
+# update_table rebuilds the whole table when an edit touches more than this share of it.
+REBUILD_AREA = 0.5
 
 METHODS = {
     "exact": Method(grid=lambda tf, d, n, colour: _ExactGrid(tf, d, n),
@@ -97,11 +101,11 @@ def _check_request(tf, segment_length, method, colour):
     return d
 
 
-def _entries(grid, tf, d, colour, r0, r1, c0, c1):
+def _entries(grid, tf, d, colour, r0, r1, c0, c1, out=None):
     """``grid.rgba_block``; a colour beyond float32 becomes a ValueError naming the inputs."""
     try:
         with np.errstate(all="ignore"):  # masked-out lanes may over/underflow harmlessly
-            return grid.rgba_block(r0, r1, c0, c1)
+            return grid.rgba_block(r0, r1, c0, c1, out=out)
     except _Float32RangeError:
         hint = "; colour='eq9' is unbounded, 'alpha_dk_dt' is not" if colour == "eq9" else ""
         raise ValueError(f"a segment's colour exceeds the float32 range (3.4e38) at extinction "
@@ -176,7 +180,10 @@ def update_table(table, tf_new, segment_length, s_lo, s_hi, method="exact", *,
 
     The result is bit-identical to ``build_table(tf_new, ...)`` (given ``table`` was built
     from a TF equal to ``tf_new`` outside the range); see
-    :meth:`TransferFunction.changed_range` for the range of an edit.
+    :meth:`TransferFunction.changed_range` for the range of an edit.  When the entries to
+    recompute are more than :data:`REBUILD_AREA` of the table, the whole table is rebuilt
+    into ``table`` instead (same result; a wide local update costs more time and memory
+    than a build).  Entries are written straight into ``table``.
     """
     d = _check_request(tf_new, segment_length, method, colour)
     table = np.asarray(table)
@@ -188,10 +195,13 @@ def update_table(table, tf_new, segment_length, s_lo, s_hi, method="exact", *,
     blocks = affected_blocks(n, s_lo, s_hi)
     if not blocks:
         return table
+    if sum((r.stop - r.start) * (c.stop - c.start) for r, c in blocks) > REBUILD_AREA * n * n:
+        blocks = [(slice(0, n), slice(0, n))]
     with np.errstate(all="ignore"):
         grid = _grid(tf_new, d, n, method, colour)
     for rs, cs in blocks:
-        table[rs, cs] = _entries(grid, tf_new, d, colour, rs.start, rs.stop, cs.start, cs.stop)
+        _entries(grid, tf_new, d, colour, rs.start, rs.stop, cs.start, cs.stop,
+                 out=table[rs, cs])
     return table
 
 

@@ -119,11 +119,12 @@ class _ExactGrid:
             acc_a[idx - r0, idx - c0] = ha
         return acc_c, acc_a
 
-    def rgba_block(self, r0, r1, c0, c1, chunk_entries=32768):
-        """float32 block, computed in row chunks of about ``chunk_entries`` entries: keeps the
-        temporaries small (fresh large allocations page-fault) and memory bounded at 1024^2.
-        Entries do not depend on the chunking."""
-        out = np.empty((r1 - r0, c1 - c0, 4), dtype=np.float32)
+    def rgba_block(self, r0, r1, c0, c1, out=None, chunk_entries=32768):
+        """float32 block (into ``out`` when given), computed in row chunks of about
+        ``chunk_entries`` entries: keeps the temporaries small (fresh large allocations
+        page-fault) and memory bounded at 1024^2.  Entries do not depend on the chunking."""
+        if out is None:
+            out = np.empty((r1 - r0, c1 - c0, 4), dtype=np.float32)
         step = max(1, chunk_entries // max(c1 - c0, 1))
         for r in range(r0, r1, step):
             re = min(r + step, r1)

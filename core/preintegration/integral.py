@@ -71,14 +71,16 @@ class _IntegralGrid:
         self.g = np.stack([np.bincount(mm, weights=contrib[:, q], minlength=n - 1)
                            for q in range(4)], axis=1)
 
-    def _running_sums(self, lo_min, lo_max):
-        """sums[i - lo_min, q] = sum_{m=i}^{i+q} g[m] for i in lo_min..lo_max, shape
-        (rows, n-1, 4).  Each entry sums only the cells inside its own scalar range (local, so a
-        local update is bit-identical to a rebuild); cumsum is sequential, hence stable."""
+    def _running_sums(self, lo_min, lo_max, spans=None):
+        """sums[i - lo_min, q] = sum_{m=i}^{i+q} g[m] for i in lo_min..lo_max and q below
+        ``spans`` (default n-1), shape (rows, spans, 4).  Each entry sums only the cells inside
+        its own scalar range (local, so a local update is bit-identical to a rebuild); cumsum
+        is sequential, hence stable, and a shorter one is a prefix of the longer bit for bit."""
         n = self.n
+        spans = n - 1 if spans is None else spans
         g_pad = np.concatenate([self.g, np.zeros((n, 4))], axis=0)
         win = np.lib.stride_tricks.sliding_window_view(g_pad, n - 1, axis=0)
-        return np.cumsum(win[lo_min:lo_max + 1].transpose(0, 2, 1), axis=1)
+        return np.cumsum(win[lo_min:lo_max + 1, :, :spans].transpose(0, 2, 1), axis=1)
 
     def _shade(self, delta, scale):
         """In place on ``delta`` (..., 4) float64 (owned by the caller): returns
@@ -119,13 +121,17 @@ class _IntegralGrid:
         hc = (tau[:, None] * col if self.k.model == "tau_c" else col) * d
         return hc, ha
 
-    def full_rgba(self, chunk_entries=8192):
+    def full_rgba(self, chunk_entries=8192, out=None):
         """Whole float32 table in skewed (front i, span q+1) coordinates, mirrored (the integral
         method is symmetric in sf, sb).  Same elementwise arithmetic as block(), so a local
         update matches it bit for bit.  Rows are processed in chunks so the temporaries stay
-        small (fresh large allocations page-fault, which dominated the run time)."""
+        small (fresh large allocations page-fault, which dominated the run time).  ``out``: an
+        (n, n, 4) float32 array to fill instead of a new one."""
         n = self.n
-        rgba = np.empty((n, n, 4), dtype=np.float32)
+        if out is not None and not out.flags.c_contiguous:  # the strided writes need C order
+            out[...] = self.full_rgba(chunk_entries)
+            return out
+        rgba = np.empty((n, n, 4), dtype=np.float32) if out is None else out
         flat = rgba.reshape(n * n, 4)
         item, chan = flat.strides
         inv = self._inverse_spans()[1:]
@@ -173,8 +179,9 @@ class _IntegralGrid:
         lo_min = int(lo.min())
         lo_max = min(int(lo.max()), n - 2)
         if lo_min <= lo_max:
-            sums = np.ascontiguousarray(self._running_sums(lo_min, lo_max)).reshape(-1, 4)
-            flat = (np.minimum(lo, lo_max) - lo_min) * (n - 1) + np.maximum(span - 1, 0)
+            spans = max(int(span.max()), 1)
+            sums = np.ascontiguousarray(self._running_sums(lo_min, lo_max, spans)).reshape(-1, 4)
+            flat = (np.minimum(lo, lo_max) - lo_min) * spans + np.maximum(span - 1, 0)
             delta = np.take(sums, flat, axis=0)
         else:
             delta = np.zeros(lo.shape + (4,))
@@ -187,10 +194,30 @@ class _IntegralGrid:
             alpha[i - r0, i - c0] = ha
         return colour, alpha
 
-    def rgba_block(self, r0, r1, c0, c1):
-        if (r0, r1, c0, c1) == (0, self.n, 0, self.n):
-            return self.full_rgba()
-        return _finish(*self.block(r0, r1, c0, c1))
+    def rgba_block(self, r0, r1, c0, c1, out=None, strip_entries=32768):
+        """float32 entries rows r0:r1, columns c0:c1 (into ``out`` when given).
+
+        A block is computed in strips whose entries' ``lo = min(i_f, i_b)`` spans at most
+        ``t`` values, so the running sums (``t x n`` per strip) stay small whatever the block:
+        for each ``a`` in steps of ``t``, the "upper" strip rows [a, a+t) x columns >= a and
+        the "lower" strip columns [a, a+t) x rows >= a+t.  Together they partition the block
+        (an entry belongs to the strip holding its ``lo``), and entries do not depend on the
+        strips."""
+        n = self.n
+        if (r0, r1, c0, c1) == (0, n, 0, n):
+            return self.full_rgba(out=out)
+        if out is None:
+            out = np.empty((r1 - r0, c1 - c0, 4), dtype=np.float32)
+        t = max(16, strip_entries // n)
+        for a in range(min(r0, c0), max(r1, c1), t):
+            b = a + t
+            ra, rb, ca = max(a, r0), min(b, r1), max(a, c0)
+            if ra < rb and ca < c1:
+                _finish(*self.block(ra, rb, ca, c1), out=out[ra - r0:rb - r0, ca - c0:])
+            ca, cb, rl = max(a, c0), min(b, c1), max(b, r0)
+            if ca < cb and rl < r1:
+                _finish(*self.block(rl, r1, ca, cb), out=out[rl - r0:, ca - c0:cb - c0])
+        return out
 
 
 def _cumulative(k, s):

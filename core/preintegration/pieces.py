@@ -39,8 +39,8 @@ _gl_x, _gl_w = np.polynomial.legendre.leggauss(_GL_ORDER)
 _GL_NODES = tuple((float(0.5 * (x + 1.0)), float(0.5 * w)) for x, w in zip(_gl_x, _gl_w))
 # Pieces of optical depth <= _THIN_DEPTH (most pieces of most tables) take 8 nodes: measured
 # against 16, max relative error 2e-11 on A and 1.8e-10 on Psi1 there, far inside the
-# accuracy stated in the module docstring, at half the cost. The choice is per entry, so a local update stays
-# bit-identical to a full build.
+# accuracy stated in the module docstring, at half the cost. The choice is per entry, so a
+# local update stays bit-identical to a full build.
 _THIN_DEPTH = 2.0
 # Above this |a| (or sqrt|4bC|) the t* root is computed scaled (a*a overflows at ~1.3e154).
 _ROOT_SCALE_LIMIT = 1e150
