@@ -303,28 +303,31 @@ def test_integral_opacity_is_exact_for_a_linear_scalar(colour):
     assert np.abs(integral[..., 3][off] - analytic[off]).max() <= 1.5e-7
 
 
+# Documented in core/preintegration/integral.py: worst max abs colour error against "exact"
+# over five seeds, per extinction*d, for (alpha_dk_dt, eq9).
+INTEGRAL_ERRORS = {0.5: (1.2e-2, 0.098), 2.0: (0.12, 1.05), 8.0: (0.44, 6.6), 32.0: (0.66, 29.0)}
+
+
 def test_integral_colour_alpha_dk_dt_beats_eq9_on_dense_ramps():
-    """How far eq. 9/10 is off (documented in the module): it ignores attenuation inside the
-    segment, so on dense TFs its colour exceeds alpha * max(c); alpha*dK/dT stays bounded and
-    is closer to the exact table."""
+    """How far eq. 9/10 is off (documented in the module, worst of seeds 0-4): it ignores
+    attenuation inside the segment, so on dense TFs its colour exceeds alpha * max(c);
+    alpha*dK/dT stays bounded and is closer to the exact table."""
     n = 48
-    errors = {}
-    for ext in (0.5, 2.0, 8.0, 32.0):
-        tf = ramp(8, extinction=ext, seed=7)
-        exact = build_table(tf, 1.0, n)
-        adk = build_table(tf, 1.0, n, "integral", colour="alpha_dk_dt")
-        eq9 = build_table(tf, 1.0, n, "integral", colour="eq9")
-        cmax = tf.knot_rgba[:, :3].max()
-        e_adk = np.abs(adk - exact)[..., :3].max()
-        e_eq9 = np.abs(eq9 - exact)[..., :3].max()
-        errors[ext] = (e_adk, e_eq9)
-        assert e_adk < e_eq9
-        assert np.all(adk[..., :3] <= adk[..., 3:] * cmax * (1 + 1e-6) + 1e-7)
-    # eq. 9 is unbounded for dense ramps: more than 5x too bright at extinction*d = 32
-    assert errors[32.0][1] > 5.0
-    assert errors[32.0][0] < 1.0
-    # thin ramps: both within 1.5e-1 abs of exact at extinction*d = 0.5 (adk within 2e-2)
-    assert errors[0.5][0] < 2e-2 and errors[0.5][1] < 1.5e-1
+    for ext, documented in INTEGRAL_ERRORS.items():
+        worst = np.zeros(2)
+        for seed in range(5):
+            tf = ramp(8, extinction=ext, seed=seed)
+            exact = build_table(tf, 1.0, n)
+            adk = build_table(tf, 1.0, n, "integral", colour="alpha_dk_dt")
+            eq9 = build_table(tf, 1.0, n, "integral", colour="eq9")
+            cmax = tf.knot_rgba[:, :3].max()
+            errors = np.array([np.abs(adk - exact)[..., :3].max(),
+                               np.abs(eq9 - exact)[..., :3].max()])
+            assert errors[0] < errors[1]
+            assert np.all(adk[..., :3] <= adk[..., 3:] * cmax * (1 + 1e-6) + 1e-7)
+            worst = np.maximum(worst, errors)
+        # the documented figures are the worst case, to their two significant digits
+        np.testing.assert_allclose(worst, documented, rtol=0.05)
 
 
 def test_integral_table_is_symmetric():

@@ -12,12 +12,14 @@ scalar.  Colour:
 * ``colour="eq9"``: the paper's ``C = d*dK/ds``.  It ignores attenuation of the emission, so
   for dense TFs it exceeds alpha and is unbounded -- kept for comparison only.
 
-Measured max abs colour error against "exact" (random 8-stop LINEAR ramps, colours <= 1,
-d = 1; see tests)::
+Measured max abs colour error against "exact", the worst of five random 8-stop LINEAR ramps
+(colours <= 1, d = 1, 48^2 tables; seeds 0-4 of the tests, which check these figures)::
 
     extinction*d          0.5      2        8        32
-    alpha_dk_dt (default) 9e-3     3.5e-2   0.41     0.55
-    eq9                   0.10     0.73     4.7      26   (C up to 1.3/1.8/5.6/27 x alpha)
+    alpha_dk_dt (default) 1.2e-2   0.12     0.44     0.66
+    eq9                   0.098    1.05     6.6      29   (C up to 1.2/2.2/7.6/30 x alpha)
+
+A single ramp can be well below these (at extinction*d = 2, 0.043 .. 0.12 over ten seeds).
 
 Both neglect self-attenuation (in a dense segment the front part hides the back); use
 "exact" when tau*d per segment is not small.
