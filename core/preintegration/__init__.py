@@ -22,6 +22,7 @@ dispatch through it:
 Local update (paper §3.5): :func:`update_table` recomputes only entries whose scalar range
 ``[min(sf, sb), max(sf, sb)]`` meets the edited range ``[s_lo, s_hi]``; every computation is
 local to the entry's own scalar range, so the result is bit-identical to a full rebuild.
+Past :data:`REBUILD_AREA` of the entries it rebuilds the table in place instead.
 """
 
 from __future__ import annotations
@@ -55,9 +56,9 @@ __all__ = [
 class Method:
     """One pre-integration method.
 
-    ``grid(tf, d, n, colour)``: an object whose ``rgba_block(r0, r1, c0, c1)`` returns those
-    entries of the float32 table (each entry computed from its own scalar range only, so any
-    blocking is bit-identical to a full build).  ``segments(knots, sf, sb, d, colour, guard)``:
+    ``grid(tf, d, n, colour)``: an object whose ``rgba_block(r0, r1, c0, c1, out=None)``
+    returns (or writes into ``out``) those entries of the float32 table, each computed from
+    its own scalar range only, so any blocking is bit-identical to a full build.  ``segments(knots, sf, sb, d, colour, guard)``:
     float64 ``(colour (M, 3), alpha (M,))`` of arbitrary flat segments.
     ``per_segment_lengths``: whether ``segments`` accepts an array ``d`` (one per segment).
     """
