@@ -3,15 +3,16 @@ varying segment lengths (bpy-free).  Tolerances are stated at each assertion."""
 
 import functools
 import time
+import tracemalloc
 
 import numpy as np
 import pytest
 
-from core import preintegration as pi
-from core.preintegration import (affected_blocks, build_table, build_table_reference,
-                                 build_table_stack, length_bracket, lookup_length,
-                                 partial_segment, reference_segments, segment_rgba,
-                                 stack_lengths, update_table)
+from core.preintegration import (TableBuilder, affected_blocks, build_table,
+                                 build_table_reference, build_table_stack, length_bracket,
+                                 lookup_length, partial_segment, reference_segments,
+                                 segment_rgba, stack_lengths, update_table)
+from core.preintegration.pieces import _phi, _piece
 from core.transfer import TransferFunction
 
 
@@ -62,6 +63,40 @@ def test_build_table_wants_a_transfer_function():
         build_table([[0, 0, 0, 0]], 1.0, 8)
 
 
+@pytest.mark.parametrize("method", ["exact", "integral"])
+@pytest.mark.parametrize("sf, sb, name", [
+    (float("nan"), 0.5, "sf"), (0.5, float("nan"), "sb"), (float("inf"), 0.5, "sf"),
+    (0.5, -float("inf"), "sb"), (-1e-6, 0.5, "sf"), (0.5, 1.0 + 1e-6, "sb"),
+    ([0.1, 1.5], 0.5, "sf"),
+])
+def test_segment_rgba_rejects_bad_scalars(method, sf, sb, name):
+    """NaN/inf or out-of-range scalars are an error naming the argument, not a NaN result or
+    a silent clip."""
+    with pytest.raises(ValueError, match=name):
+        segment_rgba(ramp(4), sf, sb, 1.0, method)
+    with pytest.raises(ValueError, match=name):
+        reference_segments(ramp(4), sf, sb, 1.0, substeps=16)
+
+
+def test_segment_rgba_clips_float_noise_only():
+    """Within 1e-9 of [0, 1] a scalar is float noise: clipped, same result as the bound."""
+    tf = ramp(6)
+    got = segment_rgba(tf, [-1e-10, 0.3], [1.0 + 1e-10, 1.0 + 5e-10], 1.0)
+    np.testing.assert_array_equal(got, segment_rgba(tf, [0.0, 0.3], [1.0, 1.0], 1.0))
+
+
+@pytest.mark.parametrize("rgba, message", [
+    ([0.1, 0.2, float("nan"), 0.5], "rgba"), ([0.1, 0.2, 0.3, float("inf")], "rgba"),
+    ([0.1, 0.2, 0.3, 1.0 + 1e-6], "alpha"), ([0.1, 0.2, 0.3, -1e-6], "alpha"),
+])
+def test_partial_segment_rejects_bad_rgba(rgba, message):
+    with pytest.raises(ValueError, match=message):
+        partial_segment(np.array([rgba]), 0.5)
+    # float noise on alpha is clipped: same as the bound
+    np.testing.assert_array_equal(partial_segment(np.array([[0.1, 0.2, 0.3, 1.0 + 1e-10]]), 0.5),
+                                  partial_segment(np.array([[0.1, 0.2, 0.3, 1.0]]), 0.5))
+
+
 # ------------------------------------------------------------------ exactness
 
 def test_piece_quadrature_against_fine_simpson():
@@ -73,8 +108,8 @@ def test_piece_quadrature_against_fine_simpson():
     ones = np.ones_like(d0)
     cf = np.tile([1.0, 0.0, 0.0], (d0.size, 1))
     cb = np.tile([0.0, 1.0, 0.0], (d0.size, 1))
-    col_tc, alpha = pi._piece("tau_c", ones, d0, d1, cf, cb)
-    col_as, _ = pi._piece("associated", ones, d0, d1, cf, cb)
+    col_tc, alpha = _piece("tau_c", ones, d0, d1, cf, cb)
+    col_as, _ = _piece("associated", ones, d0, d1, cf, cb)
     # reference: composite Simpson on [0, t*] with D(t*) = 60 (e^-60 is negligible)
     big = a + b > 60
     root = np.sqrt(np.maximum(a * a + 240.0 * b, 0))
@@ -96,6 +131,46 @@ def test_piece_quadrature_against_fine_simpson():
         # associated: C = e_f*(Psi0 - Psi1) + e_b*Psi1 (relative: Psi ~ 1/D can be tiny)
         assert abs(col_as[i, 0] - (psi0 - psi1)) <= 1e-6 * (psi0 - psi1) + 1e-15
         assert abs(col_as[i, 1] - psi1) <= 1e-6 * psi1 + 1e-15
+
+
+def _piece_integrals_reference(a, b, subintervals=400):
+    """A, Psi0, Psi1 of D(t) = a t + b t^2 on [0, 1]: composite 20-point Gauss-Legendre on
+    [0, T], D(T) = 60 (the tail beyond is < e^-60); float64-exact here (see the test)."""
+    depth, cut = a + b, 60.0
+    end = 2 * cut / (a + np.sqrt(max(a * a + 4 * b * cut, 0.0))) if depth > cut else 1.0
+    x, w = np.polynomial.legendre.leggauss(20)
+    edges = np.linspace(0.0, end, subintervals + 1)
+    h = np.diff(edges)[:, None]
+    t = (edges[:-1, None] + 0.5 * h * (x + 1)).ravel()
+    w = (0.5 * h * w).ravel()
+    depth_t = a * t + b * t * t
+    return (np.sum(w * -np.expm1(-depth_t)) + (1.0 - end), np.sum(w * np.exp(-depth_t)),
+            np.sum(w * t * np.exp(-depth_t)))
+
+
+def test_piece_quadrature_where_tau_falls_to_zero_at_the_cutoff():
+    """The hardest case of the 16-point rule: tau falls from 50 to ~0 across a unit piece, so
+    D reaches the cutoff 25 right at its end (~50 e-foldings on [0, t*]).  Measured there:
+    abs error of A 3.4e-9, relative error of Psi0 1.7e-7 and of Psi1 1.8e-6 (the bounds in
+    core/preintegration/pieces.py)."""
+    tau_f = np.repeat(np.linspace(45.0, 55.0, 41), 3)
+    tau_b = np.tile([0.0, 1e-3, 0.1], 41)
+    n = tau_f.size
+    cf = np.tile([1.0, 0.0, 0.0], (n, 1))
+    cb = np.tile([0.0, 1.0, 0.0], (n, 1))
+    col_tc, _ = _piece("tau_c", np.ones(n), tau_f, tau_b, cf, cb)
+    col_as, _ = _piece("associated", np.ones(n), tau_f, tau_b, cf, cb)
+    worst = np.zeros(3)
+    for i in range(n):
+        a, b = tau_f[i], 0.5 * (tau_b[i] - tau_f[i])
+        big_a, psi0, psi1 = _piece_integrals_reference(a, b)
+        finer = _piece_integrals_reference(a, b, 1600)
+        assert np.allclose((big_a, psi0, psi1), finer, rtol=1e-14, atol=0)
+        worst = np.maximum(worst, [abs(col_tc[i, 0] - big_a),
+                                   abs(col_as[i, 0] + col_as[i, 1] - psi0) / psi0,
+                                   abs(col_as[i, 1] - psi1) / psi1])
+    assert worst[0] <= 4e-9 and worst[1] <= 2e-7 and worst[2] <= 2e-6
+    assert worst[2] > 1e-6  # the case really is the worst one documented
 
 
 REFERENCE_CASES = {
@@ -228,28 +303,31 @@ def test_integral_opacity_is_exact_for_a_linear_scalar(colour):
     assert np.abs(integral[..., 3][off] - analytic[off]).max() <= 1.5e-7
 
 
+# Documented in core/preintegration/integral.py: worst max abs colour error against "exact"
+# over five seeds, per extinction*d, for (alpha_dk_dt, eq9).
+INTEGRAL_ERRORS = {0.5: (1.2e-2, 0.098), 2.0: (0.12, 1.05), 8.0: (0.44, 6.6), 32.0: (0.66, 29.0)}
+
+
 def test_integral_colour_alpha_dk_dt_beats_eq9_on_dense_ramps():
-    """How far eq. 9/10 is off (documented in the module): it ignores attenuation inside the
-    segment, so on dense TFs its colour exceeds alpha * max(c); alpha*dK/dT stays bounded and
-    is closer to the exact table."""
+    """How far eq. 9/10 is off (documented in the module, worst of seeds 0-4): it ignores
+    attenuation inside the segment, so on dense TFs its colour exceeds alpha * max(c);
+    alpha*dK/dT stays bounded and is closer to the exact table."""
     n = 48
-    errors = {}
-    for ext in (0.5, 2.0, 8.0, 32.0):
-        tf = ramp(8, extinction=ext, seed=7)
-        exact = build_table(tf, 1.0, n)
-        adk = build_table(tf, 1.0, n, "integral", colour="alpha_dk_dt")
-        eq9 = build_table(tf, 1.0, n, "integral", colour="eq9")
-        cmax = tf.knot_rgba[:, :3].max()
-        e_adk = np.abs(adk - exact)[..., :3].max()
-        e_eq9 = np.abs(eq9 - exact)[..., :3].max()
-        errors[ext] = (e_adk, e_eq9)
-        assert e_adk < e_eq9
-        assert np.all(adk[..., :3] <= adk[..., 3:] * cmax * (1 + 1e-6) + 1e-7)
-    # eq. 9 is unbounded for dense ramps: more than 5x too bright at extinction*d = 32
-    assert errors[32.0][1] > 5.0
-    assert errors[32.0][0] < 1.0
-    # thin ramps: both within 1.5e-1 abs of exact at extinction*d = 0.5 (adk within 2e-2)
-    assert errors[0.5][0] < 2e-2 and errors[0.5][1] < 1.5e-1
+    for ext, documented in INTEGRAL_ERRORS.items():
+        worst = np.zeros(2)
+        for seed in range(5):
+            tf = ramp(8, extinction=ext, seed=seed)
+            exact = build_table(tf, 1.0, n)
+            adk = build_table(tf, 1.0, n, "integral", colour="alpha_dk_dt")
+            eq9 = build_table(tf, 1.0, n, "integral", colour="eq9")
+            cmax = tf.knot_rgba[:, :3].max()
+            errors = np.array([np.abs(adk - exact)[..., :3].max(),
+                               np.abs(eq9 - exact)[..., :3].max()])
+            assert errors[0] < errors[1]
+            assert np.all(adk[..., :3] <= adk[..., 3:] * cmax * (1 + 1e-6) + 1e-7)
+            worst = np.maximum(worst, errors)
+        # the documented figures are the worst case, to their two significant digits
+        np.testing.assert_allclose(worst, documented, rtol=0.05)
 
 
 def test_integral_table_is_symmetric():
@@ -310,6 +388,61 @@ def test_huge_optical_depth(model, method):
             assert np.all(table[..., :3] <= table[..., 3:] * cmax * (1 + 1e-6))
         if method == "exact":
             break
+
+
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_associated_colour_survives_astronomical_optical_depth(method):
+    """Past optical depth ~1.3e154 per piece ``a*a`` overflows in the t* root; the colour must
+    stay at its dense limit (emission/extinction at the front), not drop to 0."""
+    homogeneous = TransferFunction.from_ramp([0.5], [[0.2, 0.6, 1.0, 0.7]], extinction=1e100,
+                                             colour_model="associated")
+    dense_limit = np.array([0.2, 0.6, 1.0]) / 0.7
+    limit = build_table(ramp(8, extinction=1e100, model="associated", seed=4), 1.0, 32, method)
+    for ext in (1e160, 1e250, 1e290):
+        table = build_table(homogeneous.with_extinction(ext), 1.0, 16, method)
+        np.testing.assert_allclose(table[..., :3], np.broadcast_to(dense_limit, (16, 16, 3)),
+                                   rtol=1e-6)
+        table = build_table(ramp(8, extinction=ext, model="associated", seed=4), 1.0, 32, method)
+        np.testing.assert_allclose(table, limit, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("model", ["tau_c", "associated"])
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_overflowing_optical_depth_is_a_value_error(model, method):
+    """Finite extinction x segment length past float64's range (1e300 x 1e8, 1e200 x 1e150)
+    is an input error naming both, from every entry point -- not a FloatingPointError or NaN
+    segments.  Up to optical depth 1e300 per segment everything is finite."""
+    for ext, d in ((1e300, 1e8), (1e200, 1e150), (1e307, 1e3)):
+        tf = ramp(8, extinction=ext, model=model, seed=4)
+        for call in (lambda: build_table(tf, d, 16, method),
+                     lambda: TableBuilder(tf, d, 16, method).rows(0, 4),
+                     lambda: update_table(np.zeros((16, 16, 4), np.float32), tf, d, 0.2, 0.3,
+                                          method),
+                     lambda: segment_rgba(tf, [0.1, 0.9], [0.9, 0.1], d, method),
+                     lambda: build_table_stack(tf, [1.0, d], 8, method)):
+            with pytest.raises(ValueError, match="extinction.*segment_length"):
+                call()
+    if method == "exact":
+        with pytest.raises(ValueError, match="extinction.*segment_length"):
+            segment_rgba(tf, [0.1, 0.9], [0.9, 0.1], [1.0, 1e150])
+    tf = ramp(8, extinction=1e299, model=model, seed=4)  # depth <= 1e299: fine
+    assert np.all(np.isfinite(build_table(tf, 1.0, 16, method)))
+    assert np.all(np.isfinite(segment_rgba(tf, [0.1, 0.9, 0.5], [0.9, 0.1, 0.5], 1.0, method)))
+
+
+def test_colour_beyond_float32_is_a_value_error():
+    """eq. 9 colour grows with extinction x length; past 3.4e38 the float32 table cannot hold
+    it: an error naming the inputs (float64 segments still have it)."""
+    tf = ramp(8, extinction=1e39, seed=4)
+    with pytest.raises(ValueError, match="float32.*extinction.*segment_length"):
+        build_table(tf, 1.0, 16, "integral", colour="eq9")
+    assert np.all(np.isfinite(segment_rgba(tf, 0.1, 0.9, 1.0, "integral", colour="eq9")))
+    # emission without absorption (associated): the colour itself is that large
+    glow = TransferFunction.from_ramp([0.0, 1.0], [[1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 0.0]],
+                                      extinction=1e39, colour_model="associated")
+    for method in ("exact", "integral"):
+        with pytest.raises(ValueError, match="float32.*extinction.*segment_length"):
+            build_table(glow, 1.0, 8, method)
 
 
 @pytest.mark.parametrize("model", ["tau_c", "associated"])
@@ -465,6 +598,45 @@ def test_affected_blocks_cover_exactly_the_overlapping_entries(s_lo, s_hi):
     np.testing.assert_array_equal(mask, expect)
 
 
+@pytest.mark.parametrize("method", ["exact", "integral"])
+@pytest.mark.parametrize("s_lo, s_hi", [(0.1, 0.9), (0.25, 0.65), (0.0, 1.0)])
+def test_wide_update_rebuilds_in_place_bit_identically(method, s_lo, s_hi):
+    """Past half the entries an update rebuilds the whole table into ``table``; the result is
+    the full build bit for bit, also for a table that is not C-contiguous."""
+    before, after = edited_pair(stop=3)
+    n = 80
+    full = build_table(after, 0.7, n, method)
+    for order in ("C", "F"):
+        table = np.array(build_table(before, 0.7, n, method), order=order)
+        assert update_table(table, after, 0.7, s_lo, s_hi, method) is table
+        np.testing.assert_array_equal(table.view(np.uint32), full.view(np.uint32))
+
+
+def _peak_mib(call):
+    tracemalloc.start()
+    try:
+        call()
+        return tracemalloc.get_traced_memory()[1] / 2 ** 20
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_update_needs_no_more_memory_than_a_build(method):
+    """A wide integral update peaked at ~5x a full build (381 MiB at 2048^2); wide updates now
+    rebuild in place and narrow ones work in bounded chunks."""
+    n = 512
+    for stop, s_lo, s_hi in ((3, 0.1, 0.9), (3, 0.25, 0.65), (6, 0.72, 0.92), (7, 0.8, 1.0),
+                             (0, 0.0, 0.05)):
+        before, after = edited_pair(stop=stop)
+        build = _peak_mib(lambda: build_table(after, 1.0, n, method))
+        table = build_table(before, 1.0, n, method)
+        peak = _peak_mib(lambda: update_table(table, after, 1.0, s_lo, s_hi, method))
+        assert peak <= build, (s_lo, s_hi, peak, build)
+        np.testing.assert_array_equal(table.view(np.uint32),
+                                      build_table(after, 1.0, n, method).view(np.uint32))
+
+
 def test_local_update_is_faster_than_a_rebuild():
     before, after = edited_pair(stop=7)
     table = build_table(before, 1.0, 256)
@@ -503,7 +675,7 @@ def test_partial_segment_is_exact_for_homogeneous_segments():
                 if model == "tau_c":
                     col = c[None, :] * alpha[:, None]
                 else:
-                    col = c[None, :] * (length * pi._phi(tau * length))[:, None]
+                    col = c[None, :] * (length * _phi(tau * length))[:, None]
                 return np.column_stack([col, alpha])
             got = partial_segment(slab(d), r)
             np.testing.assert_allclose(got, slab(r * d), rtol=1e-7, atol=1e-300)
