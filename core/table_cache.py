@@ -10,8 +10,8 @@ Baking never has to block drawing: :class:`TableBaker` runs requests on one work
 cancelled between row blocks. A finished request whose transfer function differs from the
 owner's last stack only on part of the scalar range is a *local update* of that stack (paper
 §3.5, :func:`core.preintegration.update_table`) when that touches at most
-``LOCAL_UPDATE_MAX_AREA`` of the entries; wider edits rebuild, which is faster than a wide
-update. Progress (0..1) is reported per owner.
+``preintegration.REBUILD_AREA`` of the entries; wider edits rebuild. Progress (0..1) is
+reported per owner.
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from . import preintegration
 from .table_plan import ChoiceCache
 
 CACHE_BYTES = 384 * 1024 * 1024
+LOCAL_UPDATE_MAX_AREA = preintegration.REBUILD_AREA
 # An edit is "settled" once the transfer function has not changed for this long (seconds):
 # exact bakes wait for it, so dragging a stop does not start a bake per redraw.
 EDIT_SETTLE_SECONDS = 0.15
-LOCAL_UPDATE_MAX_AREA = 0.5
 ROWS_PER_BLOCK = 32
 
 
