@@ -1,12 +1,32 @@
 """Shared fixtures. Tests run inside the ``bpy`` module (Blender as a Python module) in
-background mode; GPU tests get their context through a render engine (see gpu_harness)."""
+background mode; GPU tests get their context through a render engine (see gpu_harness).
+
+Layout by layer: ``tests/core`` (numpy alone), ``tests/blender`` (bpy, Blender data, the
+front), ``tests/gpu`` (renders). Every test imports the add-on's code as one package,
+``preintegrated_volumes`` (the repository root is not on ``sys.path``, so there is no second
+``core``): with bpy it is the add-on itself; without bpy a bare package of the same folders,
+so the core tests still run with numpy alone.
+"""
+
+import sys
+import types
 
 import pytest
+
+from addon_loader import PACKAGE, REPO_ROOT, load_addon
 
 try:
     import bpy
 except ImportError:  # bpy-free runs (plain numpy) still collect the core tests
     bpy = None
+
+if PACKAGE not in sys.modules:
+    if bpy is not None:
+        load_addon()
+    else:
+        package = types.ModuleType(PACKAGE)
+        package.__path__ = [str(REPO_ROOT)]
+        sys.modules[PACKAGE] = package
 
 
 @pytest.fixture
@@ -20,7 +40,6 @@ def empty_blend():
 @pytest.fixture
 def addon(empty_blend):
     """The add-on registered for one test and unregistered after it."""
-    from addon_loader import load_addon
     module = load_addon()
     module.register()
     try:

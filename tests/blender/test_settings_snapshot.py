@@ -1,48 +1,9 @@
-"""core.volume_settings: the frozen drawing settings (bpy-free) and, with bpy, the one place
-that reads them from a volume's ``piv`` (blender/settings.snapshot)."""
+"""blender/settings.snapshot: the one place that reads a volume's ``piv`` for drawing."""
 
 import dataclasses
 
 import numpy as np
 import pytest
-
-from core.shading import Isosurface, Lighting
-from core.volume_settings import VolumeSettings
-
-
-def test_defaults_are_the_panels_defaults_and_frozen():
-    settings = VolumeSettings()
-    assert (settings.technique, settings.classification, settings.mode,
-            settings.ray_samples, settings.table_size) == (
-        "RAYCAST", "PRE_INTEGRATED", "DVR", "VOXEL_PLANES", None)
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        settings.technique = "VIEW_SLABS"
-
-
-@pytest.mark.parametrize("field, value", [("technique", "SLABS"), ("mode", "dvr"),
-                                          ("classification", "PRE"), ("table_size", 100),
-                                          ("sampling_rate", 0.0), ("sampling_rate", float("nan")),
-                                          ("table_method", "FAST"), ("ray_samples", "X")])
-def test_bad_values_are_refused_with_the_field_named(field, value):
-    with pytest.raises(ValueError, match=field):
-        VolumeSettings(**{field: value})
-
-
-def test_split_and_length_rule():
-    assert VolumeSettings().splits and VolumeSettings().length_rule == "nearest"
-    for other in (dict(split_segments=False), dict(ray_samples="RAY"),
-                  dict(technique="VIEW_SLABS"), dict(classification="POST_CLASSIFIED")):
-        assert not VolumeSettings(**other).splits
-        assert VolumeSettings(**other).length_rule == "ratio"
-
-
-def test_drawn_mode_without_surfaces():
-    surface = (Isosurface(0.5),)
-    assert VolumeSettings(mode="MIXED").drawn_mode == "DVR"
-    assert VolumeSettings(mode="ISOSURFACES").drawn_mode is None
-    assert VolumeSettings(mode="MIXED", isosurfaces=surface).drawn_mode == "MIXED"
-    assert VolumeSettings(mode="ISOSURFACES", isosurfaces=surface, shading=True).shaded is False
-    assert VolumeSettings(shading=True).shaded
 
 
 def test_snapshot_reads_every_drawing_setting(addon):

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from core import render_plan
-from core.camera import Camera
+from preintegrated_volumes.core import render_plan
+from preintegrated_volumes.core.camera import Camera
 
 BOX_MIN, BOX_SIZE, VOXEL = (-1.0, -1.0, -1.0), (2.0, 2.0, 2.0), (0.125, 0.125, 0.125)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from core.isotable import IsoTable, build_iso_table, first_crossing
+from preintegrated_volumes.core.isotable import IsoTable, build_iso_table, first_crossing
 
 
 def grid(n):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAYERS = {"core": 0, "blender": 1, "properties": 1, "renderer": 2, "gpu_shaders": 2,
           "operators": 3, "ui": 3, "api": 3}
 BLENDER_MODULES = {"bpy", "gpu", "gpu_extras", "mathutils", "bmesh", "blf", "bl_math",
@@ -63,3 +63,25 @@ def test_no_module_imports_a_higher_layer(path):
         if own == "core" and absolute is not None:
             assert absolute not in BLENDER_MODULES, (
                 f"{path.relative_to(ROOT)}:{line} imports {absolute}: core is bpy-free")
+
+
+def test_one_copy_of_core_in_a_test_session():
+    """Tests import the add-on's code only as ``preintegrated_volumes``: a top-level
+    ``core`` would be a second copy whose classes fail isinstance checks against the first."""
+    import sys
+    import preintegrated_volumes.core.transfer  # noqa: F401
+    assert not [name for name in sys.modules if name == "core" or name.startswith("core.")]
+
+
+@pytest.mark.slow
+def test_core_tests_run_with_numpy_alone(tmp_path):
+    """``tests/core`` with ``import bpy`` failing: no core test needs Blender."""
+    import subprocess
+    import sys
+    (tmp_path / "bpy.py").write_text("raise ImportError('blocked: core tests need no bpy')\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow",
+         str(ROOT / "tests" / "core")], cwd=ROOT, capture_output=True, text=True,
+        env={**__import__("os").environ, "PYTHONPATH": str(tmp_path)}, timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+    assert " passed" in result.stdout and "skipped" not in result.stdout.splitlines()[-1]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from core.camera import Camera
+from preintegrated_volumes.core.camera import Camera
 
 
 def _persp(width=33, height=21, eye=(3.0, -4.0, 2.0), target=(0.5, 0.25, -0.5)):

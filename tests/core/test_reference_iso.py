@@ -9,16 +9,16 @@ stated per test; the sphere distance field against the analytic sphere: crossing
 import numpy as np
 import pytest
 
-from core import fields
-from core.camera import Camera
-from core.reference import (
+from preintegrated_volumes.core import fields
+from preintegrated_volumes.core.camera import Camera
+from preintegrated_volumes.core.reference import (
     _segment_crossings,
     default_step,
     isosurface_crossings,
     render_reference,
 )
-from core.shading import Isosurface, Lighting, blinn_phong_factor
-from core.volume import VolumeGrid
+from preintegrated_volumes.core.shading import Isosurface, Lighting, blinn_phong_factor
+from preintegrated_volumes.core.volume import VolumeGrid
 from core_helpers import ConstantTF, RampTF, SOFT_RAMP, rotation as _rotation
 
 

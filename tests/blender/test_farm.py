@@ -20,7 +20,7 @@ from extension_tools import RENDER_HELPERS, run_blender_python
 
 pytestmark = [pytest.mark.slow, pytest.mark.gpu]
 
-CACHE = Path(__file__).parent / "data" / "mantaflow_fire_r40" / "data"
+CACHE = Path(__file__).parents[1] / "data" / "mantaflow_fire_r40" / "data"
 ENABLE = ('import bpy\n'
           'bpy.ops.preferences.addon_enable(module="bl_ext.user_default.preintegrated_volumes")\n')
 

@@ -5,9 +5,9 @@ import pytest
 
 OpenEXR = pytest.importorskip("OpenEXR")
 
-from core.exr import read_table_exr, write_table_exr  # noqa: E402
-from core.preintegration import build_table  # noqa: E402
-from core.transfer import TransferFunction  # noqa: E402
+from preintegrated_volumes.core.exr import read_table_exr, write_table_exr  # noqa: E402
+from preintegrated_volumes.core.preintegration import build_table  # noqa: E402
+from preintegrated_volumes.core.transfer import TransferFunction  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -4,10 +4,10 @@ cost (bpy-free). Tolerances are stated at each assertion."""
 import numpy as np
 import pytest
 
-from core import table_plan
-from core.fields import random_high_frequency_ramp
-from core.preintegration import build_table, lookup_length, segment_rgba
-from core.transfer import TransferFunction
+from preintegrated_volumes.core import table_plan
+from preintegrated_volumes.core.fields import random_high_frequency_ramp
+from preintegrated_volumes.core.preintegration import build_table, lookup_length, segment_rgba
+from preintegrated_volumes.core.transfer import TransferFunction
 
 FIRE = ([0.0, 0.2, 0.34, 0.36, 0.38, 0.5, 0.6, 0.62, 0.64, 0.8, 1.0],
         [(0.0, 0.0, 0.0, 0.0), (0.02, 0.02, 0.03, 0.03), (0.3, 0.02, 0.0, 0.05),

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from core import fields
-from core.volume import VolumeGrid
+from preintegrated_volumes.core import fields
+from preintegrated_volumes.core.volume import VolumeGrid
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,7 @@ import render_helpers as rh
 
 pytestmark = pytest.mark.gpu
 
-CACHE = Path(__file__).parent / "data" / "mantaflow_fire_r40"
+CACHE = Path(__file__).parents[1] / "data" / "mantaflow_fire_r40"
 SMOKE_RAMP = ([0.0, 0.05, 1.0], [(0.0, 0.0, 0.0, 0.0), (0.6, 0.6, 0.6, 0.2),
                                  (1.0, 1.0, 1.0, 1.0)])
 

@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from core.metrics import ciede2000, ciede2000_stats, composite_rgb, linear_srgb_to_lab, max_abs, rmse
+from preintegrated_volumes.core.metrics import ciede2000, ciede2000_stats, composite_rgb, linear_srgb_to_lab, max_abs, rmse
 
 
 def _img(rgba, shape=(4, 5)):

@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from core import preintegration, table_cache
-from core.fields import random_high_frequency_ramp
-from core.preintegration import build_table
-from core.table_cache import TableBaker, TableCache, TableKey, bake_stack
-from core.transfer import TransferFunction
+from preintegrated_volumes.core import preintegration, table_cache
+from preintegrated_volumes.core.fields import random_high_frequency_ramp
+from preintegrated_volumes.core.preintegration import build_table
+from preintegrated_volumes.core.table_cache import TableBaker, TableCache, TableKey, bake_stack
+from preintegrated_volumes.core.transfer import TransferFunction
 
 from test_table_plan import FIRE, fire
 
@@ -81,9 +81,8 @@ def test_cache_drops_least_recently_used_past_its_budget():
 
 def test_baker_bakes_off_the_calling_thread_and_stops():
     baker = TableBaker()
-    start = time.perf_counter()
     request = baker.submit("v", fire(), 0.02, 0.04, None, "EXACT")
-    assert time.perf_counter() - start < 0.05          # submit never bakes
+    assert not request.done.is_set()                   # submit returns before the bake
     assert baker.wait_idle(30.0) and request.done.is_set()
     stack = baker.cache.get(request.key)
     np.testing.assert_array_equal(stack, reference_stack(fire(), request.key))

@@ -16,8 +16,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from core import readers
-from core.readers import (
+from preintegrated_volumes.core import readers
+from preintegrated_volumes.core.readers import (
     VolumeFile,
     VolumeReadError,
     data_range,
@@ -546,8 +546,8 @@ def test_every_public_name_importable_from_the_package():
     """``core.readers`` is a package; what callers import from it stays where it was."""
     for name in readers.__all__:
         assert hasattr(readers, name), name
-    from core.readers import constant_range, parse_dtype, NRRD_TYPES  # noqa: F401
-    assert readers.read_volume.__module__ == "core.readers.registry"
+    from preintegrated_volumes.core.readers import constant_range, parse_dtype, NRRD_TYPES  # noqa: F401
+    assert readers.read_volume.__module__.endswith("core.readers.registry")
 
 
 def test_read_volume_errors(tmp_path):
@@ -749,7 +749,7 @@ def test_volume_file_downsampled_keeps_extent(tmp_path):
 
 
 def test_display_name_of_files_folders_and_sequences(tmp_path):
-    from core.file_sequence import display_name
+    from preintegrated_volumes.core.file_sequence import display_name
     assert display_name("/data/ct_scan.npy") == "ct_scan"
     assert display_name("/data/smoke_0042.vdb") == "smoke_0042"
     assert display_name("/data/smoke_0042.vdb", strip_frame=True) == "smoke"
@@ -769,5 +769,5 @@ def test_display_name_of_files_folders_and_sequences(tmp_path):
 
 def test_readers_module_is_bpy_free():
     code = "import sys, core.readers; assert not {'bpy', 'gpu'} & set(sys.modules), sorted(sys.modules)"
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     subprocess.run([sys.executable, "-c", code], cwd=root, check=True)

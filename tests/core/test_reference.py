@@ -8,15 +8,15 @@ duck-typed protocol; the tests at the end use ``core.transfer`` when it exists.
 import numpy as np
 import pytest
 
-from core import fields
-from core.camera import Camera
-from core.reference import (
+from preintegrated_volumes.core import fields
+from preintegrated_volumes.core.camera import Camera
+from preintegrated_volumes.core.reference import (
     beer_lambert_box,
     default_step,
     ray_box_interval,
     render_reference,
 )
-from core.volume import VolumeGrid
+from preintegrated_volumes.core.volume import VolumeGrid
 from core_helpers import ConstantTF, RampTF, SOFT_RAMP, rotation as _rotation
 
 CLOSED_FORM_TOL = 1e-4
@@ -295,7 +295,7 @@ def test_bad_arguments():
 
 # --- with the real transfer function, once core/transfer.py exists ----------------------------
 def _transfer():
-    return pytest.importorskip("core.transfer", reason="core/transfer.py not written yet")
+    return pytest.importorskip("preintegrated_volumes.core.transfer")
 
 
 def test_real_tf_beer_lambert_box():

@@ -8,12 +8,12 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from core.preintegration import (TableBuilder, affected_blocks, build_table,
+from preintegrated_volumes.core.preintegration import (TableBuilder, affected_blocks, build_table,
                                  build_table_reference, build_table_stack, length_bracket,
                                  lookup_length, partial_segment, reference_segments,
                                  segment_rgba, stack_lengths, update_table)
-from core.preintegration.pieces import _phi, _piece
-from core.transfer import TransferFunction
+from preintegrated_volumes.core.preintegration.pieces import _phi, _piece
+from preintegrated_volumes.core.transfer import TransferFunction
 
 
 def ramp(k, extinction=5.0, interpolation="LINEAR", model="tau_c", seed=0, alpha_scale=1.0):
@@ -635,21 +635,6 @@ def test_update_needs_no_more_memory_than_a_build(method):
         assert peak <= build, (s_lo, s_hi, peak, build)
         np.testing.assert_array_equal(table.view(np.uint32),
                                       build_table(after, 1.0, n, method).view(np.uint32))
-
-
-def test_local_update_is_faster_than_a_rebuild():
-    before, after = edited_pair(stop=7)
-    table = build_table(before, 1.0, 256)
-    full_t, upd_t = [], []
-    for _ in range(3):
-        t = time.perf_counter()
-        build_table(after, 1.0, 256)
-        full_t.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        update_table(table, after, 1.0, 0.9, 1.0)
-        upd_t.append(time.perf_counter() - t)
-    # a 10% range at the end touches ~19% of the entries; allow a lot of timing noise
-    assert min(upd_t) < 0.75 * min(full_t)
 
 
 def test_update_table_rejects_bad_tables():

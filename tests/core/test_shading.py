@@ -8,7 +8,7 @@ one-sided differences on the border, exact gradients of linear fields, the world
 import numpy as np
 import pytest
 
-from core.shading import (
+from preintegrated_volumes.core.shading import (
     GRADIENT_EPS,
     Isosurface,
     Lighting,
@@ -19,7 +19,7 @@ from core.shading import (
     shading_factor,
     surface_normals,
 )
-from core.volume import VolumeGrid, trilinear_clamped
+from preintegrated_volumes.core.volume import VolumeGrid, trilinear_clamped
 from core_helpers import rotation as _rotation
 
 

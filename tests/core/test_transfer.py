@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from core.transfer import (COLOUR_MODELS, INTERPOLATIONS, TransferFunction,
+from preintegrated_volumes.core.transfer import (COLOUR_MODELS, INTERPOLATIONS, TransferFunction,
                            alpha_tolerance, blender_ramp_evaluate, fit_piecewise_linear)
 
 SIX_POS = [0.09375, 0.25, 0.40625, 0.5, 0.78125, 0.90625]
@@ -320,7 +320,7 @@ def test_equal_digests_mean_equal_tables_at_a_jump():
     """A CONSTANT ramp (0.3: A, 0.6: B) and a LINEAR one with both stops at 0.6 have the same
     knots, but at s = 0.6 one takes B and the other A: their tables differ on that diagonal
     entry, so their digests must differ too."""
-    from core.preintegration import build_table
+    from preintegrated_volumes.core.preintegration import build_table
     a, b = (1, 0, 0, 1), (0, 0, 1, 0.5)
     constant = TransferFunction.from_ramp([0.3, 0.6], [a, b], "CONSTANT", 2.0)
     linear = TransferFunction.from_ramp([0.6, 0.6], [a, b], "LINEAR", 2.0)
