@@ -23,6 +23,8 @@ FIRE_RAMP = (
      (1.0, 0.4, 0.05, 0.2), (1.0, 0.8, 0.2, 1.0), (1.0, 0.5, 0.05, 0.25),
      (1.0, 0.85, 0.4, 0.6), (1.0, 1.0, 0.9, 1.0)],
 )
+FIRE_EXTINCTION = 6.0                       # per world unit; the box edge is 2
+FIRE_EYE, FIRE_LENS = (2.6, -3.4, 1.6), 50.0  # camera looking at the origin (bench_peers too)
 
 
 def build_scene(addon, size, resolution):
@@ -40,17 +42,17 @@ def build_scene(addon, size, resolution):
 
     volume = api.add_volume(fields.demo_field(resolution), name="Fireball",
                             voxel_size=2.0 / resolution)
-    api.set_ramp(volume, *FIRE_RAMP, extinction=6.0)
+    api.set_ramp(volume, *FIRE_RAMP, extinction=FIRE_EXTINCTION)
     volume.data.piv.technique = "RAYCAST"
     volume.data.piv.classification = "PRE_INTEGRATED"
 
     camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(camera)
     scene.camera = camera
-    camera.location = (2.6, -3.4, 1.6)
+    camera.location = FIRE_EYE
     camera.rotation_euler = (Vector((0, 0, 0)) - camera.location).to_track_quat(
         "-Z", "Y").to_euler()
-    camera.data.lens = 50
+    camera.data.lens = FIRE_LENS
     return scene
 
 
