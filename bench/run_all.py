@@ -1,8 +1,10 @@
 """`make bench`: the table benchmark (bench/bench_tables.py, when present), the renderer
-benchmark (bench/bench_renderer.py) and the isosurface-count benchmark
-(bench/bench_isosurfaces.py), each in its own process, then where the outputs went.
+benchmark (bench/bench_renderer.py), the isosurface-count benchmark
+(bench/bench_isosurfaces.py) and the peer benchmark against Cycles and EEVEE
+(bench/bench_peers.py), each in its own process, then where the outputs went.
 
     .venv/bin/python bench/run_all.py [--quick] [--out DIR] [--skip-tables] [--skip-renderer]
+                                      [--skip-isosurfaces] [--skip-peers]
 
 Options are handed to each benchmark only where its ``--help`` lists them, so a script with
 other options still runs with its defaults: ``--quick`` as ``--quick`` (or ``--repeats 1``),
@@ -62,6 +64,8 @@ def main(argv=None):
     parser.add_argument("--skip-tables", action="store_true")
     parser.add_argument("--skip-renderer", action="store_true")
     parser.add_argument("--skip-isosurfaces", action="store_true")
+    parser.add_argument("--skip-peers", action="store_true",
+                        help="skip the Cycles/EEVEE comparison (the longest: ~20 min full)")
     args = parser.parse_args(argv)
 
     out = Path(args.out).resolve() if args.out else REPO_ROOT / "out" / "bench"
@@ -75,6 +79,8 @@ def main(argv=None):
     if not args.skip_isosurfaces:
         results["isosurfaces"] = run_benchmark("isosurfaces", HERE / "bench_isosurfaces.py",
                                                args, out)
+    if not args.skip_peers:
+        results["peers"] = run_benchmark("peers", HERE / "bench_peers.py", args, out)
 
     out_renderer = out
     print("\nbenchmarks:")
@@ -93,6 +99,10 @@ def main(argv=None):
             print(f"  {path}{'' if path.exists() else '  (missing)'}")
     if results.get("isosurfaces"):
         for file_name in ("isosurfaces.json", "isosurfaces.md"):
+            path = out / file_name
+            print(f"  {path}{'' if path.exists() else '  (missing)'}")
+    if results.get("peers"):
+        for file_name in ("peers.json", "peers.md", "peers_error_vs_time.png"):
             path = out / file_name
             print(f"  {path}{'' if path.exists() else '  (missing)'}")
     if results.get("tables"):
