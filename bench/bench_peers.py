@@ -15,7 +15,8 @@ same converged CPU reference (``core.reference.render_reference`` at a fine step
   many samples) whose agreement with the reference shows that Cycles renders the same model;
 - EEVEE (``BLENDER_EEVEE``, on the same OpenGL as the add-on) at its default settings and at
   high volumetric settings (1-pixel froxel tiles, 256 depth slices spread evenly over the
-  volume's depth range, 16 render samples).
+  volume's depth range, 8 render samples: at 256² each costs ~10 s here, and 4 gave the
+  same error as 1).
 
 What makes the peers render the same model (each was measured; ``peers.md`` reports it):
 
@@ -271,7 +272,7 @@ def eevee_default():
             "volumetric_ray_depth": 16, "render.filter_size": 0.0}
 
 
-def eevee_high(depth_range, taa_samples=16):
+def eevee_high(depth_range, taa_samples=8):
     """High volumetric settings: 1-pixel froxel tiles, the most depth slices (256) spread
     evenly (distribution 0) over ``depth_range`` (the box's view-depth range)."""
     return {"taa_render_samples": int(taa_samples), "volumetric_tile_size": "1",
@@ -488,13 +489,13 @@ def measure_scene(name, args, log):
                                                  folder)
                 agreement["quarter_samples"] = {
                     "label": f"the same with {fewer['samples']} spp", **measured}
-                if setup.peer is not setup.obj:
+                if setup.peer is not setup.obj:  # its error is large: fewer samples do
                     setup.show("PLAIN")
-                    measured, _pixels = measure_peer(scene, "CYCLES", converged["settings"],
-                                                     res, 1, reference, folder)
+                    measured, _pixels = measure_peer(scene, "CYCLES", fewer, res, 1,
+                                                     reference, folder)
                     agreement["plain_material"] = {
-                        "label": "Cycles converged, plain matching material on the "
-                                 "unpadded grid", **measured}
+                        "label": f"the same with {fewer['samples']} spp, plain matching "
+                                 "material on the unpadded grid", **measured}
                     setup.show("PEER")
                 log(f"  agreement: converged Cycles vs reference RMSE "
                     f"{agreement['converged']['rmse']:.2e}, ΔE00 "
