@@ -29,12 +29,12 @@ What makes the peers render the same model (each was measured; ``peers.md`` repo
   width and averages the whole pixel: RMSE 0.02 against the reference on the 16³ scene);
 - the box boundary: the add-on and the reference clamp the field to its edge voxels inside
   the box and draw nothing outside it; Cycles and EEVEE blend towards the background value
-  0 over the outer half voxel and one voxel beyond. Where the field is not 0 at the faces
-  (the 16³ scene) the peers render a copy of the grid padded by one edge-replicated voxel
-  with the material multiplied by a box mask (object-space max(|x|, |y|, |z|) < 1, the
-  add-on's box): exactly the add-on's field. The converged Cycles render of the plain
-  matching material on the unpadded grid is reported beside it (the difference is this
-  boundary rule alone). The fireball is 0 at its faces and uses the plain material;
+  0 past the outer voxel centres, and their box is about a voxel larger. Where the field
+  is not 0 at the faces (the 16³ scene) the peers render a copy of the grid padded by one
+  edge-replicated voxel with the material multiplied by a box mask (object-space
+  max(|x|, |y|, |z|) < 1, the add-on's box): exactly the add-on's field. Cycles' render of
+  the plain matching material on the unpadded grid is reported beside it (the difference
+  is this boundary rule alone). The fireball is 0 at its faces and uses the plain material;
 - colour: Standard view transform, transparent film, black world; frames are read back as
   32-bit float EXR (scene-linear, premultiplied) and compared as premultiplied linear RGB
   over black; no scattering (``volume_bounces`` 0), no denoising, no adaptive sampling.
@@ -562,7 +562,8 @@ def _fmt(value, spec, none="–"):
 
 def settings_text(row):
     if row["engine"] == "PIV_RENDER":
-        return f"{row['technique']}, {row['classification']}, sampling_rate {row['sampling_rate']:g}"
+        return (f"{row['technique']}, {row['classification']}, "
+                f"sampling_rate {row['sampling_rate']:g}")
     s = row["settings"]
     if row["engine"] == "CYCLES":
         return (f"samples {s['samples']}, volume_biased {s['volume_biased']}, "
@@ -646,9 +647,9 @@ def write_markdown(report, path, png_name, text_drawn):
         "has about the same error, the residual is not Monte Carlo noise; it did not fall "
         "with finer steps either while this benchmark was built (16³ scene at 32²: RMSE "
         "1.13e-3 at 4 steps/voxel, 1.11e-3 at 16, 1024 spp). The plain material on the "
-        "unpadded grid differs by Cycles' boundary rule (the field fades to 0 over the "
-        "outer half voxel and one voxel beyond the box), which the padded, masked copy "
-        "removes.",
+        "unpadded grid differs by Cycles' boundary rule (the field fades to 0 past the "
+        "outer voxel centres, and the box grows by about a voxel), which the padded, masked "
+        "copy removes.",
         "",
         "## Error against frame time",
         "",
@@ -672,14 +673,13 @@ def write_markdown(report, path, png_name, text_drawn):
                   "×RMSE | front |",
                   "|---|---|---:|---:|---:|---:|---:|---:|:-:|"]
         for row in info.get("rows", []):
-            who = {"PIV_RENDER": "add-on", "CYCLES": "Cycles", "BLENDER_EEVEE": "EEVEE"}[
-                row["engine"]]
+            who = "add-on: " if row["engine"] == "PIV_RENDER" else ""
             if row.get("status") != "ok":
-                lines.append(f"| {who}: {row['label']} | | **{row.get('status')}** | "
+                lines.append(f"| {who}{row['label']} | | **{row.get('status')}** | "
                              f"{str(row.get('reason', ''))[:80]} | | | | | |")
                 continue
             lines.append(
-                f"| {who}: {row['label']} | {settings_text(row)} | {row['frame_s']:.3f} | "
+                f"| {who}{row['label']} | {settings_text(row)} | {row['frame_s']:.3f} | "
                 f"{row['rmse']:.2e} | {row['ciede2000_mean']:.2f} | {row['ciede2000_p95']:.2f} "
                 f"| {_fmt(row.get('time_vs_cycles_1spp'), '.2f')} "
                 f"| {_fmt(row.get('rmse_vs_cycles_1spp'), '.3f')} "

@@ -65,7 +65,8 @@ def main(argv=None):
     parser.add_argument("--skip-renderer", action="store_true")
     parser.add_argument("--skip-isosurfaces", action="store_true")
     parser.add_argument("--skip-peers", action="store_true",
-                        help="skip the Cycles/EEVEE comparison (the longest: ~20 min full)")
+                        help="skip the Cycles/EEVEE comparison (~13 min full, ~2 min quick "
+                        "on the 2-core machine)")
     args = parser.parse_args(argv)
 
     out = Path(args.out).resolve() if args.out else REPO_ROOT / "out" / "bench"
