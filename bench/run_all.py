@@ -1,11 +1,7 @@
-"""`make bench`: the table benchmark (bench/bench_tables.py, when present), the interactive
-benchmark at the default settings (bench/bench_interactive.py), the renderer benchmark
-(bench/bench_renderer.py), the ray caster's midpoint split side by side
-(bench/bench_split.py) and the isosurface-count benchmark (bench/bench_isosurfaces.py),
-each in its own process, then where the outputs went.
+"""`make bench`: every benchmark of ``BENCHMARKS`` in its own process, then where the outputs
+went. Each is skipped with ``--skip-<name>``.
 
-    .venv/bin/python bench/run_all.py [--quick] [--out DIR] [--skip-tables] [--skip-renderer]
-                                      [--skip-interactive] [--skip-split] [--skip-isosurfaces]
+    .venv/bin/python bench/run_all.py [--quick] [--out DIR] [--skip-tables] ...
 
 Options are handed to each benchmark only where its ``--help`` lists them, so a script with
 other options still runs with its defaults: ``--quick`` as ``--quick`` (or ``--repeats 1``),
@@ -58,65 +54,56 @@ def run_benchmark(name, script, args, out):
     return status, elapsed
 
 
+# (name, script, outputs it writes into --out, what it measures)
+BENCHMARKS = (
+    ("tables", "bench_tables.py", ("tables.json",), "pre-integration table bakes"),
+    ("interactive", "bench_interactive.py", ("interactive.json", "interactive.md"),
+     "what an artist meets at the defaults: Auto tables, edits, first frame, camera changes"),
+    ("renderer", "bench_renderer.py", ("renderer.json", "renderer.md", "error_vs_time.png"),
+     "frame time against error, every technique x classification x rate"),
+    ("split", "bench_split.py", ("split.json", "split.md"),
+     "the ray caster's midpoint split side by side"),
+    ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),
+     "frame time against the number of isosurfaces"),
+    ("memory", "bench_memory.py", ("memory.json", "memory.md"),
+     "peak memory, add_volume and the first shaded frame at 512^3"),
+    ("peers", "bench_peers.py", ("peers.json", "peers.md", "peers_error_vs_time.png"),
+     "beside Cycles and EEVEE (~13 min full, ~2 min quick on the 2-core machine)"),
+)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smoke runs")
     parser.add_argument("--out", help="output folder handed to each benchmark")
-    parser.add_argument("--skip-tables", action="store_true")
-    parser.add_argument("--skip-renderer", action="store_true")
-    parser.add_argument("--skip-split", action="store_true")
-    parser.add_argument("--skip-isosurfaces", action="store_true")
-    parser.add_argument("--skip-interactive", action="store_true")
+    for name, _script, _outputs, about in BENCHMARKS:
+        parser.add_argument(f"--skip-{name}", action="store_true", help=f"skip {about}")
     args = parser.parse_args(argv)
 
     out = Path(args.out).resolve() if args.out else REPO_ROOT / "out" / "bench"
     if args.quick and not args.out:
         out = out / "quick"  # smoke runs never overwrite the full run's outputs
     results = {}
-    if not args.skip_tables:
-        results["tables"] = run_benchmark("tables", HERE / "bench_tables.py", args, out)
-    if not args.skip_interactive:
-        results["interactive"] = run_benchmark("interactive", HERE / "bench_interactive.py",
-                                               args, out)
-    if not args.skip_renderer:
-        results["renderer"] = run_benchmark("renderer", HERE / "bench_renderer.py", args, out)
-    if not args.skip_split:
-        results["split"] = run_benchmark("split", HERE / "bench_split.py", args, out)
-    if not args.skip_isosurfaces:
-        results["isosurfaces"] = run_benchmark("isosurfaces", HERE / "bench_isosurfaces.py",
-                                               args, out)
+    for name, script, _outputs, _about in BENCHMARKS:
+        if not getattr(args, f"skip_{name}"):
+            results[name] = run_benchmark(name, HERE / script, args, out)
 
-    out_renderer = out
     print("\nbenchmarks:")
     failed = False
-    for name, result in results.items():
+    for name, script, outputs, _about in BENCHMARKS:
+        if name not in results:
+            continue
+        result = results[name]
         if result is None:
-            print(f"  {name:<9} skipped (script not present)")
+            print(f"  {name:<12} skipped (script not present)")
             continue
         status, elapsed = result
         failed |= status != 0
-        print(f"  {name:<9} {'ok' if status == 0 else f'FAILED (exit {status})'} "
+        print(f"  {name:<12} {'ok' if status == 0 else f'FAILED (exit {status})'} "
               f"in {elapsed:.0f} s")
-    if results.get("renderer"):
-        for file_name in ("renderer.json", "renderer.md", "error_vs_time.png"):
-            path = out_renderer / file_name
-            print(f"  {path}{'' if path.exists() else '  (missing)'}")
-    if results.get("interactive"):
-        for file_name in ("interactive.json", "interactive.md"):
+        for file_name in outputs:
             path = out / file_name
-            print(f"  {path}{'' if path.exists() else '  (missing)'}")
-    if results.get("split"):
-        for file_name in ("split.json", "split.md"):
-            path = out / file_name
-            print(f"  {path}{'' if path.exists() else '  (missing)'}")
-    if results.get("isosurfaces"):
-        for file_name in ("isosurfaces.json", "isosurfaces.md"):
-            path = out / file_name
-            print(f"  {path}{'' if path.exists() else '  (missing)'}")
-    if results.get("tables"):
-        tables_json = out / "tables.json"
-        print(f"  {tables_json}" if tables_json.exists()
-              else "  table benchmark: printed above (it wrote no JSON here)")
+            print(f"    {path}{'' if path.exists() else '  (missing)'}")
     return 1 if failed else 0
 
 
