@@ -185,8 +185,9 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
                                    description="Index of the selected isosurface in the list")
     shading: BoolProperty(
         name="Volume Shading", default=False, update=_tag_redraw,
-        description="Light the volume with gradients (central differences); costs a gradient "
-                    "texture and two extra fetches per segment")
+        description="Light the volume with gradients (central differences taken from the "
+                    "scalar texture, no extra GPU memory); costs six extra texture fetches "
+                    "per sample")
     ambient: FloatProperty(name="Ambient", default=0.2, min=0.0, soft_max=1.0,
                            update=_tag_redraw, description="Ambient light weight")
     diffuse: FloatProperty(name="Diffuse", default=0.7, min=0.0, soft_max=1.0,

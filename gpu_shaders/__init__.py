@@ -53,6 +53,29 @@ def slice_preview_shader():
     return cached_shader("slice_preview", build)
 
 
+def gradient_probe_shader():
+    """Writes the shader gradient (gradient.glsl) of a 3D scalar texture at the texture
+    coordinates stored per pixel in ``probe_points`` (RGBA32F, xyz): the test that pins the
+    volume shaders' gradient to ``core.shading.gradient_grid``."""
+    import gpu
+
+    def build():
+        interface = gpu.types.GPUStageInterfaceInfo("piv_gradient_probe_iface")
+        interface.smooth("VEC2", "uv")
+        info = gpu.types.GPUShaderCreateInfo()
+        info.vertex_in(0, "VEC2", "position")
+        info.vertex_out(interface)
+        info.sampler(0, "FLOAT_3D", "volume_texture")
+        info.sampler(1, "FLOAT_2D", "probe_points")
+        info.push_constant("VEC3", "box_size")
+        info.fragment_out(0, "VEC4", "out_colour")
+        info.vertex_source(source("slice_preview_vert"))
+        info.fragment_source(source("gradient") + "\n" + source("gradient_probe_frag"))
+        return gpu.shader.create_from_info(info)
+
+    return cached_shader("gradient_probe", build)
+
+
 TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
 CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
 
@@ -74,7 +97,8 @@ def volume_shader(technique, classification, mode="DVR", shading=False):
         raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
     shading = bool(shading) and mode != "ISOSURFACES"
     uses_gradients = shading or mode != "DVR"
-    uses_scalar = classification != "PRE_CLASSIFIED" or mode != "DVR"
+    # Gradients are central differences of the scalar texture (gradient.glsl).
+    uses_scalar = classification != "PRE_CLASSIFIED" or uses_gradients
 
     body = "raycast_frag" if technique == "RAYCAST" else "slab_frag"
 
@@ -99,14 +123,13 @@ def volume_shader(technique, classification, mode="DVR", shading=False):
                 info.sampler(2, "FLOAT_2D_ARRAY", "preintegration_table")
             else:
                 info.sampler(2, "FLOAT_2D", "transfer_function")
-        if uses_gradients:
-            info.sampler(3, "FLOAT_3D", "gradient_texture")
         if mode != "DVR":
             info.sampler(4, "FLOAT_2D", "iso_table")
             info.sampler(5, "FLOAT_2D", "iso_weight")
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("volume_vert"))
-        info.fragment_source(source("volume_common") + "\n" + source(body))
+        parts = [source("gradient")] if uses_gradients else []
+        info.fragment_source("\n".join(parts + [source("volume_common"), source(body)]))
         return gpu.shader.create_from_info(info)
 
     # Both slab stacks share one fragment program; only their plane function differs.

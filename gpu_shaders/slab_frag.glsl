@@ -27,5 +27,6 @@ void main()
   vec3 p_front = object_point(ray, t_front);
   vec3 p_back = object_point(ray, t_back);
   out_colour = integrate_segment(ray, p_front, p_back, scalar_at(p_front), scalar_at(p_back),
+                                 shading_gradient(p_front), shading_gradient(p_back),
                                  t_back - t_front);
 }

@@ -8,8 +8,9 @@
 #define MODE_DVR 0
 #define MODE_ISOSURFACES 1
 #define MODE_MIXED 2
-#define USES_SCALAR (CLASSIFICATION != PRE_CLASSIFIED || MODE != MODE_DVR)
 #define USES_GRADIENT (SHADING || MODE != MODE_DVR)
+/* Gradients are central differences of the scalar texture (gradient.glsl). */
+#define USES_SCALAR (CLASSIFICATION != PRE_CLASSIFIED || USES_GRADIENT)
 
 const float INFINITE_DISTANCE = 1e30;
 
@@ -180,11 +181,11 @@ vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
 }
 
 #if USES_GRADIENT
-/* World-space gradient of the scalar at an object-space point (central differences, stored
- * per voxel in object units and interpolated by the texture). */
+/* World-space gradient of the scalar at an object-space point: the interpolated per-voxel
+ * central differences of core.shading, computed from the scalar texture (gradient.glsl). */
 vec3 gradient_at(vec3 point)
 {
-  vec3 object_gradient = texture(gradient_texture, texture_coordinate(point)).xyz;
+  vec3 object_gradient = scalar_gradient(texture_coordinate(point), params.box_size.xyz);
   return transpose(mat3(params.world_to_object)) * object_gradient;
 }
 
@@ -208,15 +209,29 @@ float lighting_factor(vec3 gradient, Ray ray)
 }
 #endif
 
+/* The gradient a sample needs for volume shading (the ray caster carries it from one
+ * segment to the next, so each sample's gradient is computed once); 0 without shading. */
+vec3 shading_gradient(vec3 point)
+{
+#if SHADING
+  return gradient_at(point);
+#else
+  return vec3(0.0);
+#endif
+}
+
 /* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the first
  * isosurface the ray crosses in it (paper §5.3: one table lookup for any number of
- * surfaces), with the DVR split exactly around it. Premultiplied RGBA. */
-vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length)
+ * surfaces), with the DVR split exactly around it. Premultiplied RGBA. `gf`, `gb`: the
+ * world gradients at pf and pb from shading_gradient (unused without shading; a surface
+ * hit then computes them). */
+vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, vec3 gf, vec3 gb,
+                       float length)
 {
 #if MODE == MODE_DVR
   vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-  segment.rgb *= lighting_factor(0.5 * (gradient_at(pf) + gradient_at(pb)), ray);
+  segment.rgb *= lighting_factor(0.5 * (gf + gb), ray);
 #  endif
   return segment;
 #else
@@ -228,13 +243,18 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   if (surface.a <= 0.0) {
     vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-    segment.rgb *= lighting_factor(0.5 * (gradient_at(pf) + gradient_at(pb)), ray);
+    segment.rgb *= lighting_factor(0.5 * (gf + gb), ray);
 #  endif
     return segment;
   }
   float weight = texelFetch(iso_weight, texel, 0).r;
+#  if SHADING
+  vec3 gradient_front = gf;
+  vec3 gradient_back = gb;
+#  else
   vec3 gradient_front = gradient_at(pf);
   vec3 gradient_back = gradient_at(pb);
+#  endif
   vec3 p_iso = mix(pf, pb, weight);
   float s_iso = mix(sf, sb, weight);
   vec4 lit = vec4(surface.rgb * lighting_factor(mix(gradient_front, gradient_back, weight), ray)
@@ -245,8 +265,9 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   vec4 front = dvr_segment(pf, p_iso, sf, s_iso, weight * length);
   vec4 back = dvr_segment(p_iso, pb, s_iso, sb, (1.0 - weight) * length);
 #    if SHADING
-  front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_at(p_iso)), ray);
-  back.rgb *= lighting_factor(0.5 * (gradient_at(p_iso) + gradient_back), ray);
+  vec3 gradient_iso = gradient_at(p_iso);
+  front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_iso), ray);
+  back.rgb *= lighting_factor(0.5 * (gradient_iso + gradient_back), ray);
 #    endif
   vec4 result = front + (1.0 - front.a) * lit;
   return result + (1.0 - result.a) * back;

@@ -4,7 +4,9 @@
 Each texture has a key of exactly what it depends on: the scalar texture on the voxel data,
 the pre-integration table on the transfer function, table size/method and the length stack,
 the pre-classified texture on data and transfer function. Only what the chosen
-classification uses is built ("model only what a scene needs").
+classification uses is built ("model only what a scene needs"). There is no gradient
+texture: shading and isosurfaces take central differences of the scalar texture in the
+shader (``gpu_shaders/gradient.glsl``, docs/design.md §9).
 """
 
 from dataclasses import dataclass, field
@@ -40,9 +42,17 @@ def effective_mode(settings):
     return mode
 
 
-def scalar_format(table_size):
-    """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser."""
-    return "R16F" if table_size <= 256 else "R32F"
+def scalar_format(table_size, gradients=False):
+    """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser.
+    Gradients are differences of neighbouring scalars, which half floats would round to a
+    few bits where the field varies slowly, so a scalar texture that gradients are taken
+    from is R32F."""
+    return "R16F" if table_size <= 256 and not gradients else "R32F"
+
+
+def uses_gradients(settings, mode):
+    """Volume shading (not in isosurface mode) and isosurfaces light with the gradient."""
+    return (settings.shading and mode != "ISOSURFACES") or mode != "DVR"
 
 
 def table_stack(tf, lengths, size, method):
@@ -61,15 +71,6 @@ def classified_texture(scalar, tf):
     """Pre-classification: (emission density, extinction) per voxel, interpolated later."""
     rgba = np.concatenate([tf.emission_at(scalar), tf.extinction_at(scalar)[..., None]], axis=-1)
     return volume_texture(rgba, format="RGBA32F")
-
-
-def gradient_texture(scalar, voxel_size):
-    """Object-space gradient per voxel (central differences, one-sided at the borders),
-    RGBA16F: normals need direction, not precision."""
-    from ..core.shading import gradient_grid
-    gradient = gradient_grid(scalar, voxel_size)
-    rgba = np.concatenate([gradient, np.zeros(gradient.shape[:3] + (1,), np.float32)], axis=-1)
-    return volume_texture(rgba, format="RGBA16F")
 
 
 def iso_textures(isosurfaces, size):
@@ -101,7 +102,6 @@ class VolumeTextures:
     classified: object = None
     table: object = None
     transfer_function: object = None
-    gradient: object = None
     iso: object = None          # (colour_opacity texture, weight texture)
     iso_table_size: int = 256
     keys: dict = field(default_factory=dict)
@@ -171,14 +171,12 @@ class VolumeTextures:
         if classification == "PRE_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("classified", (data.key, tf.digest()),
                           lambda: classified_texture(data.scalar, tf), voxels * 16)
-        if classification != "PRE_CLASSIFIED" or mode != "DVR":
-            fmt = scalar_format(self.table_size)
+        gradients = uses_gradients(settings, mode)
+        if classification != "PRE_CLASSIFIED" or gradients:
+            fmt = scalar_format(self.table_size, gradients)
             self._refresh("scalar", (data.key, fmt),
                           lambda: volume_texture(data.scalar, format=fmt),
                           voxels * (2 if fmt == "R16F" else 4))
-        if (settings.shading and mode != "ISOSURFACES") or mode != "DVR":
-            self._refresh("gradient", (data.key,),
-                          lambda: gradient_texture(data.scalar, data.voxel_size), voxels * 8)
         if mode != "DVR":
             key = (isosurface_key(settings), self.iso_table_size)
             self._refresh("iso", key,
@@ -194,7 +192,7 @@ class VolumeTextures:
         return self
 
     def free(self):
-        for name in ("scalar", "classified", "table", "transfer_function", "gradient", "iso"):
+        for name in ("scalar", "classified", "table", "transfer_function", "iso"):
             setattr(self, name, None)
         self.keys.clear()
         self.gpu_bytes.clear()

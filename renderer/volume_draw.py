@@ -70,7 +70,8 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth, mode="DV
         shader.uniform_block("params", ubo)
         shader.uniform_sampler("scene_depth", scene_depth)
         classification = settings.classification
-        if classification != "PRE_CLASSIFIED" or mode != "DVR":
+        gradients = shading or mode != "DVR"   # central differences of the scalar texture
+        if classification != "PRE_CLASSIFIED" or gradients:
             shader.uniform_sampler("volume_texture", textures.scalar)
         if mode != "ISOSURFACES":
             if classification == "PRE_CLASSIFIED":
@@ -79,8 +80,6 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth, mode="DV
                 shader.uniform_sampler("preintegration_table", textures.table)
             else:
                 shader.uniform_sampler("transfer_function", textures.transfer_function)
-        if shading or mode != "DVR":
-            shader.uniform_sampler("gradient_texture", textures.gradient)
         if mode != "DVR":
             shader.uniform_sampler("iso_table", textures.iso[0])
             shader.uniform_sampler("iso_weight", textures.iso[1])
