@@ -239,10 +239,18 @@ def _volume_data(dense, origin, matrix, settings, key, limit, name):
                         f"drawn at 1/{max(factors)} resolution")
         dense = downsample(dense, factors)
         voxel = box_size / np.asarray(dense.shape)
-    span = settings.value_max - settings.value_min
-    scalar = np.clip((dense - settings.value_min) / span, 0.0, 1.0).astype(np.float32)
-    return VolumeData(scalar, tuple(voxel), tuple(box_min), tuple(box_size), key,
-                      tuple(warnings), grid_matrix)
+    return VolumeData(normalised_scalar(dense, settings.value_min, settings.value_max),
+                      tuple(voxel), tuple(box_min), tuple(box_size), key, tuple(warnings),
+                      grid_matrix)
+
+
+def normalised_scalar(dense, value_min, value_max):
+    """``clip((dense - value_min) / (value_max - value_min), 0, 1)`` computed in place in the
+    float32 ``dense`` (no temporaries of the volume's size), which stays C-contiguous: the
+    texture upload then wraps it without a copy (renderer/textures.py)."""
+    np.subtract(dense, value_min, out=dense)
+    np.divide(dense, value_max - value_min, out=dense)
+    return np.clip(dense, 0.0, 1.0, out=dense)
 
 
 def load_object_data(obj, depsgraph=None):

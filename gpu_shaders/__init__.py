@@ -47,7 +47,7 @@ def slice_preview_shader():
         info.push_constant("FLOAT", "slice_depth")
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("slice_preview_vert"))
-        info.fragment_source(source("slice_preview_frag"))
+        info.fragment_source(source("volume_axes") + "\n" + source("slice_preview_frag"))
         return gpu.shader.create_from_info(info)
 
     return cached_shader("slice_preview", build)
@@ -70,7 +70,8 @@ def gradient_probe_shader():
         info.push_constant("VEC3", "box_size")
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("slice_preview_vert"))
-        info.fragment_source(source("gradient") + "\n" + source("gradient_probe_frag"))
+        info.fragment_source("\n".join(source(name) for name in
+                                       ("volume_axes", "gradient", "gradient_probe_frag")))
         return gpu.shader.create_from_info(info)
 
     return cached_shader("gradient_probe", build)
@@ -128,8 +129,8 @@ def volume_shader(technique, classification, mode="DVR", shading=False):
             info.sampler(5, "FLOAT_2D", "iso_weight")
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("volume_vert"))
-        parts = [source("gradient")] if uses_gradients else []
-        info.fragment_source("\n".join(parts + [source("volume_common"), source(body)]))
+        parts = ["volume_axes"] + (["gradient"] if uses_gradients else []) + ["volume_common", body]
+        info.fragment_source("\n".join(source(name) for name in parts))
         return gpu.shader.create_from_info(info)
 
     # Both slab stacks share one fragment program; only their plane function differs.

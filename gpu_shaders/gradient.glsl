@@ -12,11 +12,12 @@
  * so inside the first and last voxel interval the border voxel's weight times the rest,
  * (s[1] - s[0]) or (s[n-1] - s[n-2]), is added: two more fetches, only in those intervals.
  *
- * Needs `volume_texture` (FLOAT_3D, linear filtering, EXTEND). */
+ * Needs `volume_texture` (FLOAT_3D, linear filtering, EXTEND) and volume_axes.glsl; `uv` is in
+ * the data's axes. */
 
 float gradient_fetch(vec3 uv)
 {
-  return texture(volume_texture, uv).r;
+  return texture(volume_texture, volume_axes(uv)).r;
 }
 
 /* The border terms of one axis (the component of `unit` that is 1) at the clamped `uv`:
@@ -41,7 +42,7 @@ float border_difference(vec3 uv, vec3 unit, float i, float last, vec3 half_texel
  * object units wide. */
 vec3 scalar_gradient(vec3 uv, vec3 box_size)
 {
-  vec3 n = vec3(textureSize(volume_texture, 0));
+  vec3 n = volume_axes(vec3(textureSize(volume_texture, 0)));
   vec3 half_texel = 0.5 / n;
   uv = clamp(uv, half_texel, 1.0 - half_texel);
   vec3 texel = 2.0 * half_texel;

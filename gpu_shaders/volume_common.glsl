@@ -77,7 +77,7 @@ vec3 texture_coordinate(vec3 point)
 #if USES_SCALAR
 float scalar_at(vec3 point)
 {
-  return texture(volume_texture, texture_coordinate(point)).r;
+  return texture(volume_texture, volume_axes(texture_coordinate(point))).r;
 }
 #else
 float scalar_at(vec3 point)
@@ -172,8 +172,8 @@ vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
   vec4 front = classify(sf);
   vec4 back = classify(sb);
 #  else /* PRE_CLASSIFIED: the TF was applied per voxel, the texture interpolates the result */
-  vec4 front = texture(classified_volume, texture_coordinate(pf));
-  vec4 back = texture(classified_volume, texture_coordinate(pb));
+  vec4 front = texture(classified_volume, volume_axes(texture_coordinate(pf)));
+  vec4 back = texture(classified_volume, volume_axes(texture_coordinate(pb)));
 #  endif
   vec4 mean = 0.5 * (front + back);
   return homogeneous_segment(mean.rgb, mean.a, length);

@@ -2,18 +2,27 @@
 """numpy arrays to GPU textures, with the axis order and formats the shaders expect.
 
 Texture data is always uploaded as a FLOAT ``gpu.types.Buffer`` (the GPU converts to the
-internal format), C-order with the texture's x axis fastest.
+internal format), C-order with the texture's first axis fastest. A Buffer made from a
+C-contiguous float32 array wraps the array's memory, so such data is uploaded without a
+copy; 3D textures take the ``[x, y, z]`` array as it is (see :func:`volume_texture`).
 """
 
 import numpy as np
 import gpu
 
 
+def float_buffer(data):
+    """The FLOAT Buffer of ``data`` in C order: a copy only where ``data`` is not already
+    C-contiguous float32 (the Buffer then wraps the array; it must stay unchanged until the
+    texture is made)."""
+    flat = np.ascontiguousarray(data, dtype=np.float32).reshape(-1)
+    return gpu.types.Buffer("FLOAT", flat.size, flat)
+
+
 def float_texture(size, data, format, filtered=True, layers=0):
     """A texture of ``size`` (2 or 3 ints) from C-order float data, x fastest."""
-    flat = np.ascontiguousarray(data, dtype=np.float32).ravel()
     texture = gpu.types.GPUTexture(tuple(size), layers=layers, format=format,
-                                   data=gpu.types.Buffer("FLOAT", flat.size, flat))
+                                   data=float_buffer(data))
     texture.filter_mode(filtered)
     texture.extend_mode("EXTEND")
     return texture
@@ -22,14 +31,17 @@ def float_texture(size, data, format, filtered=True, layers=0):
 def volume_texture(data, format="R16F", filtered=True):
     """A 3D texture from an array indexed ``[x, y, z]`` or ``[x, y, z, channel]``.
 
-    OpenGL wants x fastest in memory, so the C-order buffer is the array transposed to
-    ``[z, y, x]``. Texture coordinate u maps to voxel index ``u * n - 0.5`` (texel centres).
+    The texture holds the array in its C order, unchanged: its width runs along the data's z
+    (fastest in memory), its height along y, its depth along x, so a C-contiguous float32
+    array (what ``volume_source`` keeps) is uploaded without a copy, and a 512³ field needs
+    no 512 MiB transposed copy. Shaders swap the coordinates back (``volume_axes`` in
+    gpu_shaders/volume_axes.glsl): data coordinate u maps to voxel index ``u * n - 0.5``
+    (texel centres).
     """
     data = np.asarray(data, dtype=np.float32)
     if data.ndim not in (3, 4):
         raise ValueError(f"volume data must be 3D (+ channels), got shape {data.shape}")
-    axes = (2, 1, 0) if data.ndim == 3 else (2, 1, 0, 3)
-    return float_texture(data.shape[:3], data.transpose(axes), format, filtered)
+    return float_texture(data.shape[2::-1], data, format, filtered)
 
 
 def table_texture(table, format="RGBA32F", filtered=True):
