@@ -15,7 +15,7 @@ import numpy as np
 import bpy
 
 from .blender.ramp import ensure_ramp_node, set_ramp_stops
-from .blender.vdb import write_vdb
+from .blender.vdb import all_finite, write_vdb
 from .blender.volume_files import link_path, output_directory
 from .blender.volume_source import settings_owner
 from .core.readers import data_range
@@ -46,7 +46,7 @@ def add_volume(array, name="Volume", voxel_size=1.0, value_range=None):
                          f"dtype {array.dtype}")
     if array.ndim != 3 or min(array.shape) < 1:
         raise ValueError(f"volume data must be a non-empty 3D array, got shape {array.shape}")
-    if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
+    if not all_finite(array):
         raise ValueError("volume data contains NaN or infinite values")
     if value_range is None:
         value_range = (0.0, 1.0) if array.dtype.kind == "f" else data_range(array)

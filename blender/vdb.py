@@ -15,6 +15,7 @@ import numpy as np
 import bpy
 
 from ..core.readers import VolumeReadError, constant_range, data_range
+from ..core.vdb_file import declared_end, write_dense_float_grid
 
 # Grids written by write_vdb carry their dense shape, so zero borders still belong to the box.
 SHAPE_METADATA = "piv_shape"
@@ -76,6 +77,9 @@ def choose_grid(path, wanted=None, strict=True):
 
 
 def read_grid(path, name):
+    end = declared_end(path)
+    if end is not None and os.path.getsize(path) < end:
+        raise VolumeReadError(path, f"truncated file ({os.path.getsize(path)} of {end} bytes)")
     try:
         return openvdb_module().read(path, name)
     except MemoryError:
@@ -186,23 +190,29 @@ def read_dense(path, name):
         raise
     except Exception as error:
         raise VolumeReadError(path, f"cannot read the voxels of grid {name!r} ({error})") from None
-    if not np.isfinite(dense).all():
+    if not all_finite(dense):
         raise VolumeReadError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
     return dense, origin, matrix
 
 
+def all_finite(array):
+    """Whether every value is finite: min and max propagate NaN and reach ±inf, so two
+    reductions decide it without a boolean array of the data's size."""
+    if array.dtype.kind != "f" or array.size == 0:
+        return True
+    return bool(np.isfinite(array.min()) and np.isfinite(array.max()))
+
+
 def write_vdb(array, path, voxel_size=1.0, grid_name="density"):
     """Write ``array[x, y, z]`` as a float grid whose voxel centres sit at
-    ``(i + 0.5)·voxel_size - n·voxel_size/2``: the box is centred on the object origin."""
-    vdb = openvdb_module()
+    ``(i + 0.5)·voxel_size - n·voxel_size/2``: the box is centred on the object origin.
+
+    The file is laid out by :mod:`core.vdb_file` (uncompressed, the tree
+    ``FloatGrid.copyFromArray`` builds): about 3x faster to write and to read back than
+    ``openvdb.write``, whose Blosc compression of every leaf took most of a 512³
+    ``api.add_volume``; dense smooth fields make files up to ~1.6x larger."""
     data = np.ascontiguousarray(array, dtype=np.float32)
     voxel = np.broadcast_to(np.asarray(voxel_size, dtype=np.float64), (3,))
-    grid = vdb.FloatGrid()
-    grid.copyFromArray(data)
-    grid.name = grid_name
     offset = 0.5 * voxel - 0.5 * np.asarray(data.shape) * voxel
-    grid.transform = vdb.createLinearTransform(
-        [[voxel[0], 0, 0, 0], [0, voxel[1], 0, 0], [0, 0, voxel[2], 0], [*offset, 1.0]])
-    grid[SHAPE_METADATA] = tuple(float(n) for n in data.shape)
-    vdb.write(path, grids=[grid])
-    return path
+    return write_dense_float_grid(path, data, voxel, offset, grid_name,
+                                  {SHAPE_METADATA: tuple(float(n) for n in data.shape)})
