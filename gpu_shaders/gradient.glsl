@@ -2,15 +2,19 @@
  *
  * It is exactly the gradient of core.shading: per-voxel central differences (one-sided on the
  * border voxels, 0 along an axis of size 1), interpolated trilinearly with clamp-to-edge.
- * Interpolating central differences is a central difference of the interpolated field: with
- * the trilinear weights w_c of the point,
- *     sum_c w_c (s[c + e] - s[c - e]) = S(p + e) - S(p - e),
- * where S is the filtered fetch and e one voxel along the axis (the shifted point has the
- * same weights). So one axis costs two filtered fetches. Clamping the point to the texel
- * centres first gives the clamp-to-edge rule of the interpolated gradient. A border voxel's
- * one-sided difference is twice the clamped central difference that S(p +- e) gives there,
- * so inside the first and last voxel interval the border voxel's weight times the rest,
- * (s[1] - s[0]) or (s[n-1] - s[n-2]), is added: two more fetches, only in those intervals.
+ * Along one axis, at voxel coordinate i (clamped to [0, n-1]) with S the filtered fetch:
+ *
+ * - inside, 1 <= i <= n-2: interpolating central differences is the central difference of
+ *   the interpolated field, sum_c w_c (s[c+1] - s[c-1]) = S(i+1) - S(i-1), because the
+ *   shifted points have the same weights;
+ * - before voxel 1, i < 1: the interpolated value (1-i)(s1-s0) + i(s2-s0)/2, times 2, is
+ *   (2-i)(S(1 + i/(2-i)) - S(0)): one fetch between voxels 1 and 2, one at voxel 0 (which
+ *   S(i-1) clamps to);
+ * - after voxel n-2 the mirror image; with n = 2 both at once (the factor is then 2).
+ *
+ * So every axis costs two fetches, wherever the point is, with no branch (a GPU running a
+ * branch for some pixels of a group pays for it in all of them). The other axes' weights
+ * are the same in both fetches, so the rule holds per axis.
  *
  * Needs `volume_texture` (FLOAT_3D, linear filtering, EXTEND) and volume_axes.glsl; `uv` is in
  * the data's axes. */
@@ -20,42 +24,24 @@ float gradient_fetch(vec3 uv)
   return texture(volume_texture, volume_axes(uv)).r;
 }
 
-/* The border terms of one axis (the component of `unit` that is 1) at the clamped `uv`:
- * voxel coordinate `i` in [0, last] along it, half a texel is `half_texel`. */
-float border_difference(vec3 uv, vec3 unit, float i, float last, vec3 half_texel)
-{
-  float difference = 0.0;
-  vec3 across = uv * (1.0 - unit); /* uv with this axis' coordinate zeroed */
-  float h = dot(half_texel, unit);
-  if (i < 1.0) { /* the interval after voxel 0: (1 - i)(s[1] - s[0]) */
-    difference += (1.0 - i) * (gradient_fetch(across + 3.0 * h * unit) -
-                               gradient_fetch(across + h * unit));
-  }
-  if (i > last - 1.0) { /* the interval before voxel n-1: (i - (n-2))(s[n-1] - s[n-2]) */
-    difference += (i - (last - 1.0)) * (gradient_fetch(across + (1.0 - h) * unit) -
-                                        gradient_fetch(across + (1.0 - 3.0 * h) * unit));
-  }
-  return difference;
-}
-
 /* Object-space gradient (per unit length) at texture coordinate `uv` of a box `box_size`
  * object units wide. */
 vec3 scalar_gradient(vec3 uv, vec3 box_size)
 {
   vec3 n = volume_axes(vec3(textureSize(volume_texture, 0)));
-  vec3 half_texel = 0.5 / n;
-  uv = clamp(uv, half_texel, 1.0 - half_texel);
-  vec3 texel = 2.0 * half_texel;
+  vec3 i = clamp(uv * n - 0.5, vec3(0.0), n - 1.0); /* voxel coordinate, clamp-to-edge */
+  vec3 j = (n - 1.0) - i;                            /* the same from the far end */
+  vec3 near = vec3(lessThan(i, vec3(1.0)));
+  vec3 far = vec3(lessThan(j, vec3(1.0)));
+  vec3 plus = mix(i + 1.0, 1.0 + i / max(2.0 - i, 1.0), near);
+  vec3 minus = mix(i - 1.0, n - 2.0 - j / max(2.0 - j, 1.0), far);
+  vec3 factor = 1.0 + near * (1.0 - i) + far * (1.0 - j);
+  vec3 at = (i + 0.5) / n; /* the clamped point */
+  vec3 plus_uv = (plus + 0.5) / n;
+  vec3 minus_uv = (minus + 0.5) / n;
   vec3 difference = vec3(
-      gradient_fetch(uv + vec3(texel.x, 0.0, 0.0)) - gradient_fetch(uv - vec3(texel.x, 0.0, 0.0)),
-      gradient_fetch(uv + vec3(0.0, texel.y, 0.0)) - gradient_fetch(uv - vec3(0.0, texel.y, 0.0)),
-      gradient_fetch(uv + vec3(0.0, 0.0, texel.z)) - gradient_fetch(uv - vec3(0.0, 0.0, texel.z)));
-  vec3 index = uv * n - 0.5; /* voxel coordinate in [0, n - 1] */
-  vec3 last = n - 1.0;
-  if (any(lessThan(index, vec3(1.0))) || any(greaterThan(index, last - 1.0))) {
-    difference.x += border_difference(uv, vec3(1.0, 0.0, 0.0), index.x, last.x, half_texel);
-    difference.y += border_difference(uv, vec3(0.0, 1.0, 0.0), index.y, last.y, half_texel);
-    difference.z += border_difference(uv, vec3(0.0, 0.0, 1.0), index.z, last.z, half_texel);
-  }
-  return difference * n / (2.0 * box_size);
+      gradient_fetch(vec3(plus_uv.x, at.yz)) - gradient_fetch(vec3(minus_uv.x, at.yz)),
+      gradient_fetch(vec3(at.x, plus_uv.y, at.z)) - gradient_fetch(vec3(at.x, minus_uv.y, at.z)),
+      gradient_fetch(vec3(at.xy, plus_uv.z)) - gradient_fetch(vec3(at.xy, minus_uv.z)));
+  return factor * difference * n / (2.0 * box_size);
 }

@@ -43,16 +43,16 @@ void main()
   }
   vec3 p_front = object_point(ray, t_front);
   float s_front = scalar_at(p_front); /* each sample is fetched once and shared */
-  vec3 g_front = shading_gradient(p_front);
+  SampleGradient g_front = SampleGradient(vec3(0.0), false);
   vec4 result = vec4(0.0);
   int max_segments = int(params.viewport.w);
   for (int i = 0; i < max_segments; i++) {
     t_back = min(t_back, t_end);
     vec3 p_back = object_point(ray, t_back);
     float s_back = scalar_at(p_back);
-    vec3 g_back = shading_gradient(p_back);
-    vec4 segment = integrate_segment(ray, p_front, p_back, s_front, s_back, g_front, g_back,
-                                     t_back - t_front);
+    SampleGradient g_back = SampleGradient(vec3(0.0), false);
+    vec4 segment = integrate_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front,
+                                     g_front, g_back);
     result += (1.0 - result.a) * segment;
     if (result.a >= params.viewport.z || t_back >= t_end) {
       break;

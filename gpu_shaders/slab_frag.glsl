@@ -26,7 +26,8 @@ void main()
   }
   vec3 p_front = object_point(ray, t_front);
   vec3 p_back = object_point(ray, t_back);
+  SampleGradient g_front = SampleGradient(vec3(0.0), false);
+  SampleGradient g_back = g_front;
   out_colour = integrate_segment(ray, p_front, p_back, scalar_at(p_front), scalar_at(p_back),
-                                 shading_gradient(p_front), shading_gradient(p_back),
-                                 t_back - t_front);
+                                 t_back - t_front, g_front, g_back);
 }

@@ -209,29 +209,47 @@ float lighting_factor(vec3 gradient, Ray ray)
 }
 #endif
 
-/* The gradient a sample needs for volume shading (the ray caster carries it from one
- * segment to the next, so each sample's gradient is computed once); 0 without shading. */
-vec3 shading_gradient(vec3 point)
+/* A sample's world gradient, computed when a segment first needs it (six fetches): the ray
+ * caster hands the back sample's to the next segment, and segments with no colour and no
+ * surface never compute one. */
+struct SampleGradient {
+  vec3 value;
+  bool known;
+};
+
+#if USES_GRADIENT
+vec3 gradient_of(inout SampleGradient gradient, vec3 point)
 {
-#if SHADING
-  return gradient_at(point);
-#else
-  return vec3(0.0);
-#endif
+  if (!gradient.known) {
+    gradient.value = gradient_at(point);
+    gradient.known = true;
+  }
+  return gradient.value;
 }
+
+/* Volume shading of a DVR segment: the colour times the lighting factor of the mean
+ * gradient; a segment without colour (empty space) stays black, so it needs no gradient. */
+vec4 lit_segment(vec4 segment, Ray ray, vec3 pf, vec3 pb, inout SampleGradient gf,
+                 inout SampleGradient gb)
+{
+  if (any(notEqual(segment.rgb, vec3(0.0)))) {
+    segment.rgb *= lighting_factor(0.5 * (gradient_of(gf, pf) + gradient_of(gb, pb)), ray);
+  }
+  return segment;
+}
+#endif
 
 /* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the first
  * isosurface the ray crosses in it (paper §5.3: one table lookup for any number of
  * surfaces), with the DVR split exactly around it. Premultiplied RGBA. `gf`, `gb`: the
- * world gradients at pf and pb from shading_gradient (unused without shading; a surface
- * hit then computes them). */
-vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, vec3 gf, vec3 gb,
-                       float length)
+ * gradients at pf and pb, filled in where they are computed. */
+vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length,
+                       inout SampleGradient gf, inout SampleGradient gb)
 {
 #if MODE == MODE_DVR
   vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-  segment.rgb *= lighting_factor(0.5 * (gf + gb), ray);
+  segment = lit_segment(segment, ray, pf, pb, gf, gb);
 #  endif
   return segment;
 #else
@@ -243,18 +261,13 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, vec3 gf, v
   if (surface.a <= 0.0) {
     vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-    segment.rgb *= lighting_factor(0.5 * (gf + gb), ray);
+    segment = lit_segment(segment, ray, pf, pb, gf, gb);
 #  endif
     return segment;
   }
   float weight = texelFetch(iso_weight, texel, 0).r;
-#  if SHADING
-  vec3 gradient_front = gf;
-  vec3 gradient_back = gb;
-#  else
-  vec3 gradient_front = gradient_at(pf);
-  vec3 gradient_back = gradient_at(pb);
-#  endif
+  vec3 gradient_front = gradient_of(gf, pf);
+  vec3 gradient_back = gradient_of(gb, pb);
   vec3 p_iso = mix(pf, pb, weight);
   float s_iso = mix(sf, sb, weight);
   vec4 lit = vec4(surface.rgb * lighting_factor(mix(gradient_front, gradient_back, weight), ray)

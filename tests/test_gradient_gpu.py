@@ -74,8 +74,8 @@ def test_shader_gradient_is_the_interpolated_central_differences(addon, gpu_run)
     some axis: interior central differences, one-sided border differences and the
     clamp-to-edge outer half voxel all equal the CPU gradient within 1% of the gradient's
     scale (room for GPUs that filter with 8-bit weights; llvmpipe filters float textures
-    exactly: measured 7e-7). Without the border terms the first and last voxel intervals are
-    off by half the one-sided difference (measured 0.5)."""
+    exactly: measured 7e-7). Plain clamped central differences at the border (no one-sided
+    rule) are off by half the one-sided difference there (measured 0.5)."""
     rng = np.random.default_rng(3)
     data = rng.random((7, 5, 4)).astype(np.float32)
     box = np.array([1.4, 0.5, 1.2])
@@ -108,8 +108,8 @@ def test_shaded_oblique_ramp_matches_the_reference_at_the_box_faces(addon):
     """s rises along (1, 2, 3) through the whole box, so each face shows its border voxels,
     lit with a fixed light: the normals there come from the one-sided differences. The shaded
     render is within 2e-3 max abs of the CPU reference at 4 segments per voxel (measured
-    1.2e-4; shading changes pixels by up to 0.5 here). Dropping the border terms tilts the
-    border normals: 4.8e-2."""
+    1.2e-4; shading changes pixels by up to 0.5 here). Plain clamped central differences
+    at the border tilt the border normals: 4.8e-2."""
     from preintegrated_volumes.core import metrics
     n = 12
     x, y, z = np.meshgrid(*[np.arange(n) / (n - 1)] * 3, indexing="ij")
