@@ -1,8 +1,11 @@
 """`make bench`: the table benchmark (bench/bench_tables.py, when present), the renderer
-benchmark (bench/bench_renderer.py) and the isosurface-count benchmark
-(bench/bench_isosurfaces.py), each in its own process, then where the outputs went.
+benchmark (bench/bench_renderer.py), the isosurface-count benchmark
+(bench/bench_isosurfaces.py) and the memory benchmark (bench/bench_memory.py: peak memory,
+``api.add_volume`` and first shaded frame at 512³, 256³ with ``--quick``; it fails when the
+peak exceeds its budget), each in its own process, then where the outputs went.
 
     .venv/bin/python bench/run_all.py [--quick] [--out DIR] [--skip-tables] [--skip-renderer]
+                                      [--skip-isosurfaces] [--skip-memory]
 
 Options are handed to each benchmark only where its ``--help`` lists them, so a script with
 other options still runs with its defaults: ``--quick`` as ``--quick`` (or ``--repeats 1``),
@@ -62,6 +65,7 @@ def main(argv=None):
     parser.add_argument("--skip-tables", action="store_true")
     parser.add_argument("--skip-renderer", action="store_true")
     parser.add_argument("--skip-isosurfaces", action="store_true")
+    parser.add_argument("--skip-memory", action="store_true")
     args = parser.parse_args(argv)
 
     out = Path(args.out).resolve() if args.out else REPO_ROOT / "out" / "bench"
@@ -75,6 +79,8 @@ def main(argv=None):
     if not args.skip_isosurfaces:
         results["isosurfaces"] = run_benchmark("isosurfaces", HERE / "bench_isosurfaces.py",
                                                args, out)
+    if not args.skip_memory:
+        results["memory"] = run_benchmark("memory", HERE / "bench_memory.py", args, out)
 
     out_renderer = out
     print("\nbenchmarks:")
@@ -95,6 +101,9 @@ def main(argv=None):
         for file_name in ("isosurfaces.json", "isosurfaces.md"):
             path = out / file_name
             print(f"  {path}{'' if path.exists() else '  (missing)'}")
+    if results.get("memory"):
+        path = out / "memory.json"
+        print(f"  {path}{'' if path.exists() else '  (missing)'}")
     if results.get("tables"):
         tables_json = out / "tables.json"
         print(f"  {tables_json}" if tables_json.exists()
