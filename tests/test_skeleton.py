@@ -130,8 +130,9 @@ def test_engine_writes_combined_pass_to_file(addon, tmp_path):
 
 @pytest.mark.gpu
 def test_3d_r16f_texture_upload_and_linear_sampling(addon, gpu_run):
-    """Pins the conventions the renderer relies on: array [x, y, z] -> texture (x fastest),
-    texel centres at (i + 0.5)/n, hardware trilinear filtering between voxel centres."""
+    """Pins the conventions the renderer relies on: an array [x, y, z] uploaded as it is and
+    sampled at data coordinates (u along x) through volume_axes.glsl, texel centres at
+    (i + 0.5)/n, hardware trilinear filtering between voxel centres."""
     from gpu_extras.batch import batch_for_shader
     from preintegrated_volumes import gpu_shaders
     from preintegrated_volumes.renderer.offscreen import render_to_array
