@@ -1,7 +1,7 @@
 """Memory benchmark (docs/design.md §9): peak process memory and times of a large shaded volume.
 
 In a fresh process per run (peak memory is per process) it builds an n³ float32 field (a
-radial ramp, half the box empty), calls ``api.add_volume`` on it, switches volume shading on
+radial ramp inside a sphere, zero in the box's corners), calls ``api.add_volume`` on it, switches volume shading on
 and renders through ``PIV_RENDER`` twice: the first frame (VDB read, texture upload, shader
 compile, table bake, draw) and a second one (the draw alone). It records wall seconds of
 each step and the process's resident memory: after each step and its peak (``VmHWM``), the

@@ -20,7 +20,7 @@ def float_buffer(data):
 
 
 def float_texture(size, data, format, filtered=True, layers=0):
-    """A texture of ``size`` (2 or 3 ints) from C-order float data, x fastest."""
+    """A texture of ``size`` (2 or 3 ints) from C-order float data, its first axis fastest."""
     texture = gpu.types.GPUTexture(tuple(size), layers=layers, format=format,
                                    data=float_buffer(data))
     texture.filter_mode(filtered)
