@@ -65,7 +65,7 @@ BENCHMARKS = (
      "the ray caster's midpoint split side by side"),
     ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),
      "frame time against the number of isosurfaces"),
-    ("memory", "bench_memory.py", ("memory.json", "memory.md"),
+    ("memory", "bench_memory.py", ("memory.json",),
      "peak memory, add_volume and the first shaded frame at 512^3"),
     ("peers", "bench_peers.py", ("peers.json", "peers.md", "peers_error_vs_time.png"),
      "beside Cycles and EEVEE (~13 min full, ~2 min quick on the 2-core machine)"),

@@ -28,16 +28,19 @@ float next_plane_distance(Ray ray, float t, float q_origin, float q_rate)
  * Always, not only where the midpoint departs from linear: a SIMD GPU (and llvmpipe) pays
  * for a branch that any pixel of a group takes, and most groups have one. */
 vec4 ray_segment(Ray ray, vec3 p_front, vec3 p_back, float s_front, float s_back,
-                 float length)
+                 float length, inout SampleGradient g_front, inout SampleGradient g_back)
 {
 #if SPLIT_SEGMENTS
   vec3 p_mid = 0.5 * (p_front + p_back); /* the map to object space is affine */
   float s_mid = scalar_at(p_mid);
-  vec4 front = integrate_segment(ray, p_front, p_mid, s_front, s_mid, 0.5 * length);
-  vec4 back = integrate_segment(ray, p_mid, p_back, s_mid, s_back, 0.5 * length);
+  SampleGradient g_mid = SampleGradient(vec3(0.0), false);
+  vec4 front = integrate_segment(ray, p_front, p_mid, s_front, s_mid, 0.5 * length, g_front,
+                                 g_mid);
+  vec4 back = integrate_segment(ray, p_mid, p_back, s_mid, s_back, 0.5 * length, g_mid,
+                                g_back);
   return front + (1.0 - front.a) * back;
 #else
-  return integrate_segment(ray, p_front, p_back, s_front, s_back, length);
+  return integrate_segment(ray, p_front, p_back, s_front, s_back, length, g_front, g_back);
 #endif
 }
 
@@ -67,13 +70,16 @@ void main()
   }
   vec3 p_front = object_point(ray, t_front);
   float s_front = scalar_at(p_front); /* each sample is fetched once and shared */
+  SampleGradient g_front = SampleGradient(vec3(0.0), false);
   vec4 result = vec4(0.0);
   int max_segments = int(params.viewport.w);
   for (int i = 0; i < max_segments; i++) {
     t_back = min(t_back, t_end);
     vec3 p_back = object_point(ray, t_back);
     float s_back = scalar_at(p_back);
-    vec4 segment = ray_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front);
+    SampleGradient g_back = SampleGradient(vec3(0.0), false);
+    vec4 segment = ray_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front,
+                               g_front, g_back);
     result += (1.0 - result.a) * segment;
     if (result.a >= params.viewport.z || t_back >= t_end) {
       break;
@@ -81,6 +87,7 @@ void main()
     t_front = t_back;
     p_front = p_back;
     s_front = s_back;
+    g_front = g_back;
     t_back = t_front + (on_planes ? next_plane_distance(ray, t_front, q_origin, q_rate) : step);
   }
   out_colour = result;

@@ -8,8 +8,9 @@
 #define MODE_DVR 0
 #define MODE_ISOSURFACES 1
 #define MODE_MIXED 2
-#define USES_SCALAR (CLASSIFICATION != PRE_CLASSIFIED || MODE != MODE_DVR)
 #define USES_GRADIENT (SHADING || MODE != MODE_DVR)
+/* Gradients are central differences of the scalar texture (gradient.glsl). */
+#define USES_SCALAR (CLASSIFICATION != PRE_CLASSIFIED || USES_GRADIENT)
 
 const float INFINITE_DISTANCE = 1e30;
 
@@ -76,7 +77,7 @@ vec3 texture_coordinate(vec3 point)
 #if USES_SCALAR
 float scalar_at(vec3 point)
 {
-  return texture(volume_texture, texture_coordinate(point)).r;
+  return texture(volume_texture, volume_axes(texture_coordinate(point))).r;
 }
 #else
 float scalar_at(vec3 point)
@@ -187,8 +188,8 @@ vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
   vec4 front = classify(sf);
   vec4 back = classify(sb);
 #  else /* PRE_CLASSIFIED: the TF was applied per voxel, the texture interpolates the result */
-  vec4 front = texture(classified_volume, texture_coordinate(pf));
-  vec4 back = texture(classified_volume, texture_coordinate(pb));
+  vec4 front = texture(classified_volume, volume_axes(texture_coordinate(pf)));
+  vec4 back = texture(classified_volume, volume_axes(texture_coordinate(pb)));
 #  endif
   vec4 mean = 0.5 * (front + back);
   return homogeneous_segment(mean.rgb, mean.a, length);
@@ -196,11 +197,11 @@ vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
 }
 
 #if USES_GRADIENT
-/* World-space gradient of the scalar at an object-space point (central differences, stored
- * per voxel in object units and interpolated by the texture). */
+/* World-space gradient of the scalar at an object-space point: the interpolated per-voxel
+ * central differences of core.shading, computed from the scalar texture (gradient.glsl). */
 vec3 gradient_at(vec3 point)
 {
-  vec3 object_gradient = texture(gradient_texture, texture_coordinate(point)).xyz;
+  vec3 object_gradient = scalar_gradient(texture_coordinate(point), params.box_size.xyz);
   return transpose(mat3(params.world_to_object)) * object_gradient;
 }
 
@@ -224,15 +225,47 @@ float lighting_factor(vec3 gradient, Ray ray)
 }
 #endif
 
+/* A sample's world gradient, computed when a segment first needs it (six fetches): the ray
+ * caster hands the back sample's to the next segment, and segments with no colour and no
+ * surface never compute one. */
+struct SampleGradient {
+  vec3 value;
+  bool known;
+};
+
+#if USES_GRADIENT
+vec3 gradient_of(inout SampleGradient gradient, vec3 point)
+{
+  if (!gradient.known) {
+    gradient.value = gradient_at(point);
+    gradient.known = true;
+  }
+  return gradient.value;
+}
+
+/* Volume shading of a DVR segment: the colour times the lighting factor of the mean
+ * gradient; a segment without colour (empty space) stays black, so it needs no gradient. */
+vec4 lit_segment(vec4 segment, Ray ray, vec3 pf, vec3 pb, inout SampleGradient gf,
+                 inout SampleGradient gb)
+{
+  if (any(notEqual(segment.rgb, vec3(0.0)))) {
+    segment.rgb *= lighting_factor(0.5 * (gradient_of(gf, pf) + gradient_of(gb, pb)), ray);
+  }
+  return segment;
+}
+#endif
+
 /* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the first
  * isosurface the ray crosses in it (paper §5.3: one table lookup for any number of
- * surfaces), with the DVR split exactly around it. Premultiplied RGBA. */
-vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length)
+ * surfaces), with the DVR split exactly around it. Premultiplied RGBA. `gf`, `gb`: the
+ * gradients at pf and pb, filled in where they are computed. */
+vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length,
+                       inout SampleGradient gf, inout SampleGradient gb)
 {
 #if MODE == MODE_DVR
   vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-  segment.rgb *= lighting_factor(0.5 * (gradient_at(pf) + gradient_at(pb)), ray);
+  segment = lit_segment(segment, ray, pf, pb, gf, gb);
 #  endif
   return segment;
 #else
@@ -244,13 +277,13 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   if (surface.a <= 0.0) {
     vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-    segment.rgb *= lighting_factor(0.5 * (gradient_at(pf) + gradient_at(pb)), ray);
+    segment = lit_segment(segment, ray, pf, pb, gf, gb);
 #  endif
     return segment;
   }
   float weight = texelFetch(iso_weight, texel, 0).r;
-  vec3 gradient_front = gradient_at(pf);
-  vec3 gradient_back = gradient_at(pb);
+  vec3 gradient_front = gradient_of(gf, pf);
+  vec3 gradient_back = gradient_of(gb, pb);
   vec3 p_iso = mix(pf, pb, weight);
   float s_iso = mix(sf, sb, weight);
   vec4 lit = vec4(surface.rgb * lighting_factor(mix(gradient_front, gradient_back, weight), ray)
@@ -261,8 +294,9 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   vec4 front = dvr_segment(pf, p_iso, sf, s_iso, weight * length);
   vec4 back = dvr_segment(p_iso, pb, s_iso, sb, (1.0 - weight) * length);
 #    if SHADING
-  front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_at(p_iso)), ray);
-  back.rgb *= lighting_factor(0.5 * (gradient_at(p_iso) + gradient_back), ray);
+  vec3 gradient_iso = gradient_at(p_iso);
+  front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_iso), ray);
+  back.rgb *= lighting_factor(0.5 * (gradient_iso + gradient_back), ray);
 #    endif
   vec4 result = front + (1.0 - front.a) * lit;
   return result + (1.0 - result.a) * back;

@@ -12,6 +12,9 @@ the stack for the current ramp is ready it draws a provisional one-layer table w
 integral-function method, at most PROVISIONAL_MAX_SIZE², updated locally from the previous
 provisional table where the edit allows (a few ms), and the worker bakes the exact stack once
 the ramp has been still for EDIT_SETTLE_SECONDS.
+
+There is no gradient texture: shading and isosurfaces take central differences of the
+scalar texture in the shader (``gpu_shaders/gradient.glsl``, docs/design.md §9).
 """
 
 from dataclasses import dataclass, field
@@ -41,9 +44,17 @@ class TextureAllocationError(RuntimeError):
     textures, so this is how the limit is found)."""
 
 
-def scalar_format(table_size):
-    """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser."""
-    return "R16F" if table_size <= 256 else "R32F"
+def scalar_format(table_size, gradients=False):
+    """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser.
+    Gradients are differences of neighbouring scalars, which half floats would round to a
+    few bits where the field varies slowly, so a scalar texture that gradients are taken
+    from is R32F."""
+    return "R16F" if table_size <= 256 and not gradients else "R32F"
+
+
+def uses_gradients(settings, mode):
+    """Volume shading (not in isosurface mode) and isosurfaces light with the gradient."""
+    return settings.shaded or mode != "DVR"
 
 
 def transfer_function_texture(tf, samples=TRANSFER_FUNCTION_SAMPLES):
@@ -57,15 +68,6 @@ def classified_texture(scalar, tf):
     """Pre-classification: (emission density, extinction) per voxel, interpolated later."""
     rgba = np.concatenate([tf.emission_at(scalar), tf.extinction_at(scalar)[..., None]], axis=-1)
     return volume_texture(rgba, format="RGBA32F")
-
-
-def gradient_texture(scalar, voxel_size):
-    """Object-space gradient per voxel (central differences, one-sided at the borders),
-    RGBA16F: normals need direction, not precision."""
-    from ..core.shading import gradient_grid
-    gradient = gradient_grid(scalar, voxel_size)
-    rgba = np.concatenate([gradient, np.zeros(gradient.shape[:3] + (1,), np.float32)], axis=-1)
-    return volume_texture(rgba, format="RGBA16F")
 
 
 def iso_textures(isosurfaces, size):
@@ -94,7 +96,6 @@ class VolumeTextures:
     classified: object = None
     table: object = None
     transfer_function: object = None
-    gradient: object = None
     iso: object = None          # (colour_opacity texture, weight texture)
     iso_table_size: int = 256
     keys: dict = field(default_factory=dict)
@@ -215,10 +216,7 @@ class VolumeTextures:
         if classification == "PRE_CLASSIFIED" and mode != "ISOSURFACES":
             self._refresh("classified", (data.key, tf.digest()),
                           lambda: classified_texture(data.scalar, tf), voxels * 16)
-        self._update_scalar(data, classification, mode)
-        if (settings.shading and mode != "ISOSURFACES") or mode != "DVR":
-            self._refresh("gradient", (data.key,),
-                          lambda: gradient_texture(data.scalar, data.voxel_size), voxels * 8)
+        self._update_scalar(data, settings, classification, mode)
         if mode != "DVR":
             key = (settings.isosurfaces, self.iso_table_size)
             self._refresh("iso", key,
@@ -229,18 +227,19 @@ class VolumeTextures:
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
         if started is not None:
             self._finish_table(started, owner)
-            self._update_scalar(data, classification, mode)   # the chosen size may need R32F
+            self._update_scalar(data, settings, classification, mode)   # may need R32F now
         return self
 
-    def _update_scalar(self, data, classification, mode):
-        if classification != "PRE_CLASSIFIED" or mode != "DVR":
-            fmt = scalar_format(self.table_size)
+    def _update_scalar(self, data, settings, classification, mode):
+        gradients = uses_gradients(settings, mode)
+        if classification != "PRE_CLASSIFIED" or gradients:
+            fmt = scalar_format(self.table_size, gradients)
             self._refresh("scalar", (data.key, fmt),
                           lambda: volume_texture(data.scalar, format=fmt),
                           data.scalar.size * (2 if fmt == "R16F" else 4))
 
     def free(self):
-        for name in ("scalar", "classified", "table", "transfer_function", "gradient", "iso"):
+        for name in ("scalar", "classified", "table", "transfer_function", "iso"):
             setattr(self, name, None)
         self.keys.clear()
         self.gpu_bytes.clear()
