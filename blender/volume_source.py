@@ -18,7 +18,7 @@ import numpy as np
 import bpy
 
 from ..core.file_sequence import numbered_path
-from ..core.readers import VolumeReadError, downsample
+from ..core.readers import VolumeReadError, downsample, downsample_factors
 from . import vdb
 
 # Largest edge uploaded as a 3D texture; larger volumes are downsampled with a warning.
@@ -177,12 +177,6 @@ def domain_index_matrix(bounds, grid_matrix):
 
 # ------------------------------------------------------------------------------------------
 # voxels
-
-
-def downsample_factors(shape, limit=None):
-    """Per-axis factors so no edge exceeds the texture limit (thin axes stay whole)."""
-    limit = MAX_TEXTURE_EDGE if limit is None else limit
-    return tuple(max(1, int(np.ceil(n / limit))) for n in shape)
 
 
 def _file_stamp(path):
