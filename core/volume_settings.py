@@ -13,10 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
-from .render_plan import splits_segments
+from .render_plan import TECHNIQUES, splits_segments
 from .shading import Isosurface, Lighting
 
-TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
 CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
 MODES = ("DVR", "ISOSURFACES", "MIXED")
 RAY_SAMPLES = ("RAY", "VOXEL_PLANES")
@@ -47,7 +46,7 @@ class VolumeSettings:
     shading: bool = False
     lighting: Lighting = field(default_factory=Lighting)
     isosurfaces: tuple = ()
-    split_segments: bool = True
+    split_segments: bool = False
 
     def __post_init__(self):
         _one_of("technique", self.technique, TECHNIQUES)

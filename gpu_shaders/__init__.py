@@ -77,66 +77,31 @@ def gradient_probe_shader():
     return cached_shader("gradient_probe", build)
 
 
-TECHNIQUES = ("OBJECT_SLABS", "VIEW_SLABS", "RAYCAST")
-CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
-
-MODES = ("DVR", "ISOSURFACES", "MIXED")
-
-# Mirrors the struct in volume_params.glsl: 2 mat4 + 11 vec4, all std140-aligned.
-PARAMS_FLOATS = 2 * 16 + 11 * 4
-
-
-def volume_shader(technique, classification, mode="DVR", shading=False, split=False):
-    """The volume shader for one technique, classification, mode and shading switch: each a
-    compiled variant, so a scene pays only for the features it uses. ``split`` (ray caster,
-    pre-integrated, not isosurface mode): every segment is integrated as its two halves, with
-    the midpoint sampled (``raycast_frag.glsl``, ``core.render_plan.plan_frame``)."""
+def volume_shader(variant):
+    """The compiled program of a :class:`gpu_shaders.variants.VolumeVariant`: each variant
+    its own, so a scene pays only for the features it uses; the variant says its defines,
+    samplers and sources."""
     import gpu
-    if technique not in TECHNIQUES:
-        raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
-    if classification not in CLASSIFICATIONS:
-        raise ValueError(f"unknown classification {classification!r}")
-    if mode not in MODES:
-        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-    shading = bool(shading) and mode != "ISOSURFACES"
-    uses_gradients = shading or mode != "DVR"
-    # Gradients are central differences of the scalar texture (gradient.glsl).
-    uses_scalar = classification != "PRE_CLASSIFIED" or uses_gradients
-    split = (bool(split) and technique == "RAYCAST" and classification == "PRE_INTEGRATED"
-             and mode != "ISOSURFACES")
-
-    body = "raycast_frag" if technique == "RAYCAST" else "slab_frag"
+    from .variants import glsl_struct
 
     def build():
+        body = variant.fragment_body
         interface = gpu.types.GPUStageInterfaceInfo(f"piv_volume_iface_{body}")
         interface.flat("INT", "slab_index")
         info = gpu.types.GPUShaderCreateInfo()
-        info.define("CLASSIFICATION", str(CLASSIFICATIONS.index(classification)))
-        info.define("MODE", str(MODES.index(mode)))
-        info.define("SHADING", "1" if shading else "0")
-        info.define("SPLIT_SEGMENTS", "1" if split else "0")
-        info.typedef_source(source("volume_params"))
+        for name, value in variant.defines().items():
+            info.define(name, value)
+        info.typedef_source(glsl_struct())
         info.uniform_buf(0, "VolumeParams", "params")
         info.vertex_in(0, "VEC2", "position")
         info.vertex_out(interface)
-        info.sampler(0, "DEPTH_2D", "scene_depth")
-        if uses_scalar:
-            info.sampler(1, "FLOAT_3D", "volume_texture")
-        if mode != "ISOSURFACES":
-            if classification == "PRE_CLASSIFIED":
-                info.sampler(2, "FLOAT_3D", "classified_volume")
-            elif classification == "PRE_INTEGRATED":
-                info.sampler(2, "FLOAT_2D_ARRAY", "preintegration_table")
-            else:
-                info.sampler(2, "FLOAT_2D", "transfer_function")
-        if mode != "DVR":
-            info.sampler(4, "FLOAT_2D", "iso_table")
-            info.sampler(5, "FLOAT_2D", "iso_weight")
+        for sampler in variant.samplers():
+            info.sampler(sampler.slot, sampler.glsl_type, sampler.name)
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("volume_vert"))
-        parts = ["volume_axes"] + (["gradient"] if uses_gradients else []) + ["volume_common", body]
+        parts = (["volume_axes"] + (["gradient"] if variant.uses_gradient else [])
+                 + ["volume_common", body])
         info.fragment_source("\n".join(source(name) for name in parts))
         return gpu.shader.create_from_info(info)
 
-    # Both slab stacks share one fragment program; only their plane function differs.
-    return cached_shader(("volume", body, classification, mode, shading, split), build)
+    return cached_shader(variant.cache_key, build)

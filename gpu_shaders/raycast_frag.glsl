@@ -7,13 +7,13 @@
  * length, for rays nearly parallel to the planes). */
 float next_plane_distance(Ray ray, float t, float q_origin, float q_rate)
 {
-  float spacing = params.slab_range.y;
+  float spacing = params.slab_spacing;
   float q = q_origin + t * q_rate;
-  float k = (q - params.slab_range.x) / spacing;
+  float k = (q - params.slab_far_front) / spacing;
   /* strictly beyond the current position, robust when t sits on a plane */
   float next = (q_rate > 0.0) ? floor(k + 1e-4) + 1.0 : ceil(k - 1e-4) - 1.0;
-  float q_next = params.slab_range.x + next * spacing;
-  float longest = params.table_lengths.x + (params.segment.z - 1.0) * params.table_lengths.y;
+  float q_next = params.slab_far_front + next * spacing;
+  float longest = params.table_first_length + (params.table_layers - 1.0) * params.table_layer_spacing;
 #if SPLIT_SEGMENTS
   longest *= 2.0; /* the stack holds half segments */
 #endif
@@ -52,8 +52,8 @@ void main()
   if (interval.x >= t_end) {
     discard;
   }
-  float step = params.segment.x;
-  bool on_planes = params.slab_range.y > 0.0;
+  float step = params.segment_length;
+  bool on_planes = params.slab_spacing > 0.0;
   vec3 origin_object = (params.world_to_object * vec4(ray.origin, 1.0)).xyz;
   float q_origin = dot(params.slab_plane.xyz, origin_object) + params.slab_plane.w;
   float q_rate = dot(params.slab_plane.xyz, mat3(params.world_to_object) * ray.direction);
@@ -66,13 +66,13 @@ void main()
   else {
     /* Jitter shortens the first segment by a per-pixel fraction: banding becomes noise. */
     t_back = t_front +
-             step * ((params.segment.y > 0.5) ? 1.0 - pixel_hash(gl_FragCoord.xy) : 1.0);
+             step * ((params.jitter > 0.5) ? 1.0 - pixel_hash(gl_FragCoord.xy) : 1.0);
   }
   vec3 p_front = object_point(ray, t_front);
   float s_front = scalar_at(p_front); /* each sample is fetched once and shared */
   SampleGradient g_front = SampleGradient(vec3(0.0), false);
   vec4 result = vec4(0.0);
-  int max_segments = int(params.viewport.w);
+  int max_segments = int(params.max_segments);
   for (int i = 0; i < max_segments; i++) {
     t_back = min(t_back, t_end);
     vec3 p_back = object_point(ray, t_back);
@@ -81,7 +81,7 @@ void main()
     vec4 segment = ray_segment(ray, p_front, p_back, s_front, s_back, t_back - t_front,
                                g_front, g_back);
     result += (1.0 - result.a) * segment;
-    if (result.a >= params.viewport.z || t_back >= t_end) {
+    if (result.a >= params.early_termination_alpha || t_back >= t_end) {
       break;
     }
     t_front = t_back;

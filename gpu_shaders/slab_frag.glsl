@@ -8,8 +8,8 @@ void main()
   vec2 interval = box_interval(ray);
   float t_end = min(interval.y, scene_distance(ray));
 
-  float q_front = params.slab_range.x - float(slab_index) * params.slab_range.y;
-  float q_back = q_front + params.slab_range.y;
+  float q_front = params.slab_far_front - float(slab_index) * params.slab_spacing;
+  float q_back = q_front + params.slab_spacing;
   vec3 origin = (params.world_to_object * vec4(ray.origin, 1.0)).xyz;
   vec3 direction = mat3(params.world_to_object) * ray.direction;
   float q_origin = dot(params.slab_plane.xyz, origin) + params.slab_plane.w;

@@ -1,16 +1,9 @@
 /* Rays, box clipping, scene depth and the per-segment emission-absorption integral for the
  * three classifications. Premultiplied colour everywhere, front to back within a segment. */
 
-#define PRE_CLASSIFIED 0
-#define POST_CLASSIFIED 1
-#define PRE_INTEGRATED 2
-
-#define MODE_DVR 0
-#define MODE_ISOSURFACES 1
-#define MODE_MIXED 2
-#define USES_GRADIENT (SHADING || MODE != MODE_DVR)
-/* Gradients are central differences of the scalar texture (gradient.glsl). */
-#define USES_SCALAR (CLASSIFICATION != PRE_CLASSIFIED || USES_GRADIENT)
+/* The enum ordinals (PRE_CLASSIFIED.., MODE_DVR..), the variant's CLASSIFICATION, MODE,
+ * SHADING, SPLIT_SEGMENTS, USES_GRADIENT and USES_SCALAR are defined by
+ * gpu_shaders/variants.py, and so is struct VolumeParams. */
 
 const float INFINITE_DISTANCE = 1e30;
 
@@ -23,13 +16,13 @@ struct Ray {
 
 Ray pixel_ray()
 {
-  vec2 ndc = gl_FragCoord.xy / params.viewport.xy * 2.0 - 1.0;
+  vec2 ndc = gl_FragCoord.xy / vec2(params.viewport_width, params.viewport_height) * 2.0 - 1.0;
   vec4 near_point = params.inverse_view_projection * vec4(ndc, -1.0, 1.0);
   vec4 far_point = params.inverse_view_projection * vec4(ndc, 1.0, 1.0);
   near_point /= near_point.w;
   far_point /= far_point.w;
   Ray ray;
-  ray.origin = (params.camera_position.w > 0.5) ? params.camera_position.xyz : near_point.xyz;
+  ray.origin = (params.perspective > 0.5) ? params.eye.xyz : near_point.xyz;
   ray.direction = normalize(far_point.xyz - near_point.xyz);
   ray.t_near = dot(near_point.xyz - ray.origin, ray.direction);
   ray.t_far = dot(far_point.xyz - ray.origin, ray.direction);
@@ -43,7 +36,7 @@ float scene_distance(Ray ray)
   if (depth >= 1.0) {
     return INFINITE_DISTANCE;
   }
-  vec2 ndc = gl_FragCoord.xy / params.viewport.xy * 2.0 - 1.0;
+  vec2 ndc = gl_FragCoord.xy / vec2(params.viewport_width, params.viewport_height) * 2.0 - 1.0;
   vec4 point = params.inverse_view_projection * vec4(ndc, depth * 2.0 - 1.0, 1.0);
   return dot(point.xyz / point.w - ray.origin, ray.direction);
 }
@@ -123,7 +116,7 @@ vec4 homogeneous_segment(vec3 emission, float tau, float length)
 /* Table lookup at texel centres: x = back scalar, y = front scalar, layer = length index. */
 vec4 table_fetch(float sf, float sb, float layer)
 {
-  float n = params.table_lengths.z;
+  float n = params.table_size;
   vec2 uv = (vec2(sb, sf) * (n - 1.0) + 0.5) / n;
   return texture(preintegration_table, vec3(uv, layer));
 }
@@ -137,9 +130,9 @@ vec4 table_fetch(float sf, float sb, float layer)
  * GPU or llvmpipe pays for both sides of its branch. */
 vec4 preintegrated_segment(float sf, float sb, float length)
 {
-  float layer = clamp(floor((length - params.table_lengths.x) / params.table_lengths.y + 0.5),
-                      0.0, params.segment.z - 1.0);
-  float layer_length = params.table_lengths.x + layer * params.table_lengths.y;
+  float layer = clamp(floor((length - params.table_first_length) / params.table_layer_spacing + 0.5),
+                      0.0, params.table_layers - 1.0);
+  float layer_length = params.table_first_length + layer * params.table_layer_spacing;
   return rescale_segment(table_fetch(sf, sb, layer), length / layer_length);
 }
 #  else
@@ -147,14 +140,14 @@ vec4 preintegrated_segment(float sf, float sb, float length)
  * rescaled to the exact length by the partial-segment rule, blended linearly. */
 vec4 preintegrated_segment(float sf, float sb, float length)
 {
-  float layers = params.segment.z;
-  float position = clamp((length - params.table_lengths.x) / params.table_lengths.y, 0.0,
+  float layers = params.table_layers;
+  float position = clamp((length - params.table_first_length) / params.table_layer_spacing, 0.0,
                          layers - 1.0);
   float lower = floor(position);
   float upper = min(lower + 1.0, layers - 1.0);
   float blend = position - lower;
-  float lower_length = params.table_lengths.x + lower * params.table_lengths.y;
-  float upper_length = params.table_lengths.x + upper * params.table_lengths.y;
+  float lower_length = params.table_first_length + lower * params.table_layer_spacing;
+  float upper_length = params.table_first_length + upper * params.table_layer_spacing;
   vec4 a = rescale_segment(table_fetch(sf, sb, lower), length / lower_length);
   if (blend <= 0.0) {
     return a;
@@ -215,13 +208,13 @@ float lighting_factor(vec3 gradient, Ray ray)
   }
   vec3 normal = -gradient / magnitude;
   vec3 to_eye = -ray.direction;
-  if (params.flags.x > 0.5 && dot(normal, to_eye) < 0.0) {
+  if (params.two_sided > 0.5 && dot(normal, to_eye) < 0.0) {
     normal = -normal;
   }
-  vec3 to_light = (params.light.w > 0.5) ? to_eye : params.light.xyz;
+  vec3 to_light = (params.headlight > 0.5) ? to_eye : params.light_direction.xyz;
   vec3 halfway = normalize(to_light + to_eye);
-  return params.lighting.x + params.lighting.y * max(dot(normal, to_light), 0.0) +
-         params.lighting.z * pow(max(dot(normal, halfway), 0.0), params.lighting.w);
+  return params.ambient + params.diffuse * max(dot(normal, to_light), 0.0) +
+         params.specular * pow(max(dot(normal, halfway), 0.0), params.shininess);
 }
 #endif
 
@@ -271,7 +264,7 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
 #else
   /* Nearest texel: a hit/miss decision must not be blended. Consecutive segments share
    * their sample, so the closed-front/open-back rule of the table hits a surface once. */
-  float n = params.flags.y;
+  float n = params.iso_table_size;
   ivec2 texel = ivec2(floor(vec2(sb, sf) * (n - 1.0) + 0.5));
   vec4 surface = texelFetch(iso_table, texel, 0);
   if (surface.a <= 0.0) {

@@ -24,6 +24,7 @@ import numpy as np
 from ..core import preintegration
 from ..core.render_plan import TableLengths
 from ..core.table_cache import EDIT_SETTLE_SECONDS, TableKey, baker
+from ..gpu_shaders.variants import VolumeVariant
 from .textures import float_texture, table_stack_texture, table_texture, volume_texture
 
 
@@ -50,11 +51,6 @@ def scalar_format(table_size, gradients=False):
     few bits where the field varies slowly, so a scalar texture that gradients are taken
     from is R32F."""
     return "R16F" if table_size <= 256 and not gradients else "R32F"
-
-
-def uses_gradients(settings, mode):
-    """Volume shading (not in isosurface mode) and isosurfaces light with the gradient."""
-    return settings.shaded or mode != "DVR"
 
 
 def transfer_function_texture(tf, samples=TRANSFER_FUNCTION_SAMPLES):
@@ -206,34 +202,32 @@ class VolumeTextures:
         under (the datablock's ``name_full``)."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
-        classification = settings.classification
-        mode = settings.drawn_mode
-        voxels = data.scalar.size
+        variant = VolumeVariant.of(settings, plan)
+        needed = variant.textures()      # exactly what the variant binds
         started = None
-        if mode != "ISOSURFACES" and classification == "PRE_INTEGRATED":
+        if "table" in needed:
             self._pending_request = self._table_request(tf, settings, plan)
             started = self._start_table(tf, settings, plan, owner, interactive)
-        if classification == "PRE_CLASSIFIED" and mode != "ISOSURFACES":
+        if "classified" in needed:
             self._refresh("classified", (data.key, tf.digest()),
-                          lambda: classified_texture(data.scalar, tf), voxels * 16)
-        self._update_scalar(data, settings, classification, mode)
-        if mode != "DVR":
+                          lambda: classified_texture(data.scalar, tf), data.scalar.size * 16)
+        self._update_scalar(data, variant)
+        if "iso" in needed:
             key = (settings.isosurfaces, self.iso_table_size)
             self._refresh("iso", key,
                           lambda: iso_textures(settings.isosurfaces, self.iso_table_size),
                           self.iso_table_size ** 2 * 20)
-        if classification == "POST_CLASSIFIED" and mode != "ISOSURFACES":
+        if "transfer_function" in needed:
             self._refresh("transfer_function", tf.digest(),
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
         if started is not None:
             self._finish_table(started, owner)
-            self._update_scalar(data, settings, classification, mode)   # may need R32F now
+            self._update_scalar(data, variant)   # the chosen table size may need R32F
         return self
 
-    def _update_scalar(self, data, settings, classification, mode):
-        gradients = uses_gradients(settings, mode)
-        if classification != "PRE_CLASSIFIED" or gradients:
-            fmt = scalar_format(self.table_size, gradients)
+    def _update_scalar(self, data, variant):
+        if variant.uses_scalar:
+            fmt = scalar_format(self.table_size, variant.uses_gradient)
             self._refresh("scalar", (data.key, fmt),
                           lambda: volume_texture(data.scalar, format=fmt),
                           data.scalar.size * (2 if fmt == "R16F" else 4))

@@ -28,11 +28,13 @@ def test_bad_values_are_refused_with_the_field_named(field, value):
 
 
 def test_split_and_length_rule():
-    assert VolumeSettings().splits and VolumeSettings().length_rule == "nearest"
-    for other in (dict(split_segments=False), dict(ray_samples="RAY"),
-                  dict(technique="VIEW_SLABS"), dict(classification="POST_CLASSIFIED")):
-        assert not VolumeSettings(**other).splits
-        assert VolumeSettings(**other).length_rule == "ratio"
+    split = VolumeSettings(split_segments=True)
+    assert split.splits and split.length_rule == "nearest"
+    assert not VolumeSettings().splits                   # off by default
+    for other in (dict(ray_samples="RAY"), dict(technique="VIEW_SLABS"),
+                  dict(classification="POST_CLASSIFIED")):
+        assert not VolumeSettings(split_segments=True, **other).splits
+        assert VolumeSettings(split_segments=True, **other).length_rule == "ratio"
 
 
 def test_drawn_mode_without_surfaces():

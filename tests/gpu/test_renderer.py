@@ -188,8 +188,8 @@ def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
     ramp, about 15 slabs across. Where samples lie on the planes through voxel centres —
     object-aligned slabs (the paper's setting) and the ray caster's default voxel-plane
     sampling — pre-integrated at 1 sample per voxel is at least as close to the reference as
-    post-classified at 4 per voxel (RMSE measured 2.70e-3 slabs, 6.95e-4 ray caster with its
-    midpoint split, vs 3.43e-3). Samples off those
+    post-classified at 4 per voxel (RMSE measured 2.70e-3 slabs and ray caster, 6.95e-4 ray
+    caster with its midpoint split, vs 3.43e-3). Samples off those
     planes (view-aligned slabs, fixed-step rays) meet trilinear kinks between samples, which
     pre-integration's linear-scalar assumption cannot see: there pre-integration at 1 per
     voxel halves the error of post-classification at 1 per voxel (measured 1.2e-2 vs 2.4e-2)
@@ -416,7 +416,7 @@ def test_midpoint_split_cuts_the_linear_scalar_error(addon, rotation, mode, boun
     obj.rotation_euler = rotation
     rh.place_camera((0.3, -4.5, 0.8), lens=50)
     _set(obj, "RAYCAST", "PRE_INTEGRATED", 1.0)
-    assert obj.data.piv.ray_samples == "VOXEL_PLANES" and obj.data.piv.split_segments
+    assert obj.data.piv.ray_samples == "VOXEL_PLANES" and not obj.data.piv.split_segments
     errors, reference = {}, None
     for split in (False, True):
         obj.data.piv.split_segments = split

@@ -1,0 +1,212 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What a volume shader variant is, in one place (docs/design.md §5).
+
+A :class:`VolumeVariant` (technique, classification, mode, shading, split) yields its GLSL
+defines (the enum ordinals included, so GLSL never writes them), its samplers with their
+bindings, and the textures ``renderer.resources`` must build for it. Features are small
+pieces (``SAMPLERS`` says which variants need which texture), the way Blender's own
+``workbench_volume_info.hh`` composes its variants.
+
+The uniform block is generated too: ``PARAMS`` lists every field by name, ``glsl_struct``
+writes the GLSL ``struct VolumeParams`` from that list and ``pack`` fills a float32 array by
+name. Only ``mat4``, ``vec4`` and runs of four ``float``s are allowed, so every field sits at
+the same offset under std140 and under Metal/Vulkan rules (no vec3, no implicit padding);
+``check_layout`` enforces it.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.volume_settings import CLASSIFICATIONS, MODES, TECHNIQUES
+
+# ------------------------------------------------------------------ the uniform block
+
+# (GLSL type, name, meaning); lengths are world units along the view ray.
+PARAMS = (
+    ("mat4", "inverse_view_projection", "clip -> world, for per-pixel rays and scene depth"),
+    ("mat4", "world_to_object", "world -> the volume's box space"),
+    ("vec4", "eye", "xyz: world position of the eye (w unused)"),
+    ("vec4", "box_min", "xyz: box corner, box space (w unused)"),
+    ("vec4", "box_size", "xyz: box size, box space (w unused)"),
+    ("vec4", "slab_plane", "box-space plane q(p) = dot(xyz, p) + w, |grad q| = 1 world unit"),
+    ("vec4", "light_direction", "xyz: world direction toward the light (w unused)"),
+    ("float", "viewport_width", "target width in pixels"),
+    ("float", "viewport_height", "target height in pixels"),
+    ("float", "perspective", "1 perspective, 0 orthographic"),
+    ("float", "early_termination_alpha", "the ray caster stops past this opacity"),
+    ("float", "max_segments", "the ray caster's loop bound"),
+    ("float", "segment_length", "nominal segment length d"),
+    ("float", "jitter", "1: offset each pixel's first segment"),
+    ("float", "table_layers", "layers of the pre-integration table stack"),
+    ("float", "table_first_length", "segment length of layer 0"),
+    ("float", "table_layer_spacing", "length step between layers (1 with one layer)"),
+    ("float", "table_size", "entries N per table axis"),
+    ("float", "iso_table_size", "entries per axis of the isosurface table"),
+    ("float", "slab_far_front", "q of the farthest slab's front plane"),
+    ("float", "slab_spacing", "slab spacing in q units (0: fixed ray steps)"),
+    ("float", "slab_count", "slabs drawn"),
+    ("float", "two_sided", "1: normals face the viewer"),
+    ("float", "ambient", "Blinn-Phong ambient weight"),
+    ("float", "diffuse", "Blinn-Phong diffuse weight"),
+    ("float", "specular", "Blinn-Phong specular weight"),
+    ("float", "shininess", "Blinn-Phong exponent"),
+    ("float", "headlight", "1: the light is at the eye (light_direction unused)"),
+    ("float", "pad0", "(std140 row fill)"),
+    ("float", "pad1", "(std140 row fill)"),
+    ("float", "pad2", "(std140 row fill)"),
+)
+_FLOATS = {"mat4": 16, "vec4": 4, "float": 1}
+
+
+def check_layout(fields=PARAMS):
+    """{name: (offset in floats, size)}; raises ValueError unless every field is a mat4, a
+    vec4 or one of a run of four floats starting on a 16-byte row (then std140 and the
+    tighter Metal/Vulkan rules agree and nothing is padded implicitly)."""
+    offsets, offset, run = {}, 0, 0
+    for glsl_type, name, _meaning in fields:
+        if glsl_type not in _FLOATS:
+            raise ValueError(f"{name}: {glsl_type} is not allowed in the uniform block")
+        if glsl_type != "float" and run % 4:
+            raise ValueError(f"{name}: a {glsl_type} after {run % 4} floats is padded")
+        run = run + 1 if glsl_type == "float" else 0
+        if offset % (4 if glsl_type != "float" else 1):
+            raise ValueError(f"{name}: offset {offset} is not aligned")
+        if name in offsets:
+            raise ValueError(f"{name}: twice in the uniform block")
+        offsets[name] = (offset, _FLOATS[glsl_type])
+        offset += _FLOATS[glsl_type]
+    if offset % 4:
+        raise ValueError(f"the uniform block ends mid-row ({offset} floats)")
+    return offsets
+
+
+OFFSETS = check_layout()
+PARAMS_FLOATS = sum(size for _offset, size in OFFSETS.values())
+
+
+def glsl_struct(fields=PARAMS):
+    """The GLSL declaration of ``struct VolumeParams`` (typedef source of every volume shader)."""
+    lines = ["/* Generated from gpu_shaders/variants.PARAMS: edit the field list there. */",
+             "struct VolumeParams {"]
+    lines += [f"  {glsl_type} {name}; /* {meaning} */" for glsl_type, name, meaning in fields]
+    lines.append("};")
+    return "\n".join(lines) + "\n"
+
+
+def pack(**values):
+    """The uniform block as float32, every field given by name (matrices row-major numpy
+    4x4, written column-major as GLSL reads them; vec4 from up to 4 numbers, the rest 0)."""
+    missing = {name for _t, name, _m in PARAMS if not name.startswith("pad")} - set(values)
+    unknown = set(values) - set(OFFSETS)
+    if missing or unknown:
+        raise ValueError(f"uniform block: missing {sorted(missing)}, unknown {sorted(unknown)}")
+    block = np.zeros(PARAMS_FLOATS, dtype=np.float32)
+    for glsl_type, name, _meaning in PARAMS:
+        if name not in values:
+            continue
+        offset, size = OFFSETS[name]
+        value = values[name]
+        if glsl_type == "mat4":
+            block[offset:offset + 16] = np.asarray(value, dtype=np.float32).T.ravel()
+        elif glsl_type == "vec4":
+            flat = np.asarray(value, dtype=np.float32).ravel()
+            if flat.size > 4:
+                raise ValueError(f"{name}: {flat.size} values for a vec4")
+            block[offset:offset + flat.size] = flat
+        else:
+            block[offset] = float(value)
+    return block
+
+
+# ------------------------------------------------------------------ variants
+
+@dataclass(frozen=True)
+class Sampler:
+    slot: int
+    glsl_type: str
+    name: str          # the GLSL sampler
+    texture: str       # the renderer.resources.VolumeTextures attribute (None: scene depth)
+    part: int = None   # index into a tuple-valued texture attribute
+
+
+@dataclass(frozen=True)
+class VolumeVariant:
+    technique: str
+    classification: str
+    mode: str = "DVR"
+    shading: bool = False
+    split: bool = False
+
+    def __post_init__(self):
+        for name, value, allowed in (("technique", self.technique, TECHNIQUES),
+                                     ("classification", self.classification, CLASSIFICATIONS),
+                                     ("mode", self.mode, MODES)):
+            if value not in allowed:
+                raise ValueError(f"unknown {name} {value!r}; expected one of {allowed}")
+        # Features that cannot apply are switched off, so equal pictures share one program.
+        object.__setattr__(self, "shading", bool(self.shading) and self.mode != "ISOSURFACES")
+        object.__setattr__(self, "split", bool(self.split) and self.technique == "RAYCAST"
+                           and self.classifies("PRE_INTEGRATED"))
+
+    @classmethod
+    def of(cls, settings, plan):
+        """The variant drawing ``settings`` (a VolumeSettings) with ``plan`` (a FramePlan)."""
+        return cls(settings.technique, settings.classification, settings.drawn_mode,
+                   settings.shaded, plan.split)
+
+    def classifies(self, classification):
+        """Whether the volume part is drawn with ``classification``."""
+        return self.classification == classification and self.mode != "ISOSURFACES"
+
+    @property
+    def uses_gradient(self):
+        return self.shading or self.mode != "DVR"
+
+    @property
+    def uses_scalar(self):
+        # gradients are central differences of the scalar texture (gradient.glsl)
+        return self.classification != "PRE_CLASSIFIED" or self.uses_gradient
+
+    @property
+    def fragment_body(self):
+        """Both slab stacks share one fragment program; only their plane function differs."""
+        return "raycast_frag" if self.technique == "RAYCAST" else "slab_frag"
+
+    @property
+    def cache_key(self):
+        return ("volume", self.fragment_body, self.classification, self.mode, self.shading,
+                self.split)
+
+    def defines(self):
+        """GLSL defines, the enum ordinals among them (GLSL never writes them itself)."""
+        defines = {name: str(index) for index, name in enumerate(CLASSIFICATIONS)}
+        defines.update({f"MODE_{name}": str(index) for index, name in enumerate(MODES)})
+        defines.update(CLASSIFICATION=str(CLASSIFICATIONS.index(self.classification)),
+                       MODE=str(MODES.index(self.mode)), SHADING=str(int(self.shading)),
+                       SPLIT_SEGMENTS=str(int(self.split)),
+                       USES_GRADIENT=str(int(self.uses_gradient)),
+                       USES_SCALAR=str(int(self.uses_scalar)))
+        return defines
+
+    def samplers(self):
+        return tuple(sampler for sampler, needed in _SAMPLERS if needed(self))
+
+    def textures(self):
+        """The VolumeTextures attributes this variant binds (what resources must build)."""
+        return {sampler.texture for sampler in self.samplers() if sampler.texture}
+
+
+# Which variants need which sampler: the one feature table.
+_SAMPLERS = (
+    (Sampler(0, "DEPTH_2D", "scene_depth", None), lambda v: True),
+    (Sampler(1, "FLOAT_3D", "volume_texture", "scalar"), lambda v: v.uses_scalar),
+    (Sampler(2, "FLOAT_3D", "classified_volume", "classified"),
+     lambda v: v.classifies("PRE_CLASSIFIED")),
+    (Sampler(2, "FLOAT_2D_ARRAY", "preintegration_table", "table"),
+     lambda v: v.classifies("PRE_INTEGRATED")),
+    (Sampler(2, "FLOAT_2D", "transfer_function", "transfer_function"),
+     lambda v: v.classifies("POST_CLASSIFIED")),
+    (Sampler(4, "FLOAT_2D", "iso_table", "iso", 0), lambda v: v.mode != "DVR"),
+    (Sampler(5, "FLOAT_2D", "iso_weight", "iso", 1), lambda v: v.mode != "DVR"),
+)
