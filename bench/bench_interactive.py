@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Interactive-speed benchmark at the default settings (``make bench``; not a pass/fail test).
 
 What an artist meets, measured through the add-on itself:

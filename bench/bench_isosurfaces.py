@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Isosurface benchmark: frame time against the number of isosurfaces.
 
 The paper's claim (§5.3): with an isosurface table the cost does not depend on the number of

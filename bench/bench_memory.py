@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Memory benchmark (docs/design.md §9): peak process memory and times of a large shaded volume.
 
 In a fresh process per run (peak memory is per process) it builds an n³ float32 field (a

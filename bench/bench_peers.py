@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Peer benchmark (docs/design.md §8): the add-on beside Cycles and EEVEE, speed against error.
 
 One process renders each scene with every renderer a user would choose between, on the same

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Renderer benchmark (docs/design.md §8): frame time against error.
 
 For each volume size (16³, 64³, 256³) × technique × classification × sampling rate

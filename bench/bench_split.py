@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """The ray caster's midpoint split, side by side (docs/design.md §5, §8).
 
 The ray caster (``technique = RAYCAST``, ``ray_samples = VOXEL_PLANES``, pre-integrated) can

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Benchmark of the pre-integration tables (``make bench``; not a pass/fail test).
 
 Prints median wall times of several repeats beside the paper's figures for a 256^2 table

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """`make bench`: every benchmark of ``BENCHMARKS`` in its own process, then where the outputs
 went. Each is skipped with ``--skip-<name>``.
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """bpy-free numpy core of Pre-Integrated Volumes.
 
 Nothing in this package may import ``bpy`` or ``gpu``: it carries the math (transfer

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """bpy-free camera shared by the CPU reference renderer and the GPU renderer.
 
 Conventions (OpenGL, the same as Blender's ``matrix_world.inverted()`` /

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """EXR export/import of pre-integration tables (OpenEXR 3.x Python API), bpy-free.
 
 Image layout: one RGBA scanline image of ``size x size`` pixels, pixel ``(x = i_b, y = i_f)``

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Procedural scalar fields and test transfer functions (numpy only, deterministic).
 
 Every field is a float32 array indexed ``[x, y, z]`` with values in [0, 1], sampled at voxel

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Isosurface tables (paper §5.3), bpy-free numpy.
 
 ``build_iso_table(isovalues, colours, opacities, size)`` answers, for every ray segment with

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Image error metrics for renderer-vs-reference comparisons (docs/design.md §8).
 
 Inputs are premultiplied, scene-linear images ``(H, W, 4)`` RGBA or ``(H, W, 3)`` RGB (the

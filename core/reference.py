@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """CPU reference renderer: the converged emission-absorption integral, in numpy.
 
 What it computes

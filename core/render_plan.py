@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Per-frame geometry of the three GPU techniques, bpy-free so it is testable with numpy.
 
 Every technique integrates the same emission–absorption model along each pixel's ray; they

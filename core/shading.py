@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Shading model shared by the CPU reference renderer and the GPU renderer, bpy-free.
 
 Everything here is the *binding* definition of lighting in this project: the GPU shaders

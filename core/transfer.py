@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Transfer functions built from ColorRamp stops (bpy-free).
 
 A :class:`TransferFunction` is a *piecewise-linear* function of the scalar ``s`` in [0, 1],

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Writing a dense float grid as an OpenVDB file (``.vdb``), uncompressed, with numpy only.
 
 OpenVDB's own writer (``openvdb.write``) compresses every 8³ leaf with Blosc and holds the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """A scalar voxel grid placed in the world, sampled like a GL 3D texture.
 
 Conventions (docs/design.md §2):

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later */
 /* The scalar field's gradient, computed from the scalar texture itself (no gradient texture).
  *
  * It is exactly the gradient of core.shading: per-voxel central differences (one-sided on the

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later */
 /* Pre-integrated ray caster: segments front to back from the box entry, the last one
  * shortened to the exit (or the scene depth), early termination. Segments are either a fixed
  * length d, or end where the ray crosses the voxel-centre planes of one object axis

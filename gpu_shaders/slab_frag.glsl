@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later */
 /* One slab of a slab stack (object-aligned or view-aligned; they differ only in the plane
  * function). The pixel's ray is cut by the slab's front and back planes, clipped to the box and
  * the scene depth, and the segment between the two cut points is integrated: sf on the front

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later */
 /* Red = the volume at data coordinates (uv, slice_depth); green/blue echo uv for orientation
  * checks. */
 void main()

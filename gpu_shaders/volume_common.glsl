@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later */
 /* Rays, box clipping, scene depth and the per-segment emission-absorption integral for the
  * three classifications. Premultiplied colour everywhere, front to back within a segment. */
 

@@ -1,3 +1,4 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later */
 /* A screen-space rectangle bounding the volume's projection: every pixel whose ray may hit the
  * box runs the fragment shader once per draw (slab techniques draw one instance per slab,
  * farthest first, so over-blending composites back to front). */

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Shared fixtures. Tests run inside the ``bpy`` module (Blender as a Python module) in
 background mode; GPU tests get their context through a render engine (see gpu_harness).
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Build the extension zip with Blender's own tool, and run scripts in a fresh Blender
 (bpy) process whose user resources are a temporary directory."""
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Run a function with a live GPU context in background mode.
 
 Outside a RenderEngine, ``gpu`` drawing raises "not available in background mode". A tiny

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Import the repository root as the add-on package ``preintegrated_volumes``.
 
 The checkout folder can have any name (CI clones into ``x``), so the package is loaded from

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """`make demo`: build the demo scene and render it with PIV_RENDER in background mode."""
 
 import argparse

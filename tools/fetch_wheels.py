@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Download the wheels that blender_manifest.toml lists into ./wheels (git-ignored).
 
 Each wheel file name says which distribution, version, Python tag, ABI and platform it is, so

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Scene set-up shared by renderer tests and benchmarks: a volume from an array, a camera, a
 render through PIV_RENDER, and the CPU reference of the same view. Needs the add-on loaded
 as ``preintegrated_volumes`` (tools/addon_loader.py) and registered."""

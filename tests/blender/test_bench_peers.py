@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """The peer benchmark's plumbing (bench/bench_peers.py), not its timings: the scene builder,
 one Cycles render read back as linear float, and the error against the CPU reference.
 

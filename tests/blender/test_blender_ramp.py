@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Blender ColorRamp -> core TransferFunction: what Blender evaluates is what gets
 pre-integrated, for every interpolation and colour mode."""
 

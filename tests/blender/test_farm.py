@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """What a TD does, in fresh processes with the installed extension: save a scene, reopen it,
 copy the project folder to another place with a fresh user directory and render there; a
 missing file fails the render with a non-zero exit; the README's scripts run as copied;

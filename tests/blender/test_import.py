@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """File > Import > Volume for Pre-Integrated Rendering (operators/import_volume.py).
 
 Every importer on small generated files: the voxels that come back through the renderer's

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """blender/settings.snapshot: the one place that reads a volume's ``piv`` for drawing."""
 
 import dataclasses

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """N-panel and volume operators: the panel draws for every mode (property names checked
 against RNA), the operators change what they say and nothing else, bake/export match the
 core tables, and a saved .blend renders identically after reopening."""

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """core.vdb_file, the numpy VDB writer, against Blender's bundled OpenVDB: every file it writes
 must read back bit for bit with the tree, statistics and transform that
 ``FloatGrid.copyFromArray`` (tolerance 0) and ``createLinearTransform`` give, and Blender must

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Users' paths end to end on real data: a Mantaflow cache imported as a sequence and as a
 fluid domain, grids with rotated or mirrored transforms, the grid/range rule, missing data
 at render time, table Images and generated files across saving. Pixels are compared with

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Stand-in transfer functions and transforms shared by the bpy-free core tests."""
 
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Camera conventions shared by the CPU reference and the GPU renderer (bpy-free)."""
 
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Tests for core.exr: bit-exact EXR round trip of pre-integration tables with metadata."""
 
 import numpy as np

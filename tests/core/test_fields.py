@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Procedural fields and the random high-frequency ramp (bpy-free)."""
 
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Tests for core.isotable: first isosurface crossed per segment (paper §5.3), bpy-free."""
 
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """The layer rule of docs/design.md §1, read from the source (no bpy needed): core ←
 Blender data ← GPU renderer ← front; nothing imports a higher layer, ``core`` imports no
 Blender module and ``api.py`` does not import the renderer."""
@@ -85,3 +86,13 @@ def test_core_tests_run_with_numpy_alone(tmp_path):
         env={**__import__("os").environ, "PYTHONPATH": str(tmp_path)}, timeout=600)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     assert " passed" in result.stdout and "skipped" not in result.stdout.splitlines()[-1]
+
+
+def test_every_source_file_says_its_licence():
+    missing = [str(path.relative_to(ROOT)) for folder in ("core", "blender", "renderer",
+                                                          "gpu_shaders", "operators", "ui",
+                                                          "bench", "tools", "tests")
+               for path in sorted((ROOT / folder).rglob("*"))
+               if path.suffix in (".py", ".glsl") and "__pycache__" not in path.parts
+               and "SPDX-License-Identifier: GPL-3.0-or-later" not in path.read_text()[:300]]
+    assert not missing, missing

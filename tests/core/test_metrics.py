@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Error metrics (bpy-free; colour-science for CIEDE2000)."""
 
 import warnings

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Tests for core.preintegration: exact and integral tables, hard cases, local updates and
 varying segment lengths (bpy-free).  Tolerances are stated at each assertion."""
 

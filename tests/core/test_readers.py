@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Volume file readers (bpy-free): .npy, RAW, NRRD/NHDR, data range, downsampling.
 
 Every file is generated here in ``tmp_path`` with hand-written headers. The reference array

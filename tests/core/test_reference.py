@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """VolumeGrid sampling and the CPU reference renderer (bpy-free).
 
 Closed forms (Beer–Lambert boxes) are checked to 1e-4, convergence on halving the default

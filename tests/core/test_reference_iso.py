@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Reference renderer: isosurfaces, shaded DVR and mixed mode (bpy-free).
 
 Closed forms (opaque head-on surface, nested semi-transparent layers, DVR slab with a

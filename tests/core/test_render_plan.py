@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Per-frame geometry (core/render_plan.py), bpy-free: camera-independent table ranges and
 the ray caster's midpoint split."""
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """core.shading: gradients, normals and the Blinn-Phong factor (bpy-free).
 
 Exact rules are checked exactly (to float32/float64 rounding): central differences inside,

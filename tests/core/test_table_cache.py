@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Tests for core.table_cache: one cache of table stacks, local updates, and the baking
 thread that keeps bakes off the draw path (bpy-free). Tables are compared bit for bit."""
 

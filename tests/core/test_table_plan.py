@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Tests for core.table_plan: table size and layer count chosen by measured error and bake
 cost (bpy-free). Tolerances are stated at each assertion."""
 

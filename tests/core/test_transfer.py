@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Tests for core.transfer: ColorRamp -> piecewise-linear transfer function (bpy-free)."""
 
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """core.volume_settings: the frozen drawing settings (bpy-free)."""
 
 import dataclasses

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Farm-style rendering: the installed extension renders a saved .blend in a fresh
 background process, the way `blender -b scene.blend -f 1` does (this machine has the bpy
 module, not the blender binary; the code path after start-up is the same)."""

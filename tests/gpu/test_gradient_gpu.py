@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """The shaders' gradient (gpu_shaders/gradient.glsl: central differences of the scalar
 texture, no gradient texture) against the binding CPU definition, core.shading.gradient_grid
 interpolated with trilinear_clamped, and a shaded render against the CPU reference where the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Isosurfaces, lighting and mixed mode on the GPU (through PIV_RENDER): analytic cases
 (sphere distance field, Lambert profile, nested transparent shells, surfaces on slices) and
 comparisons with the CPU reference of the same model."""

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """GPU renderer through PIV_RENDER (Mesa llvmpipe without a GPU) against closed forms and
 the CPU reference renderer. Thresholds are stated per test; measured values are in the
 comments so a regression shows how far it moved."""

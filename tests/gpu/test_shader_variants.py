@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """gpu_shaders/variants.py: one description of a shader variant gives its defines, samplers
 and textures; the uniform block is generated from one named field list."""
 

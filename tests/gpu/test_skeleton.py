@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Extension skeleton: bpy-free core, registration round trip, the render engine's GPU path,
 3D texture conventions, and the built extension installing into Blender."""
 
