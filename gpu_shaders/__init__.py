@@ -99,8 +99,7 @@ def volume_shader(variant):
             info.sampler(sampler.slot, sampler.glsl_type, sampler.name)
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("volume_vert"))
-        parts = (["volume_axes"] + (["gradient"] if variant.uses_gradient else [])
-                 + ["volume_common", body])
+        parts = variant.fragment_sources()
         info.fragment_source("\n".join(source(name) for name in parts))
         return gpu.shader.create_from_info(info)
 

@@ -173,6 +173,12 @@ class VolumeVariant:
         """Both slab stacks share one fragment program; only their plane function differs."""
         return "raycast_frag" if self.technique == "RAYCAST" else "slab_frag"
 
+    def fragment_sources(self):
+        """The GLSL files of the fragment program, each after those it requires."""
+        return (["volume_axes", "rays", "segment_math"]
+                + (["gradient"] if self.uses_gradient else [])
+                + ["classification", "lighting", "segment", self.fragment_body])
+
     @property
     def cache_key(self):
         return ("volume", self.fragment_body, self.classification, self.mode, self.shading,

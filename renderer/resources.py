@@ -134,6 +134,12 @@ class VolumeTextures:
         """Final renders: choose the stack and start its bake; returns what
         ``_finish_table`` waits for. The viewport: whatever is ready now (see module)."""
         request = self._table_request(tf, settings, plan)
+        digest = tf.digest()
+        now = clock()
+        if digest != self.last_digest:   # an edit (after any frame, final or not)
+            if self.last_digest is not None:
+                self.last_change = now
+            self.last_digest = digest
         if not interactive:
             # The worker chooses and bakes while this thread uploads the other textures.
             choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
@@ -143,12 +149,6 @@ class VolumeTextures:
                 if stack is not None:
                     return key, stack, choice
             return None, baker.submit(owner, *request), None
-        digest = tf.digest()
-        now = clock()
-        if digest != self.last_digest:
-            if self.last_digest is not None:
-                self.last_change = now
-            self.last_digest = digest
         choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
         if choice is not None:
             key = TableKey.of(tf, choice.size, request[4], choice.lengths)

@@ -334,6 +334,9 @@ def test_viewport_never_waits_for_a_bake_and_a_camera_change_bakes_nothing(addon
     from mathutils import Matrix
     now = [100.0]
     monkeypatch.setattr(resources, "clock", lambda: now[0])
+    # a settle delay no loaded machine outruns: the exact bake must still be pending after
+    # each draw of the drag (wait_idle below makes it due at once)
+    monkeypatch.setattr(resources, "EDIT_SETTLE_SECONDS", 30.0)
     obj = rh.add_volume(np.linspace(0, 1, 512, dtype=np.float32).reshape(8, 8, 8),
                         voxel_size=0.25, ramp=rh.linear_ramp((1.0, 0.0, 0.0)), extinction=1.0)
     rh.place_camera((0, 0, 5), lens=50.0)
