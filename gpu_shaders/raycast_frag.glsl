@@ -4,8 +4,8 @@
  * length d, or end where the ray crosses the voxel-centre planes of one object axis
  * (slab_range.y > 0: the planes q = slab_range.x + k * slab_range.y). */
 
-/* Distance to the next voxel-centre plane beyond t (capped at the table stack's longest
- * length, for rays nearly parallel to the planes). */
+/* Distance to the next voxel-centre plane beyond t (capped at the longest length the plan's
+ * table range serves, for rays nearly parallel to the planes). */
 float next_plane_distance(Ray ray, float t, float q_origin, float q_rate)
 {
   float spacing = params.slab_spacing;
@@ -14,10 +14,8 @@ float next_plane_distance(Ray ray, float t, float q_origin, float q_rate)
   /* strictly beyond the current position, robust when t sits on a plane */
   float next = (q_rate > 0.0) ? floor(k + 1e-4) + 1.0 : ceil(k - 1e-4) - 1.0;
   float q_next = params.slab_far_front + next * spacing;
-  float longest = params.table_first_length + (params.table_layers - 1.0) * params.table_layer_spacing;
-#if SPLIT_SEGMENTS
-  longest *= 2.0; /* the stack holds half segments */
-#endif
+  /* whatever the classification, from the plan (not from a table that may be stale) */
+  float longest = params.max_segment_length;
   return min((q_next - q) / q_rate, longest);
 }
 

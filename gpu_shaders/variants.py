@@ -52,7 +52,7 @@ PARAMS = (
     ("float", "specular", "Blinn-Phong specular weight"),
     ("float", "shininess", "Blinn-Phong exponent"),
     ("float", "headlight", "1: the light is at the eye (light_direction unused)"),
-    ("float", "pad0", "(std140 row fill)"),
+    ("float", "max_segment_length", "the ray caster's longest segment (the plan's range)"),
     ("float", "pad1", "(std140 row fill)"),
     ("float", "pad2", "(std140 row fill)"),
 )

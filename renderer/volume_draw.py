@@ -38,7 +38,9 @@ def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitt
         slab_spacing=plan.slab_spacing, slab_count=plan.slab_count,
         two_sided=1.0 if two_sided else 0.0, ambient=ambient, diffuse=diffuse,
         specular=specular, shininess=shininess,
-        headlight=1.0 if light_direction is None else 0.0)
+        headlight=1.0 if light_direction is None else 0.0,
+        # a whole segment: the split ray caster's range holds half segments
+        max_segment_length=plan.table_range[1] * (2.0 if plan.split else 1.0))
 
 
 def draw_volume(textures, settings, camera, object_matrix, scene_depth):

@@ -451,3 +451,23 @@ def test_refused_texture_is_retried_at_half_resolution(addon, monkeypatch):
     assert any("refused" in w for w in scene_draw.FrameStats.warnings)
     assert volume_source.load_object_data(obj).scalar.shape == (8, 8, 8)
     np.testing.assert_allclose(pixels[16, 16, 3], 1 - math.exp(-0.3 * 2.0), atol=1e-4)
+
+
+def test_a_frame_does_not_depend_on_the_settings_drawn_before(addon):
+    """Switching classification and rate back and forth gives the same pixels as drawing the
+    state afresh (a stale table stack once capped the ray caster's segments at its length:
+    RMSE 3e-2 and three times the frame time)."""
+    from preintegrated_volumes.core import fields
+    positions, rgba = fields.random_high_frequency_ramp(seed=0)
+    obj = rh.add_volume(fields.spherical_harmonic(16), voxel_size=1 / 8,
+                        ramp=(positions, rgba), extinction=4.0)
+    rh.place_camera((0.3, -4.5, 0.8))
+    piv = obj.data.piv
+    for classification in ("PRE_CLASSIFIED", "POST_CLASSIFIED"):
+        piv.classification, piv.sampling_rate = classification, 1.0
+        fresh, _ = rh.render(32, 32)
+        piv.classification, piv.sampling_rate = "PRE_INTEGRATED", 4.0
+        rh.render(32, 32)
+        piv.classification, piv.sampling_rate = classification, 1.0
+        again, _ = rh.render(32, 32)
+        np.testing.assert_array_equal(again, fresh)
