@@ -54,16 +54,16 @@ sys.path.insert(0, str(HERE))
 from plotting import Canvas, decades, save_png_with_text, tick_label  # noqa: E402
 
 TECHNIQUES = ("RAYCAST", "VIEW_SLABS", "OBJECT_SLABS")
-ALL_TECHNIQUES = ("RAYCAST", "RAYCAST_SPLIT", "RAYCAST_FIXED", "VIEW_SLABS", "OBJECT_SLABS")
+ALL_TECHNIQUES = ("RAYCAST", "RAYCAST_UNSPLIT", "RAYCAST_FIXED", "VIEW_SLABS", "OBJECT_SLABS")
 # Bench names that are a technique plus a setting: the ray caster's default samples end on
-# voxel-centre planes (``ray_samples = VOXEL_PLANES``); RAYCAST_SPLIT is the same with the
-# midpoint split (``split_segments``, an option), RAYCAST_FIXED its fixed-step option.
-# (technique, ray_samples, split)
-VARIANTS = {"RAYCAST": ("RAYCAST", "VOXEL_PLANES", False),
-            "RAYCAST_SPLIT": ("RAYCAST", "VOXEL_PLANES", True),
-            "RAYCAST_FIXED": ("RAYCAST", "RAY", False)}
+# voxel-centre planes (``ray_samples = VOXEL_PLANES``) and, pre-integrated, are split at their
+# midpoints (``split_segments``); RAYCAST_UNSPLIT is the same without the split (the ray
+# caster before it), RAYCAST_FIXED its fixed-step option. (technique, ray_samples, split)
+VARIANTS = {"RAYCAST": ("RAYCAST", "VOXEL_PLANES", True),
+            "RAYCAST_UNSPLIT": ("RAYCAST", "VOXEL_PLANES", False),
+            "RAYCAST_FIXED": ("RAYCAST", "RAY", True)}
 CLASSIFICATIONS = ("PRE_CLASSIFIED", "POST_CLASSIFIED", "PRE_INTEGRATED")
-SHORT = {"RAYCAST": "ray caster", "RAYCAST_SPLIT": "ray caster, midpoint split",
+SHORT = {"RAYCAST": "ray caster", "RAYCAST_UNSPLIT": "ray caster, unsplit",
          "RAYCAST_FIXED": "ray caster, fixed steps",
          "VIEW_SLABS": "view slabs", "OBJECT_SLABS": "object slabs",
          "PRE_CLASSIFIED": "pre-classified", "POST_CLASSIFIED": "post-classified",
@@ -108,7 +108,7 @@ def parse_args(argv=None):
                         "measured on (default: the timed frame itself)")
     parser.add_argument("--reference-step", type=float, help="reference step in world units; "
                         "the reference is rendered at half of it (default 1/512)")
-    parser.add_argument("--techniques", help="comma list of RAYCAST, RAYCAST_SPLIT (with "
+    parser.add_argument("--techniques", help="comma list of RAYCAST, RAYCAST_UNSPLIT (no "
                         "midpoint split), RAYCAST_FIXED, VIEW_SLABS, "
                         "OBJECT_SLABS (default RAYCAST,VIEW_SLABS,OBJECT_SLABS)")
     parser.add_argument("--fixed-step-raycaster", action="store_true",
@@ -290,7 +290,7 @@ class Infeasible(Exception):
 
 def set_row(obj, technique, classification, rate):
     piv = obj.data.piv
-    base, ray_samples, split = VARIANTS.get(technique, (technique, None, False))
+    base, ray_samples, split = VARIANTS.get(technique, (technique, None, True))
     if base == "RAYCAST":
         if hasattr(piv, "ray_samples"):
             piv.ray_samples = ray_samples
@@ -558,9 +558,10 @@ def write_markdown(report, path, png_name, text_drawn):
         "the same world-space image at every size (a rate of r per voxel is r·n samples across "
         "the box).",
         "- Techniques: `RAYCAST` is the ray caster with its default `ray_samples = "
-        "VOXEL_PLANES` (segments end on the voxel-centre planes of the axis facing the view)"
-        + (", `RAYCAST_SPLIT` the same with each segment split at its sampled midpoint "
-           "(`split_segments`)" if "RAYCAST_SPLIT" in settings["techniques"] else "")
+        "VOXEL_PLANES` (segments end on the voxel-centre planes of the axis facing the view; "
+        "pre-integrated, each is split at its midpoint: `split_segments`)"
+        + (", `RAYCAST_UNSPLIT` the same without the midpoint split"
+           if "RAYCAST_UNSPLIT" in settings["techniques"] else "")
         + (", `RAYCAST_FIXED` the same ray caster with `ray_samples = RAY` (fixed-length "
            "segments from the box entry)" if "RAYCAST_FIXED" in settings["techniques"]
            else " (its fixed-step option is measured with `--fixed-step-raycaster`)")
@@ -615,8 +616,8 @@ def write_markdown(report, path, png_name, text_drawn):
         "Colour = classification (red pre-classified, blue post-classified, green "
         "pre-integrated); marker and line = technique (circle/solid ray caster with its "
         "default samples on voxel-centre planes, "
-        + ("circle/short dashes ray caster with the midpoint split, "
-           if "RAYCAST_SPLIT" in settings["techniques"] else "")
+        + ("circle/short dashes ray caster without the midpoint split, "
+           if "RAYCAST_UNSPLIT" in settings["techniques"] else "")
         + ("diamond/long dashes ray caster with fixed steps, "
            if "RAYCAST_FIXED" in settings["techniques"] else "")
         + "square/dashed view-aligned slabs, triangle/dotted object-aligned slabs); markers "
@@ -665,7 +666,7 @@ def write_markdown(report, path, png_name, text_drawn):
 
 CLASS_COLOURS = {"PRE_CLASSIFIED": (0.84, 0.24, 0.16), "POST_CLASSIFIED": (0.16, 0.42, 0.85),
                  "PRE_INTEGRATED": (0.10, 0.62, 0.27)}
-TECH_STYLE = {"RAYCAST": ("circle", None), "RAYCAST_SPLIT": ("circle", (3.0, 2.0)),
+TECH_STYLE = {"RAYCAST": ("circle", None), "RAYCAST_UNSPLIT": ("circle", (3.0, 2.0)),
               "RAYCAST_FIXED": ("diamond", (12.0, 3.0)),
               "VIEW_SLABS": ("square", (7.0, 4.0)),
               "OBJECT_SLABS": ("triangle", (2.0, 3.0))}

@@ -1,10 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The ray caster's midpoint split, side by side (docs/design.md §5, §8).
 
-The ray caster (``technique = RAYCAST``, ``ray_samples = VOXEL_PLANES``, pre-integrated) can
-integrate every segment between two voxel-centre planes as its two halves, with the scalar
-sampled at the midpoint (``split_segments``, off by default). This script measures it
-against the same ray caster without the split on the renderer benchmark's scene
+The default ray caster (``technique = RAYCAST``, ``ray_samples = VOXEL_PLANES``,
+pre-integrated) integrates every segment between two voxel-centre planes as its two halves,
+with the scalar sampled at the midpoint (``split_segments``, on by default). This script
+measures it against the same ray caster without the split on the renderer benchmark's scene
 (``bench_renderer.py``: ``fields.spherical_harmonic(n)`` in a box of edge 2, the random 24-stop
 ramp, extinction 4, camera at (0.3, -4.5, 0.8), 50 mm), one sample per voxel (``--rate``),
 through ``PIV_RENDER``:
