@@ -173,12 +173,11 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
                 "for sharp transfer functions; no jitter)")),
         description="Where the ray caster places its samples")
     split_segments: BoolProperty(
-        name="Split Segments", default=False, update=_tag_redraw,
+        name="Split Segments", default=True, update=_tag_redraw,
         description="Sample each ray segment's midpoint as well and integrate its two halves: "
                     "the trilinear scalar is curved between voxel planes, not linear as "
-                    "pre-integration assumes. Worth it on coarse grids (16³: 3.6x less error "
-                    "for 1.1x the frame time); on finer ones it costs about 2x for little "
-                    "(64³: 1.2x less error). Voxel-plane ray casting, pre-integrated")
+                    "pre-integration assumes (16³: 3.6x less error, 64³: 1.2x, for about "
+                    "1.2x the frame time). Voxel-plane ray casting, pre-integrated")
     jitter: BoolProperty(
         name="Jitter", default=False, update=_tag_redraw,
         description="Offset each pixel's first ray segment to turn wood-grain banding into "

@@ -46,7 +46,7 @@ class VolumeSettings:
     shading: bool = False
     lighting: Lighting = field(default_factory=Lighting)
     isosurfaces: tuple = ()
-    split_segments: bool = False
+    split_segments: bool = True
 
     def __post_init__(self):
         _one_of("technique", self.technique, TECHNIQUES)

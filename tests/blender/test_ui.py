@@ -134,8 +134,8 @@ def test_table_bake_stores_the_core_table_in_a_packed_float_image(addon):
     image = bpy.data.images["PIV Table " + obj.data.name]
     assert image.is_float and image.packed_file is not None and tuple(image.size) == (64, 64)
     pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
-    # layer 0 of the drawn stack: one 0.25 voxel (half that with Split Segments on)
-    expected = build_table(volume_transfer_function(obj.data), segment_length=0.25, size=64)
+    # layer 0 of the drawn stack: the split ray caster's half of a 0.25 voxel
+    expected = build_table(volume_transfer_function(obj.data), segment_length=0.125, size=64)
     np.testing.assert_array_equal(pixels, expected)   # row = front index, column = back
     assert "PIV Iso Table " + obj.data.name in bpy.data.images
     assert obj.data.piv.last_bake_ms > 0
@@ -151,13 +151,14 @@ def test_table_export_writes_exr_with_metadata(addon, tmp_path):
     assert bpy.ops.piv.table_export(filepath=str(path)) == {"FINISHED"}
     table, meta = read_table_exr(str(path))
     tf = volume_transfer_function(obj.data)
-    # layer 0 of the drawn stack, its length in the metadata
-    np.testing.assert_array_equal(table, build_table(tf, segment_length=0.25, size=64))
+    # layer 0 of the drawn stack (the split ray caster's half of a 0.25 voxel), its length in
+    # the metadata
+    np.testing.assert_array_equal(table, build_table(tf, segment_length=0.125, size=64))
     assert meta["tf_digest"] == tf.digest() and meta["size"] == 64
-    assert meta["segment_length"] == pytest.approx(0.25) and meta["method"] == "exact"
-    obj.data.piv.split_segments = True               # the split draws half segments
+    assert meta["segment_length"] == pytest.approx(0.125) and meta["method"] == "exact"
+    obj.data.piv.split_segments = False              # whole segments without the split
     assert bpy.ops.piv.table_export(filepath=str(path)) == {"FINISHED"}
-    assert read_table_exr(str(path))[1]["segment_length"] == pytest.approx(0.125)
+    assert read_table_exr(str(path))[1]["segment_length"] == pytest.approx(0.25)
     assert (tmp_path / "lut_iso.exr").exists()
     bad = tmp_path / "missing_dir" / "lut.exr"
     with pytest.raises(RuntimeError, match="failed"):

@@ -29,9 +29,9 @@ def test_bad_values_are_refused_with_the_field_named(field, value):
 
 
 def test_split_and_length_rule():
-    split = VolumeSettings(split_segments=True)
+    split = VolumeSettings()                             # on by default
     assert split.splits and split.length_rule == "nearest"
-    assert not VolumeSettings().splits                   # off by default
+    assert not VolumeSettings(split_segments=False).splits
     for other in (dict(ray_samples="RAY"), dict(technique="VIEW_SLABS"),
                   dict(classification="POST_CLASSIFIED")):
         assert not VolumeSettings(split_segments=True, **other).splits

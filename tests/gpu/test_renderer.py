@@ -420,7 +420,7 @@ def test_midpoint_split_cuts_the_linear_scalar_error(addon, rotation, mode, boun
     obj.rotation_euler = rotation
     rh.place_camera((0.3, -4.5, 0.8), lens=50)
     _set(obj, "RAYCAST", "PRE_INTEGRATED", 1.0)
-    assert obj.data.piv.ray_samples == "VOXEL_PLANES" and not obj.data.piv.split_segments
+    assert obj.data.piv.ray_samples == "VOXEL_PLANES" and obj.data.piv.split_segments
     errors, reference = {}, None
     for split in (False, True):
         obj.data.piv.split_segments = split
