@@ -74,13 +74,13 @@ def ramp_rows(obj, log):
         baker.cache.clear()
         baker.forget()
         start = time.perf_counter()
-        tf, first, last, size, method = tables.table_request(obj)
+        tf, first, last, size, method, rule = tables.table_request(obj)
         convert = time.perf_counter() - start
         start = time.perf_counter()
-        choice = baker.choose(tf, first, last, size, method)
+        choice = baker.choose(tf, first, last, size, method, rule)
         choose = time.perf_counter() - start
         start = time.perf_counter()
-        baker.bake_now(obj.data.name_full, tf, first, last, size, method)
+        baker.bake_now(obj.data.name_full, tf, first, last, size, method, rule)
         bake = time.perf_counter() - start
         # an edit: the colour of the stop nearest the middle
         ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
@@ -93,7 +93,7 @@ def ramp_rows(obj, log):
         textures._provisional_stack(edited, first)
         provisional = time.perf_counter() - start
         start = time.perf_counter()
-        baker.submit(obj.data.name_full, edited, first, last, size, method)
+        baker.submit(obj.data.name_full, edited, first, last, size, method, rule)
         baker.wait_idle(60.0)
         follow = time.perf_counter() - start
         row = dict(ramp=name, knots=int(tf.knots.size), size=choice.size, layers=choice.count,
