@@ -81,7 +81,10 @@ METHODS = {
 
 
 def _check_method(method):
-    return _check_choice(method, METHODS, "method")
+    """The method's id in lower case: the panel's ``EXACT``/``INTEGRAL`` are accepted too
+    (one vocabulary from the UI to the maths)."""
+    return _check_choice(method.lower() if isinstance(method, str) else method, METHODS,
+                         "method")
 
 
 def _check_colour(colour):
@@ -122,6 +125,7 @@ def build_table(tf, segment_length=1.0, size=256, method="exact", *,
     method: ``"exact"`` (self-attenuated, exact for the piecewise-linear TF) or ``"integral"``
     (paper eq. 8-10; ``colour`` selects ``"alpha_dk_dt"`` (default) or the paper's ``"eq9"``).
     """
+    method = _check_method(method)
     d = _check_request(tf, segment_length, method, colour)
     n = _check_size(size)
     with np.errstate(all="ignore"):
@@ -136,6 +140,7 @@ class TableBuilder:
 
     def __init__(self, tf, segment_length=1.0, size=256, method="exact", *,
                  colour=DEFAULT_INTEGRAL_COLOUR):
+        method = _check_method(method)
         d = _check_request(tf, segment_length, method, colour)
         self.size = _check_size(size)
         self._args = tf, d, colour
@@ -186,6 +191,7 @@ def update_table(table, tf_new, segment_length, s_lo, s_hi, method="exact", *,
     into ``table`` instead (same result; a wide local update costs more time and memory
     than a build).  Entries are written straight into ``table``.
     """
+    method = _check_method(method)
     d = _check_request(tf_new, segment_length, method, colour)
     table = np.asarray(table)
     if table.ndim != 3 or table.shape[0] != table.shape[1] or table.shape[2] != 4:
@@ -220,6 +226,7 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
     ``segment_length`` may be an array broadcast with ``sf``/``sb`` (exact method only): one
     call then measures several lengths at once.
     """
+    method = _check_method(method)
     _check_tf(tf)
     _check_method(method)
     _check_colour(colour)

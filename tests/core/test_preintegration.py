@@ -750,3 +750,13 @@ def test_exact_1024_is_finite_and_agrees_with_256():
     np.testing.assert_allclose(big[::4, ::4], small, atol=1e-6)
 
 
+
+
+def test_methods_accept_the_panels_ids():
+    """One vocabulary: ``EXACT``/``INTEGRAL`` as the panel saves them give the same tables."""
+    tf = ramp(5)
+    np.testing.assert_array_equal(build_table(tf, 0.5, 16, "EXACT"), build_table(tf, 0.5, 16))
+    np.testing.assert_array_equal(build_table(tf, 0.5, 16, "Integral"),
+                                  build_table(tf, 0.5, 16, "integral"))
+    with pytest.raises(ValueError, match="method"):
+        build_table(tf, 0.5, 16, "fast")
