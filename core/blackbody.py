@@ -8,8 +8,8 @@ spectrum is integrated over the colour matching functions' own sampling, 360–8
 1 nm, by direct evaluation (no temperature table, so no interpolation error): a 1024-entry
 ramp takes a few milliseconds once colour-science is imported.
 
-The result is unclamped: below about 1900 K green/blue, and far above, red, leave the
-Rec.709 gamut and go negative. Blender's node clamps negative channels to 0;
+The result is unclamped: the locus leaves the Rec.709 gamut below about 1900 K (blue goes
+negative, and green below about 960 K). Blender's node clamps negative channels to 0;
 ``clip_negative=True`` does the same.
 
 The colours are Rec.709 primaries, which is Blender's scene-linear space with its default
