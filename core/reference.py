@@ -330,12 +330,72 @@ class _Marcher:
 
     def boundaries(self, active, first_step, k_chunk, dt):
         """Step boundaries ``t_k = min(t_start + k dt, t_end)``, k = first..first+K, (R, K+1)."""
-        ks = first_step + np.arange(k_chunk + 1, dtype=np.float64)
-        return np.minimum(self.t_start[active, None] + ks[None, :] * dt, self.t_end[active, None])
+        return _boundaries(self.t_start, self.t_end, active, first_step, k_chunk, dt)
 
     def index_points(self, rays, t):
         """Voxel-index points of rays ``rays`` (broadcast to ``t``) at distances ``t``."""
         return self.io[rays] + t[..., None] * self.idv[rays]
+
+
+def _boundaries(t_start, t_end, active, first_step, k_chunk, dt):
+    """Step boundaries ``t_k = min(t_start + k dt, t_end)`` of rays ``active``, k = first..first+K, (R, K+1)."""
+    ks = first_step + np.arange(k_chunk + 1, dtype=np.float64)
+    return np.minimum(t_start[active, None] + ks[None, :] * dt, t_end[active, None])
+
+
+def _field_sampler(volume, tf, classification):
+    """``sample(idx) -> (tau, E)`` at voxel-index points ``idx`` (..., 3) of ``volume``.
+
+    ``"continuous"``: the field, then the TF; ``"pre_classified"``: the classified voxels
+    ``(tau, E)`` interpolated trilinearly.
+    """
+    if classification == "continuous":
+        grid = volume.data
+
+        def sample(idx):
+            s = trilinear_clamped(grid, idx)
+            return (np.asarray(tf.extinction_at(s), dtype=np.float64),
+                    np.asarray(tf.emission_at(s), dtype=np.float64))
+    else:
+        grid = _classified_grid(volume, tf)
+
+        def sample(idx):
+            sampled = trilinear_clamped(grid, idx)
+            return sampled[..., 0], sampled[..., 1:]
+    return sample
+
+
+def _segment_events(tau, emission, length):
+    """Homogeneous segments: optical depth ``tau dt`` and colour ``E dt phi(tau dt)`` at unit transmittance."""
+    od = tau * length
+    return od, emission * (length * _phi(od))[..., None]
+
+
+def _march(t_start, t_end, dt, events, colour, optical_depth, max_log_t, max_chunk_samples):
+    """March every ray over ``[t_start, t_end)`` front to back, accumulating in place.
+
+    All active rays advance in lockstep (same step index); ``events(active, tb)`` turns the
+    step boundaries ``tb`` (R, K+1) of rays ``active`` into events ``(od (R, E), col (R, E, 3))``
+    in ray order. ``colour`` (N, 3) and ``optical_depth`` (N,) hold what lies in front
+    (``T = exp(-optical_depth)``); rays already past ``max_log_t`` are not marched.
+    """
+    active = np.flatnonzero((t_end > t_start) & ~(optical_depth > max_log_t))
+    first_step = 0  # lockstep: all active rays are at the same step index
+    while active.size:
+        k_chunk = int(max(1, min(256, max_chunk_samples // active.size)))
+        tb = _boundaries(t_start, t_end, active, first_step, k_chunk, dt)
+        ev_od, ev_col = events(active, tb)
+        # Front-to-back: transmittance in front of each event = exp(-exclusive cumulative depth)
+        # (no subtraction, so an opaque surface's infinite depth stays exact).
+        cum = np.cumsum(ev_od, axis=1)
+        od_before = optical_depth[active, None] + np.concatenate([np.zeros((active.size, 1)), cum[:, :-1]], axis=1)
+        weight = np.exp(-od_before)
+        colour[active] += np.einsum("re,rec->rc", weight, ev_col)
+        optical_depth[active] += cum[:, -1]
+
+        first_step += k_chunk
+        done = (t_start[active] + first_step * dt >= t_end[active]) | (optical_depth[active] > max_log_t)
+        active = active[~done]
 
 
 def _check_mode(mode):
@@ -400,9 +460,7 @@ def render_reference(
 
     height, width = camera.height, camera.width
     rays = _Marcher(volume, camera, depth, clip_to_frustum)
-    grid = None
-    if dvr:
-        grid = volume.data if cls_mode == "continuous" else _classified_grid(volume, tf)
+    sample = _field_sampler(volume, tf, cls_mode) if dvr else None
     gradients = gradient_grid(volume.data, volume.voxel_size) if (shade_dvr or len(surfaces)) else None
     w2o = volume.world_to_object
 
@@ -414,25 +472,12 @@ def render_reference(
     def dvr_segments(r, t_mid, length):
         """Homogeneous segments at midpoints: optical depth and colour at unit transmittance."""
         idx = rays.index_points(r, t_mid)
-        sampled = trilinear_clamped(grid, idx)
-        if cls_mode == "continuous":
-            tau = np.asarray(tf.extinction_at(sampled), dtype=np.float64)
-            emission = np.asarray(tf.emission_at(sampled), dtype=np.float64)
-        else:
-            tau, emission = sampled[..., 0], sampled[..., 1:]
+        tau, emission = sample(idx)
         if shade_dvr:
             emission = emission * lit(r, idx)[..., None]
-        od = tau * length
-        return od, emission * (length * _phi(od))[..., None]
+        return _segment_events(tau, emission, length)
 
-    colour = np.zeros((height * width, 3))
-    optical_depth = np.zeros(height * width)  # accumulated ∫ tau dt (+ surfaces); T = exp(-optical_depth)
-    active = np.flatnonzero(rays.t_end > rays.t_start)
-    max_log_t = -np.log(min_transmittance)
-    first_step = 0  # lockstep: all active rays are at the same step index
-    while active.size:
-        k_chunk = int(max(1, min(256, max_chunk_samples // active.size)))
-        tb = rays.boundaries(active, first_step, k_chunk, dt)
+    def events(active, tb):
         seg_a = tb[:, :-1]
         seg_len = tb[:, 1:] - seg_a  # zero past the ray's end
         t_mid = 0.5 * (seg_a + tb[:, 1:])
@@ -449,17 +494,12 @@ def render_reference(
                     ev_od, ev_col, counts, seg, j, which, frac, seg_a, seg_len, active, surfaces,
                     lit, rays, dvr_segments if dvr else None,
                 )
-        # Front-to-back: transmittance in front of each event = exp(-exclusive cumulative depth)
-        # (no subtraction, so an opaque surface's infinite depth stays exact).
-        cum = np.cumsum(ev_od, axis=1)
-        od_before = optical_depth[active, None] + np.concatenate([np.zeros((active.size, 1)), cum[:, :-1]], axis=1)
-        weight = np.exp(-od_before)
-        colour[active] += np.einsum("re,rec->rc", weight, ev_col)
-        optical_depth[active] += cum[:, -1]
+        return ev_od, ev_col
 
-        first_step += k_chunk
-        done = (rays.t_start[active] + first_step * dt >= rays.t_end[active]) | (optical_depth[active] > max_log_t)
-        active = active[~done]
+    colour = np.zeros((height * width, 3))
+    optical_depth = np.zeros(height * width)  # accumulated ∫ tau dt (+ surfaces); T = exp(-optical_depth)
+    _march(rays.t_start, rays.t_end, dt, events, colour, optical_depth,
+           -np.log(min_transmittance), max_chunk_samples)
 
     alpha = -np.expm1(-optical_depth)
     image = np.concatenate([colour, alpha[:, None]], axis=-1).reshape(height, width, 4)
