@@ -398,6 +398,15 @@ def _march(t_start, t_end, dt, events, colour, optical_depth, max_log_t, max_chu
         active = active[~done]
 
 
+def _check_classification(classification):
+    key = str(classification).lower()
+    if key == "post_classified":
+        key = "continuous"
+    if key not in CLASSIFICATIONS:
+        raise ValueError(f"classification must be one of {CLASSIFICATIONS}, got {classification!r}")
+    return key
+
+
 def _check_mode(mode):
     key = str(mode).upper()
     if key not in MODES:
@@ -441,11 +450,7 @@ def render_reference(
     number is a white opaque surface); disabled ones are ignored, of equal values only the
     first listed is drawn.
     """
-    cls_mode = classification.lower()
-    if cls_mode == "post_classified":
-        cls_mode = "continuous"
-    if cls_mode not in CLASSIFICATIONS:
-        raise ValueError(f"classification must be one of {CLASSIFICATIONS}, got {classification!r}")
+    cls_mode = _check_classification(classification)
     render_mode = _check_mode(mode)
     dvr = render_mode != "ISOSURFACES"
     if dvr and tf is None:

@@ -1,0 +1,185 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""CPU reference for several media along one ray: overlapping volumes, fields of one volume.
+
+Model
+-----
+A scene is a sequence of ``Medium(volume, tf)``: a ``VolumeGrid`` (its box, placement and
+scalar field ``s_k``) and a transfer function as ``render_reference`` takes
+(``extinction_at``, ``emission_at``). Inside medium ``k``'s box it contributes
+``tau_k(s_k(x))`` and ``e_k(s_k(x))``; outside its box nothing. Along a ray the media add:
+
+    sigma_t(x) = sum_k tau_k(s_k(x)),      E(x) = sum_k e_k(s_k(x))
+
+and the image is the emission-absorption integral of ``render_reference`` with these
+(``C = ∫ E exp(-∫ sigma_t)``, ``alpha = 1 - exp(-∫ sigma_t)``), premultiplied, float32
+``(H, W, 4)``, row 0 bottom, with the same camera, near/far clipping, ``depth`` stop and
+``background`` rules. The image depends only on what occupies space: not on the order of
+``media`` (the sums commute) nor on how an object's transform and grid place a field.
+
+Two fields of one volume (fire: density absorbs, flame emits) are two media whose
+``VolumeGrid`` s share the box: ``co_located(volume, other_data)`` places another grid
+(any resolution) in ``volume``'s box and transform. Give each field its own TF, e.g.
+``Medium(density, tf with emission 0)`` and ``Medium(flame, tf with extinction 0)``;
+one grid in two media splits one TF into parts (checked equal to the whole in the tests).
+
+Quadrature
+----------
+The one march of ``core.reference`` (``_march``: the midpoint rule per step, segments
+composited front to back, early termination at ``min_transmittance``) runs over the union
+of the media's clipped box intervals, split at every box entry and exit: per ray the sorted
+entries and exits cut it into pieces inside which the set of media is constant; pieces no
+medium covers (gaps) are skipped, and each covered piece is marched from its own start,
+``t_k = min(t_a + k dt, t_b)``, sampling only the media that cover it. So a step never
+straddles a box face: piecewise-homogeneous media are exact at any step (Beer–Lambert with
+the summed extinction in overlaps), and one medium is exactly ``render_reference`` (one
+piece, the same boundaries and samples: equal bit for bit).
+
+Measured convergence (the ball in a fog box of ``tests/core/test_reference_media.py``: a
+16^3 ``sphere_distance`` ball, voxel 1/16, soft ramp, extinction 8, off-centre inside a
+random 4^3 fog box [-1, 1]^3 with a linear ramp, extinction 0.8; 32x32 perspective);
+"change" = max abs RGBA difference to the image at twice the step, "error" to the image
+at 1/256 ball voxel; runtime on 2 shared CPU cores:
+
+==================  =======  =======  =======  =======  =======  =======
+``dt`` (ball voxels)  1/4      1/8      1/16     1/32     1/64     1/128
+==================  =======  =======  =======  =======  =======  =======
+change                --     1.6e-04  3.7e-05  1.2e-05  3.8e-06  1.0e-06
+error               1.7e-04  3.6e-05  8.7e-06  3.0e-06  8.3e-07  1.8e-07
+time                0.06 s   0.04 s   0.08 s   0.12 s   0.20 s   0.34 s
+==================  =======  =======  =======  =======  =======  =======
+
+Second order (the faces are cuts, so no step straddles one); the default step, the
+smallest medium's ``default_step`` (1/32 of its smallest voxel), changes by 1.2e-5 on
+halving here. Cost: as ``render_reference`` per medium sample, plus one lockstep march
+per piece (at most ``2M - 1``).
+
+Not covered: shading, isosurfaces and ``MIXED`` (``render_reference`` alone has them);
+fields of one volume are separate grids, each trilinearly sampled in its own index space.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from .camera import Camera
+from .reference import (
+    EmissionAbsorptionTF,
+    _check_classification,
+    _field_sampler,
+    _march,
+    _Marcher,
+    _segment_events,
+    composite_over,
+    default_step,
+)
+from .volume import VolumeGrid
+
+__all__ = ["Medium", "co_located", "media_pieces", "render_media"]
+
+
+class Medium(NamedTuple):
+    """One participating medium: a placed scalar field and its transfer function."""
+
+    volume: VolumeGrid
+    tf: EmissionAbsorptionTF
+
+
+def co_located(volume: VolumeGrid, data) -> VolumeGrid:
+    """Another field ``data[x, y, z]`` in the same box and transform as ``volume``.
+
+    The voxel size is the box divided by ``data``'s resolution, so a field of another
+    resolution (an up-resolved flame beside a coarse density) covers the same box.
+    """
+    data = np.asarray(data)
+    if data.ndim != 3:
+        raise ValueError(f"data must be 3D [x, y, z], got shape {data.shape}")
+    same = tuple(data.shape) == tuple(volume.shape)
+    voxel_size = volume.voxel_size if same else volume.box_size / np.array(data.shape, dtype=np.float64)
+    return VolumeGrid(data, voxel_size=voxel_size, object_matrix=volume.object_matrix)
+
+
+def media_pieces(intervals_start, intervals_end):
+    """Cut each ray's media intervals into pieces of constant media.
+
+    ``intervals_start``/``intervals_end``: (M, N) per medium and ray (empty where
+    ``end <= start``). Returns ``(a, b, covers)``: piece bounds (P, N) in ray order,
+    ``P = 2M - 1``, and ``covers`` (M, P, N), whether medium ``k`` fills piece ``p``.
+    Pieces no medium covers (gaps, padding) are empty (``b == a`` or ``inf``).
+    """
+    t0 = np.asarray(intervals_start, dtype=np.float64)
+    t1 = np.asarray(intervals_end, dtype=np.float64)
+    hit = t1 > t0
+    t0 = np.where(hit, t0, np.inf)  # a miss adds no cut and covers nothing
+    t1 = np.where(hit, t1, np.inf)
+    cuts = np.sort(np.concatenate([t0, t1], axis=0), axis=0)
+    a, b = cuts[:-1], cuts[1:]
+    covers = (t0[:, None] <= a[None]) & (b[None] <= t1[:, None]) & (b > a)[None]
+    b = np.where(covers.any(axis=0), b, a)
+    return a, b, covers
+
+
+def render_media(
+    media: Sequence[Medium],
+    camera: Camera,
+    step: float | None = None,
+    classification: str = "continuous",
+    background=None,
+    depth=None,
+    clip_to_frustum: bool = True,
+    min_transmittance: float = 1e-7,
+    max_chunk_samples: int = 1 << 16,
+) -> np.ndarray:
+    """Converged image of several media, float32 ``(H, W, 4)`` premultiplied, row 0 bottom.
+
+    media: ``Medium(volume, tf)`` items (a sequence of pairs works). step: world-space step
+    (default: the smallest ``default_step`` of the media). ``classification``, ``background``,
+    ``depth``, ``clip_to_frustum``, ``min_transmittance``: as ``render_reference``.
+    With one medium the result equals ``render_reference(volume, tf, camera, ...)`` exactly.
+    """
+    media = [Medium(*m) for m in media]
+    if not media:
+        raise ValueError("render_media needs at least one medium")
+    for medium in media:
+        if not isinstance(medium.volume, VolumeGrid):
+            raise TypeError(f"a medium's volume must be a VolumeGrid, got {type(medium.volume).__name__}")
+        if medium.tf is None:
+            raise ValueError("every medium needs a transfer function")
+    cls_mode = _check_classification(classification)
+    dt = min(default_step(m.volume) for m in media) if step is None else float(step)
+    if not dt > 0.0:
+        raise ValueError("step must be positive")
+
+    height, width = camera.height, camera.width
+    rays = [_Marcher(m.volume, camera, depth, clip_to_frustum) for m in media]
+    samplers = [_field_sampler(m.volume, m.tf, cls_mode) for m in media]
+    a, b, covers = media_pieces([r.t_start for r in rays], [r.t_end for r in rays])
+
+    colour = np.zeros((height * width, 3))
+    optical_depth = np.zeros(height * width)
+    max_log_t = -np.log(min_transmittance)
+    for p in range(a.shape[0]):  # pieces in ray order: front to back per ray
+        cover = covers[:, p]
+
+        def events(active, tb, cover=cover):
+            seg_len = tb[:, 1:] - tb[:, :-1]  # zero past the piece's end
+            t_mid = 0.5 * (tb[:, :-1] + tb[:, 1:])
+            tau = np.zeros(seg_len.shape)
+            emission = np.zeros(seg_len.shape + (3,))
+            for marcher, sample, inside in zip(rays, samplers, cover):
+                sub = inside[active]
+                if not sub.any():
+                    continue
+                tau_k, e_k = sample(marcher.index_points(active[sub, None], t_mid[sub]))
+                tau[sub] += tau_k
+                emission[sub] += e_k
+            return _segment_events(tau, emission, seg_len)
+
+        _march(a[p], b[p], dt, events, colour, optical_depth, max_log_t, max_chunk_samples)
+
+    alpha = -np.expm1(-optical_depth)
+    image = np.concatenate([colour, alpha[:, None]], axis=-1).reshape(height, width, 4)
+    if background is not None:
+        image = composite_over(image, background)
+    return image.astype(np.float32)
