@@ -69,7 +69,9 @@ class Method:
 
 
 # update_table rebuilds the whole table when an edit touches more than this share of it.
-REBUILD_AREA = 0.5
+# Measured (12-stop ramp, 256² and 1024², both methods): a local update takes 0.2-0.4 of a
+# rebuild at 19 % of the entries, 0.6-0.8 at 60 %, 0.95-1.1 at 98 %.
+REBUILD_AREA = 0.9
 
 METHODS = {
     "exact": Method(grid=lambda tf, d, n, colour: _ExactGrid(tf, d, n),

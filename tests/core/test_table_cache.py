@@ -52,14 +52,16 @@ def test_narrow_edits_update_locally_and_wide_ones_rebuild(monkeypatch):
     monkeypatch.setattr(preintegration, "update_table",
                         lambda *a, **k: calls.append(a[3:5]) or original(*a, **k))
     narrow = edited_fire(stop=10)                      # changes 0.8..1 only
-    assert table_cache.affected_area(128, narrow.changed_range(fire())) <= 0.5
+    assert table_cache.affected_area(128, narrow.changed_range(fire())) <= \
+        table_cache.LOCAL_UPDATE_MAX_AREA
     new_key = TableKey.of(narrow, 128, "exact", key.lengths)
     stack = bake_stack(narrow, new_key, base=base, base_tf=fire())
     np.testing.assert_array_equal(stack, reference_stack(narrow, new_key))
     assert len(calls) == 2
     calls.clear()
-    wide = edited_fire(stop=5)                         # 0.38..0.6: most entries
-    assert table_cache.affected_area(128, wide.changed_range(fire())) > 0.5
+    wide = fire(extinction=7.0)                        # another extinction: every entry
+    assert table_cache.affected_area(128, wide.changed_range(fire())) > \
+        table_cache.LOCAL_UPDATE_MAX_AREA
     new_key = TableKey.of(wide, 128, "exact", key.lengths)
     stack = bake_stack(wide, new_key, base=base, base_tf=fire())
     np.testing.assert_array_equal(stack, reference_stack(wide, new_key))
