@@ -121,6 +121,24 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     ramp_tree: PointerProperty(
         type=bpy.types.NodeTree, name="Ramp Node Tree",
         description="Node tree owning this volume's ColorRamp transfer function")
+    emission_grid: StringProperty(
+        name="Emission Grid", default="", update=_tag_redraw,
+        description="Grid of the same file that emits light (e.g. 'flame' of a fire), with "
+                    "its own ColorRamp; empty: off. Pre-integrated classification only (the "
+                    "other classifications ignore it)")
+    emission_value_min: FloatProperty(
+        name="Emission Minimum", default=0.0, update=_tag_redraw,
+        description="Emission grid value mapped to the start of the emission ramp")
+    emission_value_max: FloatProperty(
+        name="Emission Maximum", default=1.0, update=_tag_redraw,
+        description="Emission grid value mapped to the end of the emission ramp")
+    emission_strength: FloatProperty(
+        name="Emission Strength", default=1.0, min=0.0, soft_max=100.0, update=_tag_redraw,
+        description="Emission per Blender unit at emission ramp colour 1 (the emitting "
+                    "field absorbs nothing)")
+    emission_ramp_tree: PointerProperty(
+        type=bpy.types.NodeTree, name="Emission Ramp Node Tree",
+        description="Node tree owning the emission field's ColorRamp")
     ramp_source: EnumProperty(
         name="Ramp Source", default="VOLUME", update=_tag_redraw,
         items=(("VOLUME", "Volume", "The volume's own ColorRamp"),

@@ -9,6 +9,7 @@ and one ``template_color_ramp`` can draw in the panel.
 import numpy as np
 import bpy
 
+from ..core.blackbody import blackbody_rgb
 from ..core.transfer import TransferFunction
 
 RAMP_NODE = "PIV Ramp"
@@ -36,6 +37,39 @@ def ensure_ramp_node(volume):
         elements = node.color_ramp.elements
         elements[0].color = (0.0, 0.0, 0.0, 0.0)
         elements[1].color = (1.0, 1.0, 1.0, 1.0)
+    return node
+
+
+EMISSION_RAMP_TREE_PREFIX = ".PIV Emission Ramp "
+# The default emission ramp: black at 0, then blackbody colours from 1000 K to 2500 K whose
+# brightest channel grows with the flame value (alpha 0 everywhere: a pure emitter).
+EMISSION_KELVIN = (1000.0, 2500.0)
+EMISSION_STOPS = 5
+
+
+def default_emission_stops():
+    """(positions, rgba) of the default emission ramp."""
+    positions = np.linspace(0.0, 1.0, EMISSION_STOPS)
+    kelvin = EMISSION_KELVIN[0] + positions * (EMISSION_KELVIN[1] - EMISSION_KELVIN[0])
+    rgb = np.array([blackbody_rgb(k, clip_negative=True) for k in kelvin], dtype=np.float64)
+    rgb = rgb / rgb.max(axis=1, keepdims=True) * positions[:, None]
+    return list(positions), [(*c, 0.0) for c in rgb]
+
+
+def ensure_emission_ramp_node(volume):
+    """The emission field's ColorRamp node of ``volume`` (created on first use with the
+    default blackbody ramp)."""
+    tree = volume.piv.emission_ramp_tree
+    if tree is None:
+        tree = bpy.data.node_groups.new(EMISSION_RAMP_TREE_PREFIX + volume.name,
+                                        "ShaderNodeTree")
+        tree.use_fake_user = False
+        volume.piv.emission_ramp_tree = tree
+    node = tree.nodes.get(RAMP_NODE)
+    if node is None:
+        node = tree.nodes.new("ShaderNodeValToRGB")
+        node.name = node.label = RAMP_NODE
+        set_ramp_stops(node.color_ramp, *default_emission_stops())
     return node
 
 
@@ -160,7 +194,49 @@ def volume_transfer_function(volume):
     return tf
 
 
+def emission_ramp(volume):
+    """The emission field's ColorRamp, or None when there is none yet."""
+    tree = volume.piv.emission_ramp_tree
+    node = tree.nodes.get(RAMP_NODE) if tree is not None else None
+    return node.color_ramp if node is not None else None
+
+
+_emission_tf_cache = {}
+
+
+def emission_transfer_function(volume):
+    """The emission field's transfer function: a pure emitter (every alpha 0) in the
+    associated model, emission density = ``emission_strength`` × ramp RGB; None when the
+    volume has no emission grid. Rebuilt only when the ramp or the strength changed."""
+    settings = volume.piv
+    if not settings.emission_grid:
+        return None
+    ramp = emission_ramp(volume)
+    key = (ramp_signature(ramp) if ramp is not None else None, settings.emission_strength)
+    cached = _emission_tf_cache.get(volume.name_full)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    if ramp is None:
+        positions, rgba = default_emission_stops()
+    else:
+        elements = sorted(ramp.elements, key=lambda e: e.position)
+        positions, rgba = [e.position for e in elements], [tuple(e.color) for e in elements]
+    rgba = [(*np.maximum(c[:3], 0.0), 0.0) for c in rgba]   # emits, never absorbs
+    interpolation = ramp.interpolation if ramp is not None else "LINEAR"
+    color_mode = ramp.color_mode if ramp is not None else "RGB"
+    hue = ramp.hue_interpolation if ramp is not None else "NEAR"
+    tf = TransferFunction.from_ramp(positions, rgba, interpolation=interpolation,
+                                    extinction=settings.emission_strength,
+                                    colour_model="associated", color_mode=color_mode,
+                                    hue_interpolation=hue)
+    _emission_tf_cache[volume.name_full] = (key, tf)
+    return tf
+
+
 def forget(live_names=None):
+    for name in list(_emission_tf_cache):
+        if live_names is None or name not in live_names:
+            del _emission_tf_cache[name]
     for name in list(_tf_cache):
         if live_names is None or name not in live_names:
             del _tf_cache[name]

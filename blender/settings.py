@@ -41,4 +41,5 @@ def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0)):
         sampling_rate=piv.sampling_rate, ray_samples=piv.ray_samples, jitter=piv.jitter,
         table_size=None if piv.table_size == "AUTO" else int(piv.table_size),
         table_method=piv.table_method, shading=piv.shading, lighting=lighting,
-        isosurfaces=surfaces, split_segments=piv.split_segments)
+        isosurfaces=surfaces, split_segments=piv.split_segments,
+        emission=bool(piv.emission_grid) and piv.classification == "PRE_INTEGRATED")

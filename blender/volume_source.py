@@ -45,6 +45,7 @@ class VolumeData:
     key: tuple
     warnings: tuple = ()
     grid_matrix: np.ndarray = None
+    emission: np.ndarray = None   # the emitting field in [0, 1], same box and shape as scalar
 
     def object_matrix(self, world):
         """Box space to world: what the renderer draws the box with."""
@@ -200,8 +201,9 @@ def load_volume_data(owner, path, domain=None, missing_hint=""):
     if not settings.value_max > settings.value_min:
         raise ValueError(f"{owner.name}: data maximum must be above the minimum")
     limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
+    emission = _emission_settings(settings)
     key = (path, stamp, settings.grid_name, float(settings.value_min),
-           float(settings.value_max), limit, domain)
+           float(settings.value_max), limit, domain, emission)
     data = _cache.get(owner.name_full)
     if data is not None and data.key == key:
         return data
@@ -209,14 +211,54 @@ def load_volume_data(owner, path, domain=None, missing_hint=""):
         dense, origin, matrix = vdb.read_dense(path, settings.grid_name)
     except VolumeReadError as error:
         raise MissingVolumeData(f"{owner.name}: {error}") from None
+    grid_matrix = matrix
     if domain is not None:
         matrix = domain_index_matrix(domain, matrix)
-    data = _volume_data(dense, origin, matrix, settings, key, limit, owner.name)
+    emission_dense = None
+    if emission is not None:
+        emission_dense = _emission_dense(path, settings, dense.shape, origin, grid_matrix,
+                                         owner.name)
+    data = _volume_data(dense, origin, matrix, settings, key, limit, owner.name,
+                        emission_dense)
     _cache[owner.name_full] = data
     return data
 
 
-def _volume_data(dense, origin, matrix, settings, key, limit, name):
+def _emission_settings(settings):
+    """(grid, min, max) of the emission field, or None when it is off."""
+    if not settings.emission_grid:
+        return None
+    if not settings.emission_value_max > settings.emission_value_min:
+        raise ValueError("emission maximum must be above the minimum")
+    return (settings.emission_grid, float(settings.emission_value_min),
+            float(settings.emission_value_max))
+
+
+def _emission_dense(path, settings, shape, origin, main_matrix, name):
+    """The emission grid of the same file in the main grid's dense box (by index offsets;
+    voxels of that box outside the emission grid's own dense box are 0). Both grids must
+    share one index-to-object transform (``main_matrix``, the main grid's)."""
+    try:
+        values, emission_origin, matrix = vdb.read_dense(path, settings.emission_grid)
+    except VolumeReadError as error:
+        raise MissingVolumeData(f"{name}: {error}") from None
+    if not np.allclose(matrix, main_matrix, rtol=1e-6, atol=1e-9):
+        raise ValueError(f"{name}: emission grid {settings.emission_grid!r} and grid "
+                         f"{settings.grid_name!r} have different transforms; they must share "
+                         "one voxel grid")
+    out = np.zeros(shape, dtype=np.float32)
+    offset = np.asarray(emission_origin) - np.asarray(origin)
+    dst_lo = np.maximum(offset, 0)
+    dst_hi = np.minimum(offset + np.asarray(values.shape), np.asarray(shape))
+    if np.all(dst_hi > dst_lo):
+        src_lo = dst_lo - offset
+        src_hi = dst_hi - offset
+        out[tuple(slice(a, b) for a, b in zip(dst_lo, dst_hi))] = \
+            values[tuple(slice(a, b) for a, b in zip(src_lo, src_hi))]
+    return out
+
+
+def _volume_data(dense, origin, matrix, settings, key, limit, name, emission=None):
     linear = matrix[:3, :3]
     voxel = np.linalg.norm(linear, axis=0)
     rotation = linear / voxel
@@ -236,10 +278,16 @@ def _volume_data(dense, origin, matrix, settings, key, limit, name):
         warnings.append(f"{name}: {dense.shape} voxels exceed the {limit}³ texture limit, "
                         f"drawn at 1/{max(factors)} resolution")
         dense = downsample(dense, factors)
+        if emission is not None:
+            emission = downsample(emission, factors)
         voxel = box_size / np.asarray(dense.shape)
+    if emission is not None:
+        emission = np.ascontiguousarray(emission, dtype=np.float32)
+        emission = normalised_scalar(emission, settings.emission_value_min,
+                                     settings.emission_value_max)
     return VolumeData(normalised_scalar(dense, settings.value_min, settings.value_max),
                       tuple(voxel), tuple(box_min), tuple(box_size), key, tuple(warnings),
-                      grid_matrix)
+                      grid_matrix, emission)
 
 
 def normalised_scalar(dense, value_min, value_max):

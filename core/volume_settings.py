@@ -33,7 +33,9 @@ def _one_of(name, value, allowed):
 class VolumeSettings:
     """How one volume is drawn this frame. ``table_size`` None is Auto
     (``core.table_plan``); ``isosurfaces`` holds the enabled ones inside the ramp's range;
-    ``lighting`` carries the light direction resolved for this frame (None: headlight)."""
+    ``lighting`` carries the light direction resolved for this frame (None: headlight);
+    ``emission``: a second, purely emitting field with its own table is drawn
+    (pre-integrated classification only, so it is False for the others)."""
 
     technique: str = "RAYCAST"
     classification: str = "PRE_INTEGRATED"
@@ -47,6 +49,7 @@ class VolumeSettings:
     lighting: Lighting = field(default_factory=Lighting)
     isosurfaces: tuple = ()
     split_segments: bool = True
+    emission: bool = False
 
     def __post_init__(self):
         _one_of("technique", self.technique, TECHNIQUES)
@@ -64,6 +67,8 @@ class VolumeSettings:
         object.__setattr__(self, "jitter", bool(self.jitter))
         object.__setattr__(self, "shading", bool(self.shading))
         object.__setattr__(self, "split_segments", bool(self.split_segments))
+        object.__setattr__(self, "emission", bool(self.emission)
+                           and self.classification == "PRE_INTEGRATED")
         if not isinstance(self.lighting, Lighting):
             raise ValueError("lighting must be a core.shading.Lighting")
         surfaces = tuple(self.isosurfaces)

@@ -1,8 +1,10 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
 /* The DVR part of a segment for the variant's classification: pre-integrated table lookups
  * (with the stack over length), post-classified samples, pre-classified voxels.
- * Requires: rays.glsl, segment_math.glsl; CLASSIFICATION, MODE, SPLIT_SEGMENTS and the
- * enum ordinals (variants.py). */
+ * With EMISSION_FIELD the pre-integrated path adds a second, purely emitting field (its own
+ * scalar texture and table stack), combined per segment (segment_math.combine_segments).
+ * Requires: rays.glsl, segment_math.glsl; CLASSIFICATION, MODE, SPLIT_SEGMENTS,
+ * EMISSION_FIELD and the enum ordinals (variants.py). */
 
 #if CLASSIFICATION == PRE_INTEGRATED && MODE != MODE_ISOSURFACES
 /* Table lookup at texel centres: x = back scalar, y = front scalar, layer = length index. */
@@ -13,7 +15,30 @@ vec4 table_fetch(float sf, float sb, float layer)
   return texture(preintegration_table, vec3(uv, layer));
 }
 
+#  if EMISSION_FIELD
+/* The emission field (a pure emitter with its own transfer function and table stack). */
+float emission_scalar_at(vec3 point)
+{
+  return texture(emission_volume, volume_axes(texture_coordinate(point))).r;
+}
+
+vec4 emission_fetch(float ef, float eb, float layer)
+{
+  float n = params.emission_table_size;
+  vec2 uv = (vec2(eb, ef) * (n - 1.0) + 0.5) / n;
+  return texture(emission_table, vec3(uv, layer));
+}
+#  endif
+
 #  if SPLIT_SEGMENTS
+/* The nearest layer of a stack (first length, spacing, layers) to `length`, and the ratio
+ * the partial-segment rule rescales it by. */
+vec2 nearest_layer(float length, float first, float spacing, float layers)
+{
+  float layer = clamp(floor((length - first) / spacing + 0.5), 0.0, layers - 1.0);
+  return vec2(layer, length / (first + layer * spacing));
+}
+
 /* Pre-integrated segment of any length, one fetch: the nearest table layer, rescaled to the
  * exact length by the partial-segment rule. The split ray caster looks up half segments in
  * a stack of half lengths, so inside the stack the length is within half a layer step
@@ -22,31 +47,57 @@ vec4 table_fetch(float sf, float sb, float layer)
  * GPU or llvmpipe pays for both sides of its branch. */
 vec4 preintegrated_segment(float sf, float sb, float length)
 {
-  float layer = clamp(floor((length - params.table_first_length) / params.table_layer_spacing + 0.5),
-                      0.0, params.table_layers - 1.0);
-  float layer_length = params.table_first_length + layer * params.table_layer_spacing;
-  return rescale_segment(table_fetch(sf, sb, layer), length / layer_length);
+  vec2 layer = nearest_layer(length, params.table_first_length, params.table_layer_spacing,
+                             params.table_layers);
+  return rescale_segment(table_fetch(sf, sb, layer.x), layer.y);
 }
+
+#    if EMISSION_FIELD
+vec4 emission_segment(float ef, float eb, float length)
+{
+  vec2 layer = nearest_layer(length, params.emission_table_first_length,
+                             params.emission_table_layer_spacing, params.emission_table_layers);
+  return rescale_segment(emission_fetch(ef, eb, layer.x), layer.y);
+}
+#    endif
 #  else
+/* The two layers of a stack around `length`: (lower, upper, blend, unused). */
+vec4 layer_pair(float length, float first, float spacing, float layers)
+{
+  float position = clamp((length - first) / spacing, 0.0, layers - 1.0);
+  float lower = floor(position);
+  return vec4(lower, min(lower + 1.0, layers - 1.0), position - lower, 0.0);
+}
+
 /* Pre-integrated segment of any length: the two table layers around `length`, each
  * rescaled to the exact length by the partial-segment rule, blended linearly. */
 vec4 preintegrated_segment(float sf, float sb, float length)
 {
-  float layers = params.table_layers;
-  float position = clamp((length - params.table_first_length) / params.table_layer_spacing, 0.0,
-                         layers - 1.0);
-  float lower = floor(position);
-  float upper = min(lower + 1.0, layers - 1.0);
-  float blend = position - lower;
-  float lower_length = params.table_first_length + lower * params.table_layer_spacing;
-  float upper_length = params.table_first_length + upper * params.table_layer_spacing;
-  vec4 a = rescale_segment(table_fetch(sf, sb, lower), length / lower_length);
-  if (blend <= 0.0) {
+  float first = params.table_first_length;
+  float spacing = params.table_layer_spacing;
+  vec4 pair = layer_pair(length, first, spacing, params.table_layers);
+  vec4 a = rescale_segment(table_fetch(sf, sb, pair.x), length / (first + pair.x * spacing));
+  if (pair.z <= 0.0) {
     return a;
   }
-  vec4 b = rescale_segment(table_fetch(sf, sb, upper), length / upper_length);
-  return mix(a, b, blend);
+  vec4 b = rescale_segment(table_fetch(sf, sb, pair.y), length / (first + pair.y * spacing));
+  return mix(a, b, pair.z);
 }
+
+#    if EMISSION_FIELD
+vec4 emission_segment(float ef, float eb, float length)
+{
+  float first = params.emission_table_first_length;
+  float spacing = params.emission_table_layer_spacing;
+  vec4 pair = layer_pair(length, first, spacing, params.emission_table_layers);
+  vec4 a = rescale_segment(emission_fetch(ef, eb, pair.x), length / (first + pair.x * spacing));
+  if (pair.z <= 0.0) {
+    return a;
+  }
+  vec4 b = rescale_segment(emission_fetch(ef, eb, pair.y), length / (first + pair.y * spacing));
+  return mix(a, b, pair.z);
+}
+#    endif
 #  endif
 #endif
 
@@ -67,7 +118,15 @@ vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
 #if MODE == MODE_ISOSURFACES
   return vec4(0.0);
 #elif CLASSIFICATION == PRE_INTEGRATED
-  return preintegrated_segment(sf, sb, length);
+  vec4 segment = preintegrated_segment(sf, sb, length);
+#  if EMISSION_FIELD
+  /* The emitting field's own segment, combined by the rule of core/media.combine_segments;
+   * its scalar is fetched at the segment's two ends (the split ray caster calls this per
+   * half). */
+  segment = combine_segments(
+      segment, emission_segment(emission_scalar_at(pf), emission_scalar_at(pb), length));
+#  endif
+  return segment;
 #else
 #  if CLASSIFICATION == POST_CLASSIFIED
   vec4 front = classify(sf);

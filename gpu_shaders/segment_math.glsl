@@ -25,6 +25,27 @@ vec4 rescale_segment(vec4 rgba, float r)
   return vec4(rgba.rgb * ratio, scaled_alpha);
 }
 
+/* g(x) = (1 - e^-x) / x with g(0) = 1: the mean transmittance over a homogeneous segment of
+ * optical depth x. */
+float mean_transmittance(float x)
+{
+  return (x < 1e-4) ? 1.0 - 0.5 * x : one_minus_exp(x) / x;
+}
+
+/* Two media in one segment from their separate premultiplied segments (each alone over the
+ * same segment): core/media.combine_segments. Optical depths add; each medium's colour is
+ * weighted by g(D) / g(D_k), exact for homogeneous media (an emitter without extinction
+ * keeps its emission, attenuated by the other medium). */
+vec4 combine_segments(vec4 a, vec4 b)
+{
+  float depth_a = optical_depth_of(clamp(a.a, 0.0, 1.0));
+  float depth_b = optical_depth_of(clamp(b.a, 0.0, 1.0));
+  float depth = depth_a + depth_b;
+  float g = mean_transmittance(depth);
+  return vec4(a.rgb * (g / mean_transmittance(depth_a)) + b.rgb * (g / mean_transmittance(depth_b)),
+              one_minus_exp(depth));
+}
+
 /* Homogeneous segment of emission density `emission` and extinction `tau` over `length`. */
 vec4 homogeneous_segment(vec3 emission, float tau, float length)
 {

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """What a volume shader variant is, in one place (docs/design.md §5).
 
-A :class:`VolumeVariant` (technique, classification, mode, shading, split) yields its GLSL
+A :class:`VolumeVariant` (technique, classification, mode, shading, split, emission field)
+yields its GLSL
 defines (the enum ordinals included, so GLSL never writes them), its samplers with their
 bindings, and the textures ``renderer.resources`` must build for it. Features are small
 pieces (``SAMPLERS`` says which variants need which texture), the way Blender's own
@@ -55,6 +56,10 @@ PARAMS = (
     ("float", "max_segment_length", "the ray caster's longest segment (the plan's range)"),
     ("float", "pad1", "(std140 row fill)"),
     ("float", "pad2", "(std140 row fill)"),
+    ("float", "emission_table_size", "entries per axis of the emission field's table"),
+    ("float", "emission_table_layers", "layers of the emission table stack"),
+    ("float", "emission_table_first_length", "segment length of its layer 0"),
+    ("float", "emission_table_layer_spacing", "its length step between layers"),
 )
 _FLOATS = {"mat4": 16, "vec4": 4, "float": 1}
 
@@ -137,6 +142,7 @@ class VolumeVariant:
     mode: str = "DVR"
     shading: bool = False
     split: bool = False
+    emission: bool = False
 
     def __post_init__(self):
         for name, value, allowed in (("technique", self.technique, TECHNIQUES),
@@ -148,12 +154,14 @@ class VolumeVariant:
         object.__setattr__(self, "shading", bool(self.shading) and self.mode != "ISOSURFACES")
         object.__setattr__(self, "split", bool(self.split) and self.technique == "RAYCAST"
                            and self.classifies("PRE_INTEGRATED"))
+        object.__setattr__(self, "emission", bool(self.emission)
+                           and self.classifies("PRE_INTEGRATED"))
 
     @classmethod
     def of(cls, settings, plan):
         """The variant drawing ``settings`` (a VolumeSettings) with ``plan`` (a FramePlan)."""
         return cls(settings.technique, settings.classification, settings.drawn_mode,
-                   settings.shaded, plan.split)
+                   settings.shaded, plan.split, settings.emission)
 
     def classifies(self, classification):
         """Whether the volume part is drawn with ``classification``."""
@@ -182,7 +190,7 @@ class VolumeVariant:
     @property
     def cache_key(self):
         return ("volume", self.fragment_body, self.classification, self.mode, self.shading,
-                self.split)
+                self.split, self.emission)
 
     def defines(self):
         """GLSL defines, the enum ordinals among them (GLSL never writes them itself)."""
@@ -191,6 +199,7 @@ class VolumeVariant:
         defines.update(CLASSIFICATION=str(CLASSIFICATIONS.index(self.classification)),
                        MODE=str(MODES.index(self.mode)), SHADING=str(int(self.shading)),
                        SPLIT_SEGMENTS=str(int(self.split)),
+                       EMISSION_FIELD=str(int(self.emission)),
                        USES_GRADIENT=str(int(self.uses_gradient)),
                        USES_SCALAR=str(int(self.uses_scalar)))
         return defines
@@ -215,4 +224,6 @@ _SAMPLERS = (
      lambda v: v.classifies("POST_CLASSIFIED")),
     (Sampler(4, "FLOAT_2D", "iso_table", "iso", 0), lambda v: v.mode != "DVR"),
     (Sampler(5, "FLOAT_2D", "iso_weight", "iso", 1), lambda v: v.mode != "DVR"),
+    (Sampler(6, "FLOAT_3D", "emission_volume", "emission_scalar"), lambda v: v.emission),
+    (Sampler(7, "FLOAT_2D_ARRAY", "emission_table", "emission_table"), lambda v: v.emission),
 )

@@ -94,6 +94,11 @@ class VolumeTextures:
     transfer_function: object = None
     iso: object = None          # (colour_opacity texture, weight texture)
     iso_table_size: int = 256
+    emission_scalar: object = None       # the emitting field's scalar texture
+    emission_table: object = None        # its table stack
+    emission_table_size: int = 0
+    emission_table_lengths: TableLengths = None
+    emission_provisional: bool = False   # viewport: one fast layer until the stack is baked
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
     table_method: str = ""       # method of the table in use (INTEGRAL while provisional)
@@ -195,11 +200,51 @@ class VolumeTextures:
             key, stack, choice = baker.bake_now(owner, *self._pending_request)
         self._use_stack(key, stack, choice)
 
-    def update(self, data, tf, settings, plan, owner="", interactive=False):
+    def _update_emission(self, data, tf, settings, plan, owner, interactive):
+        """The emitting field's scalar texture and table stack: the same table range and
+        length rule as the main stack, baked by the one baker under ``owner#emission``.
+        Final renders bake it now (waiting); the viewport draws a provisional one-layer
+        integral-method table until the exact stack is in the cache. For a pure emitter
+        (no extinction) the partial-segment rule is exact, so one layer serves every length."""
+        if data.emission is None or tf is None:
+            raise ValueError(f"{owner}: the emission field has no data or transfer function")
+        first, last = plan.table_range
+        request = (tf, first, last, settings.table_size, settings.table_method,
+                   "nearest" if plan.split else "ratio")
+        name = owner + "#emission"
+        key = stack = None
+        if interactive:
+            choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
+            if choice is not None:
+                key = TableKey.of(tf, choice.size, request[4], choice.lengths)
+                stack = baker.cache.get(key)
+            if stack is None:
+                baker.submit(name, *request)
+                size = min(self.table_size or 128, PROVISIONAL_MAX_SIZE)
+                key = TableKey.of(tf, size, "integral", (first,))
+                self._refresh("emission_table", key, lambda: table_stack_texture(
+                    preintegration.build_table(tf, first, size, "integral")[None]), key.nbytes)
+                self.emission_table_size = size
+                self.emission_table_lengths = TableLengths(first, 0.0, 1)
+                self.emission_provisional = True
+        if stack is None and not interactive:
+            key, stack, _choice = baker.bake_now(name, *request)
+        if stack is not None:
+            self._refresh("emission_table", key, lambda: table_stack_texture(stack), key.nbytes)
+            self.emission_table_size = key.size
+            self.emission_table_lengths = TableLengths.of(key.lengths)
+            self.emission_provisional = False
+        fmt = scalar_format(self.emission_table_size)
+        self._refresh("emission_scalar", (data.key, fmt),
+                      lambda: volume_texture(data.emission, format=fmt),
+                      data.emission.size * (2 if fmt == "R16F" else 4))
+
+    def update(self, data, tf, settings, plan, owner="", interactive=False, emission_tf=None):
         """Rebuild whatever the inputs changed; cheap when nothing did. ``settings``: a
         ``core.volume_settings.VolumeSettings``; ``interactive``: drawing for the viewport,
         which never waits for a table bake; ``owner``: the name table bakes are tracked
-        under (the datablock's ``name_full``)."""
+        under (the datablock's ``name_full``); ``emission_tf``: the emitting field's
+        transfer function (``blender.ramp.emission_transfer_function``)."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
         variant = VolumeVariant.of(settings, plan)
@@ -220,6 +265,8 @@ class VolumeTextures:
         if "transfer_function" in needed:
             self._refresh("transfer_function", tf.digest(),
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
+        if "emission_table" in needed:
+            self._update_emission(data, emission_tf, settings, plan, owner, interactive)
         if started is not None:
             self._finish_table(started, owner)
             self._update_scalar(data, variant)   # the chosen table size may need R32F
@@ -233,7 +280,8 @@ class VolumeTextures:
                           data.scalar.size * (2 if fmt == "R16F" else 4))
 
     def free(self):
-        for name in ("scalar", "classified", "table", "transfer_function", "iso"):
+        for name in ("scalar", "classified", "table", "transfer_function", "iso",
+                     "emission_scalar", "emission_table"):
             setattr(self, name, None)
         self.keys.clear()
         self.gpu_bytes.clear()

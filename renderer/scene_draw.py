@@ -12,7 +12,7 @@ from ..core import render_plan
 from ..core.camera import Camera
 from ..core.table_cache import baker
 from ..blender import ramp, volume_source
-from ..blender.ramp import volume_transfer_function
+from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import snapshot
 from . import resources, volume_draw
 
@@ -80,7 +80,7 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
                 settings.splits)
             textures = resources.cache.textures_for(volume.name_full).update(
                 data, volume_transfer_function(volume), settings, plan, volume.name_full,
-                interactive)
+                interactive, emission_transfer_function(volume) if settings.emission else None)
         except volume_source.MissingVolumeData as error:
             missing.append(str(error))
             return None

@@ -80,7 +80,7 @@ def tag_viewports_redraw():
 def _ramp_owners(volume):
     """The datablocks whose update means the volume's ramp may have changed."""
     piv = volume.piv
-    owners = [piv.ramp_tree]
+    owners = [piv.ramp_tree, piv.emission_ramp_tree]
     if piv.ramp_source == "MATERIAL" and piv.ramp_material is not None:
         owners += [piv.ramp_material, piv.ramp_material.node_tree]
     return [owner for owner in owners if owner is not None]

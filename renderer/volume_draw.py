@@ -15,12 +15,14 @@ EARLY_TERMINATION_ALPHA = 0.995
 
 def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitter,
                 lighting=(0.2, 0.7, 0.3, 32.0), light_direction=None, two_sided=True,
-                iso_table_size=256, table_lengths=None):
+                iso_table_size=256, table_lengths=None, emission_table=None):
     """The VolumeParams uniform block as float32, packed by name
     (``gpu_shaders.variants.PARAMS``). ``light_direction`` is a world vector toward the
     light, None for a headlight. ``table_lengths``: the layers of the bound table stack
-    (default: the plan's range at render_plan.LAYER_STEP)."""
+    (default: the plan's range at render_plan.LAYER_STEP). ``emission_table``: (size,
+    TableLengths) of the emission field's stack, None without one."""
     lengths = table_lengths or render_plan.TableLengths.spanning(*plan.table_range)
+    emission_size, emission_lengths = emission_table or (0, render_plan.TableLengths(1.0, 0.0, 1))
     ambient, diffuse, specular, shininess = lighting
     return variants.pack(
         inverse_view_projection=np.linalg.inv(camera.view_projection),
@@ -40,7 +42,10 @@ def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitt
         specular=specular, shininess=shininess,
         headlight=1.0 if light_direction is None else 0.0,
         # a whole segment: the split ray caster's range holds half segments
-        max_segment_length=plan.table_range[1] * (2.0 if plan.split else 1.0))
+        max_segment_length=plan.table_range[1] * (2.0 if plan.split else 1.0),
+        emission_table_size=emission_size, emission_table_layers=emission_lengths.count,
+        emission_table_first_length=emission_lengths.first,
+        emission_table_layer_spacing=emission_lengths.spacing or 1.0)
 
 
 def draw_volume(textures, settings, camera, object_matrix, scene_depth):
@@ -54,7 +59,9 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth):
     params = pack_params(plan, camera, object_matrix, textures.box_min, textures.box_size,
                          textures.table_size, settings.jitter, settings.lighting_weights,
                          settings.lighting.light_direction, settings.lighting.two_sided,
-                         textures.iso_table_size, textures.table_lengths)
+                         textures.iso_table_size, textures.table_lengths,
+                         (textures.emission_table_size, textures.emission_table_lengths)
+                         if variant.emission else None)
     ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", params.size, params))
     x0, y0, x1, y1 = render_plan.screen_rectangle(
         camera.view_projection, object_matrix, textures.box_min, textures.box_size, 2,

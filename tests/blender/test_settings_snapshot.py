@@ -18,11 +18,14 @@ def test_snapshot_reads_every_drawing_setting(addon):
     not_drawing = {"enabled", "grid_name", "value_min", "value_max", "ramp_tree", "ramp_source",
                    "ramp_material", "table_image", "iso_table_image", "last_bake_ms",
                    "extinction", "colour_model",      # in the transfer function's digest
+                   # the emission field's data and transfer function (its table's digest)
+                   "emission_value_min", "emission_value_max", "emission_strength",
+                   "emission_ramp_tree",
                    "active_isosurface", "name", "rna_type"}
     read = {"technique", "classification", "mode", "sampling_rate", "ray_samples", "jitter",
             "table_size", "table_method", "shading", "ambient", "diffuse", "specular",
             "shininess", "light_source", "light_object", "two_sided", "isosurfaces",
-            "split_segments"}
+            "split_segments", "emission_grid"}
     properties = set(bpy.types.Volume.bl_rna.properties["piv"].fixed_type.properties.keys())
     assert properties - not_drawing == read
     obj = rh.add_volume(np.zeros((4, 4, 4), np.float32), technique="VIEW_SLABS",
@@ -48,3 +51,8 @@ def test_snapshot_reads_every_drawing_setting(addon):
         isosurfaces=(Isosurface(0.25, (1.0, 0.5, 0.0), 0.75),))
     piv.light_source = "HEADLIGHT"
     assert snapshot(obj.data).lighting.headlight
+    assert not snapshot(obj.data).emission
+    piv.emission_grid = "flame"
+    assert snapshot(obj.data).emission
+    piv.classification = "POST_CLASSIFIED"     # other classifications ignore the field
+    assert not snapshot(obj.data).emission

@@ -13,7 +13,7 @@ from preintegrated_volumes.gpu_shaders.variants import VolumeVariant
 
 def test_uniform_block_layout_is_std140_without_padding():
     offsets = variants.check_layout()
-    assert variants.PARAMS_FLOATS == 76 and variants.PARAMS_FLOATS % 4 == 0
+    assert variants.PARAMS_FLOATS == 80 and variants.PARAMS_FLOATS % 4 == 0
     assert offsets["inverse_view_projection"] == (0, 16) and offsets["world_to_object"] == (16, 16)
     for glsl_type, name, _meaning in variants.PARAMS:     # rows start on 16 bytes
         if glsl_type != "float":
@@ -74,6 +74,13 @@ def test_features_that_cannot_apply_are_off_and_ordinals_come_from_core():
     assert defines["MODE"] == defines["MODE_MIXED"] == str(MODES.index("MIXED"))
     with pytest.raises(ValueError, match="technique"):
         VolumeVariant("SLABS", "PRE_INTEGRATED")
+    fire = VolumeVariant("RAYCAST", "PRE_INTEGRATED", "DVR", False, True, True)
+    assert fire.textures() == {"scalar", "table", "emission_scalar", "emission_table"}
+    assert fire.defines()["EMISSION_FIELD"] == "1"
+    assert len({s.slot for s in fire.samplers()}) == len(fire.samplers())
+    assert not VolumeVariant("RAYCAST", "POST_CLASSIFIED", "DVR", False, True, True).emission
+    assert not VolumeVariant("RAYCAST", "PRE_INTEGRATED", "ISOSURFACES", False, True,
+                             True).emission
 
 
 @pytest.mark.gpu
@@ -86,10 +93,11 @@ def test_every_variant_compiles(addon, gpu_run):
     def compile_all():
         built = {}
         for combo in itertools.product(TECHNIQUES, CLASSIFICATIONS, MODES, (False, True),
-                                       (False, True)):
+                                       (False, True), (False, True)):
             variant = VolumeVariant(*combo)
             built[variant.cache_key] = gpu_shaders.volume_shader(variant)
         return len(built)
     # per fragment body (ray caster, slabs): 3 classifications x (DVR, MIXED) x shading
-    # + 3 in isosurface mode = 15; plus the split ray caster: (DVR, MIXED) x shading = 4
-    assert gpu_run(compile_all) == 2 * 15 + 4
+    # + 3 in isosurface mode = 15; plus the split ray caster: (DVR, MIXED) x shading = 4;
+    # the emission field doubles the pre-integrated DVR/MIXED ones: 2 x 4 + 4
+    assert gpu_run(compile_all) == 2 * 15 + 4 + 2 * 4 + 4
