@@ -452,3 +452,57 @@ def test_save_copy_of_an_unsaved_session_keeps_both_working(addon, tmp_path):
     assert rh.render(8, 8)[0][4, 4, 3] > 0.1
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "copy.blend"))
     assert bpy.data.volumes["Fog"].filepath == "//piv_volumes/" + name
+
+
+FLAME_RAMP_STRENGTH = 8.0
+
+
+def test_fluid_fire_emits_where_its_flame_is(addon, tmp_path):
+    """The real Mantaflow fire with emission_grid = "flame": its colour grows exactly where
+    the cache's flame projects (the flame grid shares the density grid's voxels), and where
+    no flame lies along the view the picture is the smoke-only one. Writes
+    out/fluid_fire_emission.png (smoke only | smoke + flame)."""
+    from preintegrated_volumes import api
+    from preintegrated_volumes.blender import vdb
+    from preintegrated_volumes.blender.volume_source import load_object_data
+    shutil.copytree(CACHE, tmp_path / "cache")
+    domain = _fluid_domain(tmp_path / "cache")
+    bpy.context.view_layer.objects.active = domain
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    api.set_ramp(domain, *SMOKE_RAMP, extinction=6.0)
+    scene = bpy.context.scene
+    rh.place_camera((0.0, -12.0, 1.0), target=(0.0, 0.0, 1.0), ortho_scale=6.0)
+    scene.frame_set(16)
+    smoke, _camera = rh.render(60, 60)
+    piv = domain.data.piv
+    flame_max = float(vdb.read_dense(_frame_file(16), "flame")[0].max())
+    assert flame_max > 0.0
+    piv.emission_grid = "flame"
+    piv.emission_value_min, piv.emission_value_max = 0.0, flame_max
+    piv.emission_strength = FLAME_RAMP_STRENGTH
+    fire, _camera = rh.render(60, 60)
+    _save_png(np.kron(np.concatenate([smoke, fire], axis=1), np.ones((4, 4, 1))),
+              "fluid_fire_emission.png")
+    # Where the flame projects: splat its voxels (box space -> world -> pixel).
+    data = load_object_data(domain)
+    assert data.emission is not None and data.emission.max() == pytest.approx(1.0)
+    world = np.array(domain.matrix_world, dtype=np.float64)
+    matrix = data.object_matrix(world)
+    cells = np.argwhere(data.emission > 0.05)
+    points = np.asarray(data.box_min) + (cells + 0.5) * np.asarray(data.voxel_size)
+    points = points @ matrix[:3, :3].T + matrix[:3, 3]
+    px = np.floor((points[:, 0] + 3.0) * 10.0).astype(int)
+    py = np.floor((points[:, 2] - 1.0 + 3.0) * 10.0).astype(int)
+    flame_mask = np.zeros((60, 60), bool)
+    inside = (px >= 0) & (px < 60) & (py >= 0) & (py < 60)
+    flame_mask[py[inside], px[inside]] = True
+    near = flame_mask.copy()   # the flame's footprint grown by 2 px (trilinear, voxel size)
+    for dy in range(-2, 3):
+        for dx in range(-2, 3):
+            near |= np.roll(np.roll(flame_mask, dy, axis=0), dx, axis=1)
+    glow = fire[..., 0] - smoke[..., 0]
+    assert flame_mask.sum() > 10
+    assert np.median(glow[flame_mask]) > 0.05 and glow.max() > 0.2
+    assert np.abs(fire - smoke)[~near].max() < 1e-4
+    # emission adds colour, not opacity (the flame absorbs nothing)
+    assert np.abs(fire[..., 3] - smoke[..., 3]).max() < 1e-5
