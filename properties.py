@@ -69,6 +69,14 @@ def _data_range(isosurface):
     return settings.value_min, settings.value_max
 
 
+def _emission_grid_changed(self, context):
+    """A new emission grid gets the default blackbody ramp (drawing must not create data)."""
+    if self.emission_grid and self.emission_ramp_tree is None:
+        from .blender.ramp import ensure_emission_ramp_node
+        ensure_emission_ramp_node(self.id_data)
+    _tag_redraw(self, context)
+
+
 def _iso_data_value(self):
     lo, hi = _data_range(self)
     return lo + self.value * (hi - lo)
@@ -122,7 +130,7 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         type=bpy.types.NodeTree, name="Ramp Node Tree",
         description="Node tree owning this volume's ColorRamp transfer function")
     emission_grid: StringProperty(
-        name="Emission Grid", default="", update=_tag_redraw,
+        name="Emission Grid", default="", update=_emission_grid_changed,
         description="Grid of the same file that emits light (e.g. 'flame' of a fire), with "
                     "its own ColorRamp; empty: off. Pre-integrated classification only (the "
                     "other classifications ignore it)")

@@ -90,6 +90,26 @@ class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
         column.label(text=table_summary(volume))
         column.prop(piv, "table_method")
         layout.operator("piv.material_create", icon="MATERIAL")
+        draw_emission_field(layout.box(), piv)
+
+
+def draw_emission_field(box, piv):
+    """The second, emitting field (fire's flame): grid, range, strength and its ColorRamp.
+    Only pre-integrated classification draws it."""
+    box.label(text="Emission Field", icon="LIGHT_SUN")
+    box.prop(piv, "emission_grid", text="Grid")
+    if not piv.emission_grid:
+        return
+    if piv.classification != "PRE_INTEGRATED":
+        box.label(text="Drawn with Pre-Integrated classification only", icon="INFO")
+    row = box.row(align=True)
+    row.prop(piv, "emission_value_min", text="Min")
+    row.prop(piv, "emission_value_max", text="Max")
+    box.prop(piv, "emission_strength", text="Strength")
+    tree = piv.emission_ramp_tree
+    node = tree.nodes.get(RAMP_NODE) if tree is not None else None
+    if node is not None:
+        box.template_color_ramp(node, "color_ramp", expand=True)
 
 
 def table_summary(volume):

@@ -59,7 +59,7 @@ class RecordingLayout:
     def row(self, **_kwargs):
         return RecordingLayout(self.log)
 
-    column = row
+    column = box = row
 
 
 def draw_all_panels(context):
@@ -326,3 +326,24 @@ def test_auto_table_size_follows_the_ramp_by_measured_error(addon):
     rh.render(8, 8)
     assert textures.table_size == 64
 
+
+
+def test_panel_draws_the_emission_field(addon):
+    """The Transfer Function panel's Emission Field box: the grid alone while it is off;
+    range, strength and its own (default blackbody) ColorRamp once a grid is named."""
+    obj = _volume()
+    piv = obj.data.piv
+    drawn = {name for kind, name in draw_all_panels(bpy.context)}
+    assert "emission_grid" in drawn and "emission_strength" not in drawn
+    assert piv.emission_ramp_tree is None
+    piv.emission_grid = "flame"
+    assert piv.emission_ramp_tree is not None      # created by the grid's update
+    log = draw_all_panels(bpy.context)
+    drawn = {name for kind, name in log}
+    assert {"emission_value_min", "emission_value_max", "emission_strength"} <= drawn
+    assert sum(1 for kind, name in log if name == "color_ramp") == 2
+    ramp = piv.emission_ramp_tree.nodes["PIV Ramp"].color_ramp
+    assert ramp.elements[0].color[:3] == pytest.approx((0.0, 0.0, 0.0))
+    assert all(e.color[3] == 0.0 for e in ramp.elements)        # a pure emitter
+    last = ramp.elements[-1].color
+    assert max(last[:3]) == pytest.approx(1.0) and last[0] > last[1] > last[2]   # 2500 K
