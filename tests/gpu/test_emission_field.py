@@ -135,3 +135,44 @@ def test_emission_grid_with_another_transform_is_refused(addon):
     obj.data.piv.emission_grid = "flame"
     with pytest.raises(ValueError, match="'flame'.*'density'"):
         load_object_data(obj)
+
+
+def test_viewport_draws_a_provisional_emission_table_until_the_stack_is_baked(addon,
+                                                                             gpu_run):
+    """Interactive drawing never waits for the emission stack: a one-layer integral-method
+    table stands in (for a pure emitter, with no extinction, the integral method is exact
+    up to its table: measured 6e-8 from the final image), then the baked stack gives the
+    final render's image."""
+    from preintegrated_volumes.core.table_cache import baker
+    from preintegrated_volumes.blender.ramp import ensure_emission_ramp_node
+    from preintegrated_volumes.renderer import resources, viewport
+    from preintegrated_volumes.renderer.offscreen import render_to_array
+    from mathutils import Matrix
+    density, flame = _smooth_fields(12)
+    obj = _fire(density, flame, 2.0 / 12, SMOKE, 6.0, FLAME, 4.0)
+    rh.place_camera((0.4, -3.2, 1.1), lens=50.0)
+    _pixels, camera = rh.render(16, 16)
+    textures = resources.cache.textures_for(obj.data.name_full)
+    assert not textures.emission_provisional
+    ramp = ensure_emission_ramp_node(obj.data).color_ramp
+    ramp.elements[1].color = (0.9, 0.3, 0.05, 0.0)      # a new emission ramp: not baked
+
+    def draw_interactive():
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+
+        def draw(targets):
+            with targets.opaque.bind():
+                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
+                                   Matrix(camera.projection_matrix.tolist()), 16, 16)
+        return render_to_array(16, 16, draw)
+
+    provisional = gpu_run(draw_interactive)
+    assert textures.emission_provisional and textures.emission_table_lengths.count == 1
+    assert baker.wait_idle(30.0)
+    image = gpu_run(draw_interactive)
+    assert not textures.emission_provisional
+    rendered, _camera = rh.render(16, 16)
+    np.testing.assert_allclose(image, rendered, atol=1e-5)
+    print(f"provisional emission table: max abs {np.abs(provisional - rendered).max():.2e}")
+    assert np.abs(provisional - rendered).max() < 1e-4
+    viewport.stop_watching_baker()
