@@ -110,23 +110,28 @@ vec4 classify(float s)
 }
 #endif
 
-/* The DVR part of a segment from pf to pb (object space) with scalars sf, sb there and
- * `length` in world units. All classifications fetch the same two points; only where the TF
- * is applied differs. */
-vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
+/* The emission field added to a segment of the main field, by the rule of
+ * core/media.combine_segments; its scalar is fetched at the segment's two ends (the split ray
+ * caster calls this per half). Applied after shading: fire glows, it is not lit. */
+vec4 with_emission(vec4 segment, vec3 pf, vec3 pb, float length)
+{
+#if CLASSIFICATION == PRE_INTEGRATED && MODE != MODE_ISOSURFACES && EMISSION_FIELD
+  return combine_segments(
+      segment, emission_segment(emission_scalar_at(pf), emission_scalar_at(pb), length));
+#else
+  return segment;
+#endif
+}
+
+/* The main field's DVR part of a segment from pf to pb (object space) with scalars sf, sb
+ * there and `length` in world units (what shading lights). All classifications fetch the
+ * same two points; only where the TF is applied differs. */
+vec4 main_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
 {
 #if MODE == MODE_ISOSURFACES
   return vec4(0.0);
 #elif CLASSIFICATION == PRE_INTEGRATED
-  vec4 segment = preintegrated_segment(sf, sb, length);
-#  if EMISSION_FIELD
-  /* The emitting field's own segment, combined by the rule of core/media.combine_segments;
-   * its scalar is fetched at the segment's two ends (the split ray caster calls this per
-   * half). */
-  segment = combine_segments(
-      segment, emission_segment(emission_scalar_at(pf), emission_scalar_at(pb), length));
-#  endif
-  return segment;
+  return preintegrated_segment(sf, sb, length);
 #else
 #  if CLASSIFICATION == POST_CLASSIFIED
   vec4 front = classify(sf);
@@ -138,4 +143,10 @@ vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
   vec4 mean = 0.5 * (front + back);
   return homogeneous_segment(mean.rgb, mean.a, length);
 #endif
+}
+
+/* The whole DVR part of a segment, unlit: the main field and the emission field. */
+vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
+{
+  return with_emission(main_segment(pf, pb, sf, sb, length), pf, pb, length);
 }

@@ -11,11 +11,12 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
                        inout SampleGradient gf, inout SampleGradient gb)
 {
 #if MODE == MODE_DVR
-  vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-  segment = lit_segment(segment, ray, pf, pb, gf, gb);
+  return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
+                       pf, pb, length);
+#  else
+  return dvr_segment(pf, pb, sf, sb, length);
 #  endif
-  return segment;
 #else
   /* Nearest texel: a hit/miss decision must not be blended. Consecutive segments share
    * their sample, so the closed-front/open-back rule of the table hits a surface once. */
@@ -23,11 +24,12 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   ivec2 texel = ivec2(floor(vec2(sb, sf) * (n - 1.0) + 0.5));
   vec4 surface = texelFetch(iso_table, texel, 0);
   if (surface.a <= 0.0) {
-    vec4 segment = dvr_segment(pf, pb, sf, sb, length);
 #  if SHADING
-    segment = lit_segment(segment, ray, pf, pb, gf, gb);
+    return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
+                         pf, pb, length);
+#  else
+    return dvr_segment(pf, pb, sf, sb, length);
 #  endif
-    return segment;
   }
   float weight = texelFetch(iso_weight, texel, 0).r;
   vec3 gradient_front = gradient_of(gf, pf);
@@ -39,13 +41,15 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
 #  if MODE == MODE_MIXED
   /* The scalar is linear along the segment, so its parts before and after the surface are
    * segments of their own: exact table lookups, not an approximation. */
-  vec4 front = dvr_segment(pf, p_iso, sf, s_iso, weight * length);
-  vec4 back = dvr_segment(p_iso, pb, s_iso, sb, (1.0 - weight) * length);
+  vec4 front = main_segment(pf, p_iso, sf, s_iso, weight * length);
+  vec4 back = main_segment(p_iso, pb, s_iso, sb, (1.0 - weight) * length);
 #    if SHADING
   vec3 gradient_iso = gradient_at(p_iso);
   front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_iso), ray);
   back.rgb *= lighting_factor(0.5 * (gradient_iso + gradient_back), ray);
 #    endif
+  front = with_emission(front, pf, p_iso, weight * length);
+  back = with_emission(back, p_iso, pb, (1.0 - weight) * length);
   vec4 result = front + (1.0 - front.a) * lit;
   return result + (1.0 - result.a) * back;
 #  else

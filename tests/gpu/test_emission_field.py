@@ -176,3 +176,24 @@ def test_viewport_draws_a_provisional_emission_table_until_the_stack_is_baked(ad
     print(f"provisional emission table: max abs {np.abs(provisional - rendered).max():.2e}")
     assert np.abs(provisional - rendered).max() < 1e-4
     viewport.stop_watching_baker()
+
+
+def test_shading_lights_the_smoke_not_the_fire(addon):
+    """Volume shading scales the main field's colour by the lighting factor; the flame's
+    emission is not lit. A black, absorbing density with a gradient and a glowing flame:
+    with shading on the image equals the unshaded one (to float rounding, 1e-6), where a
+    lit flame would change by the lighting factor (0.2 ambient at grazing normals)."""
+    n = 16
+    x = (np.arange(n) + 0.5) / n
+    density = np.broadcast_to(x[:, None, None], (n, n, n)).astype(np.float32)   # a gradient
+    flame = np.full((n, n, n), 0.6, np.float32)
+    obj = _fire(density, flame, 0.125, rh.linear_ramp((0.0, 0.0, 0.0), 1.0), 2.0,
+                rh.linear_ramp((1.0, 0.5, 0.2), 0.0), 1.0)
+    piv = obj.data.piv
+    rh.place_camera((0.5, -4.0, 1.0))
+    piv.shading = False
+    plain, _camera = rh.render(32, 32)
+    piv.shading = True
+    shaded, _camera = rh.render(32, 32)
+    assert plain[..., :3].max() > 0.2                      # the flame shows
+    np.testing.assert_allclose(shaded, plain, atol=1e-6)
