@@ -70,10 +70,13 @@ def _data_range(isosurface):
 
 
 def _emission_grid_changed(self, context):
-    """A new emission grid gets the default blackbody ramp (drawing must not create data)."""
+    """A new emission grid gets the default blackbody ramp (drawing must not create data) and
+    its value range over the animation, as the main grid does."""
     if self.emission_grid and self.emission_ramp_tree is None:
         from .blender.ramp import ensure_emission_ramp_node
         ensure_emission_ramp_node(self.id_data)
+    from .blender.grid_choice import on_emission_grid_changed
+    on_emission_grid_changed(self, context)
     _tag_redraw(self, context)
 
 

@@ -85,6 +85,23 @@ def _object_of(owner, context):
     return next((o for o in bpy.data.objects if o.data == owner and settings_owner(o)), None)
 
 
+def on_emission_grid_changed(settings, context):
+    """An emission grid was named: map its range over the animation (a grid that is not in
+    the file, or not scalar, leaves the range as it is and says why on the console; the
+    frame then reports the missing grid)."""
+    if _quiet or not settings.emission_grid:
+        return
+    obj = _object_of(settings.id_data, context)
+    if obj is None:
+        return
+    try:
+        lo, hi = read_range(obj, settings.emission_grid)
+    except (ValueError, OSError) as error:
+        print(f"Pre-Integrated Volumes: {error}")
+        return
+    settings.emission_value_min, settings.emission_value_max = lo, hi
+
+
 def on_grid_changed(settings, context):
     """Another grid was chosen in the panel: map its range, not the old grid's."""
     if _quiet:

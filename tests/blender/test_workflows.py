@@ -478,6 +478,9 @@ def test_fluid_fire_emits_where_its_flame_is(addon, tmp_path):
     flame_max = float(vdb.read_dense(_frame_file(16), "flame")[0].max())
     assert flame_max > 0.0
     piv.emission_grid = "flame"
+    # naming the grid reads its range over the whole cache, as the main grid's is read
+    assert piv.emission_value_min == pytest.approx(0.0, abs=1e-6)
+    assert piv.emission_value_max >= flame_max * (1 - 1e-6)
     piv.emission_value_min, piv.emission_value_max = 0.0, flame_max
     piv.emission_strength = FLAME_RAMP_STRENGTH
     fire, _camera = rh.render(60, 60)
