@@ -9,7 +9,7 @@ import bpy
 from ..core import render_plan
 from ..core.table_cache import EDIT_SETTLE_SECONDS, baker
 from . import volume_source
-from .ramp import RAMP_TREE_PREFIX, volume_transfer_function
+from .ramp import EMISSION_RAMP_TREE_PREFIX, RAMP_TREE_PREFIX, volume_transfer_function
 from .settings import snapshot
 
 # Without readable voxel data a table is baked for this many voxels across the object.
@@ -118,6 +118,7 @@ def sync_names(owners):
     for owner in owners:
         piv = owner.piv
         for block, prefix in ((piv.ramp_tree, RAMP_TREE_PREFIX),
+                              (piv.emission_ramp_tree, EMISSION_RAMP_TREE_PREFIX),
                               (piv.table_image, TABLE_IMAGE_PREFIX),
                               (piv.iso_table_image, ISO_IMAGE_PREFIX)):
             if (block is not None and block.name.startswith(prefix)

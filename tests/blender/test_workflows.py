@@ -356,10 +356,14 @@ def test_table_images_have_a_user_and_follow_renames(addon, tmp_path):
     assert bpy.ops.piv.table_bake() == {"FINISHED"}
     piv = obj.data.piv
     assert piv.table_image.use_fake_user and piv.table_image.packed_file is not None
+    piv.emission_grid = "flame"                     # creates the emission ramp tree
+    assert piv.emission_ramp_tree is not None
     obj.data.name = "Renamed"
     bpy.context.view_layer.update()
-    names = {piv.ramp_tree.name, piv.table_image.name, piv.iso_table_image.name}
-    assert names == {".PIV Ramp Renamed", "PIV Table Renamed", "PIV Iso Table Renamed"}
+    names = {piv.ramp_tree.name, piv.emission_ramp_tree.name, piv.table_image.name,
+             piv.iso_table_image.name}
+    assert names == {".PIV Ramp Renamed", ".PIV Emission Ramp Renamed", "PIV Table Renamed",
+                     "PIV Iso Table Renamed"}
     assert not any("TestVolume" in b.name for b in [*bpy.data.images, *bpy.data.node_groups])
 
 
