@@ -225,8 +225,9 @@ def load_volume_data(owner, path, domain=None, missing_hint=""):
 
 
 def _emission_settings(settings):
-    """(grid, min, max) of the emission field, or None when it is off."""
-    if not settings.emission_grid:
+    """(grid, min, max) of the emission field, or None when it is off (no grid named, or a
+    classification that does not draw it: only pre-integration does, so nothing is read)."""
+    if not settings.emission_grid or settings.classification != "PRE_INTEGRATED":
         return None
     if not settings.emission_value_max > settings.emission_value_min:
         raise ValueError("emission maximum must be above the minimum")

@@ -197,3 +197,18 @@ def test_shading_lights_the_smoke_not_the_fire(addon):
     shaded, _camera = rh.render(32, 32)
     assert plain[..., :3].max() > 0.2                      # the flame shows
     np.testing.assert_allclose(shaded, plain, atol=1e-6)
+
+
+def test_other_classifications_read_no_emission_grid(addon):
+    """Only pre-integration draws the emission field, so the others read nothing for it:
+    even a grid the file does not have does not stop them drawing."""
+    from preintegrated_volumes.blender.volume_source import load_object_data
+    obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
+                        ramp=rh.linear_ramp((1.0, 0.5, 0.2), 1.0), extinction=1.0)
+    rh.place_camera((0, 0, 5), ortho_scale=3.0)
+    piv = obj.data.piv
+    piv.classification = "POST_CLASSIFIED"
+    piv.emission_grid = "no_such_grid"
+    assert load_object_data(obj).emission is None
+    pixels, _camera = rh.render(16, 16)
+    assert pixels[..., 3].max() > 0.5
