@@ -48,10 +48,18 @@ class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
             piv.grid_name = grid_name
         piv.value_min, piv.value_max = value_range
         ensure_ramp_node(volume)
+        # A fire (density and flame): the flame glows, as Principled Volume shows it.
+        emission = ""
+        if not piv.emission_grid and files:
+            from ..blender import vdb
+            found = vdb.default_emission_grid(vdb.list_grids(files[0]), grid_name)
+            if found:
+                piv.emission_grid = found          # reads its range, adds its ramp
+                emission = f"; {found!r} glows (Emission Field)"
         piv.enabled = True
         frames = f" over {len(files)} frames" if len(files) > 1 else ""
         self.report({"INFO"}, f"{volume.name}: grid {grid_name!r}, range "
-                              f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}")
+                              f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}{emission}")
         return {"FINISHED"}
 
 

@@ -96,6 +96,16 @@ def reference(obj, camera, step=None, depth=None):
                       object_matrix=data.centred_matrix(matrix))
     settings = snapshot(volume, bpy.context.evaluated_depsgraph_get(),
                         data.world_centre(matrix))
+    if settings.emission and data.emission is not None:
+        # two media, the main field and the glowing one (emission-absorption only)
+        from preintegrated_volumes.blender.ramp import emission_transfer_function
+        from preintegrated_volumes.core.reference_media import Medium, co_located, render_media
+        if settings.shading or (settings.drawn_mode or "DVR") != "DVR":
+            raise NotImplementedError("the multi-media reference has no shading/isosurfaces")
+        return render_media([Medium(grid, volume_transfer_function(volume)),
+                             Medium(co_located(grid, data.emission),
+                                    emission_transfer_function(volume))],
+                            camera, step=step, depth=depth)
     return render_reference(grid, volume_transfer_function(volume), camera, step=step,
                             depth=depth, mode=settings.drawn_mode or "ISOSURFACES",
                             shading=settings.shading, lighting=settings.lighting,

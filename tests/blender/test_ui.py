@@ -200,6 +200,7 @@ def test_enable_existing_volume_reads_grid_and_range(addon):
     assert rh.render(8, 8)[0][..., 3].max() > 0.0     # ...until they opt in
     piv = volume.piv
     assert piv.grid_name == "heat" and piv.ramp_tree is not None
+    assert piv.emission_grid == ""          # not a fire: no emission field
     assert (piv.value_min, piv.value_max) == pytest.approx((2.0, 10.0))
     volume.filepath = "/nonexistent/file.vdb"
     with pytest.raises(RuntimeError, match="no volume data found"):

@@ -473,12 +473,14 @@ def test_fluid_fire_emits_where_its_flame_is(addon, tmp_path):
     domain = _fluid_domain(tmp_path / "cache")
     bpy.context.view_layer.objects.active = domain
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    piv = domain.data.piv
+    assert piv.emission_grid == "flame"    # a fire's flame glows by default
+    piv.emission_grid = ""                 # the smoke alone first
     api.set_ramp(domain, *SMOKE_RAMP, extinction=6.0)
     scene = bpy.context.scene
     rh.place_camera((0.0, -12.0, 1.0), target=(0.0, 0.0, 1.0), ortho_scale=6.0)
     scene.frame_set(16)
     smoke, _camera = rh.render(60, 60)
-    piv = domain.data.piv
     flame_max = float(vdb.read_dense(_frame_file(16), "flame")[0].max())
     assert flame_max > 0.0
     piv.emission_grid = "flame"
