@@ -23,21 +23,25 @@ EVALUATE_SAMPLES = 1025
 EVALUATE_SLACK = 2e-5
 
 
-def ensure_ramp_node(volume):
-    """The ColorRamp node of ``volume`` (created on first use with a grey-to-white ramp)."""
-    tree = volume.piv.ramp_tree
+def _ensure_ramp(volume, attribute, prefix, stops):
+    """The ColorRamp node in the hidden tree ``volume.piv.<attribute>`` (tree and node
+    created on first use, the ramp set to ``stops`` = (positions, rgba))."""
+    tree = getattr(volume.piv, attribute)
     if tree is None:
-        tree = bpy.data.node_groups.new(RAMP_TREE_PREFIX + volume.name, "ShaderNodeTree")
+        tree = bpy.data.node_groups.new(prefix + volume.name, "ShaderNodeTree")
         tree.use_fake_user = False
-        volume.piv.ramp_tree = tree
+        setattr(volume.piv, attribute, tree)
     node = tree.nodes.get(RAMP_NODE)
     if node is None:
         node = tree.nodes.new("ShaderNodeValToRGB")
         node.name = node.label = RAMP_NODE
-        elements = node.color_ramp.elements
-        elements[0].color = (0.0, 0.0, 0.0, 0.0)
-        elements[1].color = (1.0, 1.0, 1.0, 1.0)
+        set_ramp_stops(node.color_ramp, *stops())
     return node
+
+
+def ensure_ramp_node(volume):
+    """The ColorRamp node of ``volume`` (created on first use with a grey-to-white ramp)."""
+    return _ensure_ramp(volume, "ramp_tree", RAMP_TREE_PREFIX, lambda: DEFAULT_RAMP)
 
 
 EMISSION_RAMP_TREE_PREFIX = ".PIV Emission Ramp "
@@ -59,18 +63,8 @@ def default_emission_stops():
 def ensure_emission_ramp_node(volume):
     """The emission field's ColorRamp node of ``volume`` (created on first use with the
     default blackbody ramp)."""
-    tree = volume.piv.emission_ramp_tree
-    if tree is None:
-        tree = bpy.data.node_groups.new(EMISSION_RAMP_TREE_PREFIX + volume.name,
-                                        "ShaderNodeTree")
-        tree.use_fake_user = False
-        volume.piv.emission_ramp_tree = tree
-    node = tree.nodes.get(RAMP_NODE)
-    if node is None:
-        node = tree.nodes.new("ShaderNodeValToRGB")
-        node.name = node.label = RAMP_NODE
-        set_ramp_stops(node.color_ramp, *default_emission_stops())
-    return node
+    return _ensure_ramp(volume, "emission_ramp_tree", EMISSION_RAMP_TREE_PREFIX,
+                        default_emission_stops)
 
 
 def set_ramp_stops(ramp, positions, rgba, interpolation="LINEAR"):

@@ -185,6 +185,16 @@ class TableBaker:
         choice = self.choose(tf, first, last, size, method, rule)
         return TableKey.of(tf, choice.size, method, choice.lengths), choice
 
+    def ready(self, tf, first, last, size, method, rule="ratio"):
+        """(key, stack, choice) when the request was chosen and its stack is in the cache,
+        else None; never measures or bakes (the draw path asks this)."""
+        choice = self.choices.get(tf, first, last, size, method.lower(), rule)
+        if choice is None:
+            return None
+        key = TableKey.of(tf, choice.size, method, choice.lengths)
+        stack = self.cache.get(key)
+        return None if stack is None else (key, stack, choice)
+
     def bake_now(self, owner, tf, first, last, size, method, rule="ratio"):
         """(key, stack, choice) for the request, baked in the calling thread unless cached or
         being baked by the worker (then waited for)."""

@@ -32,49 +32,45 @@ def clear_cache():
     _shader_cache.clear()
 
 
-def slice_preview_shader():
-    """Draws one depth slice of a 3D scalar texture over a screen quad: a debugging view of the
-    uploaded volume and the test that pins down upload order and linear filtering."""
+def _screen_quad_shader(name, samplers, push_constants, fragment_sources):
+    """A helper shader over a screen quad (``slice_preview_vert`` gives ``uv``):
+    ``samplers`` [(type, name)] in slot order, ``push_constants`` [(type, name)]."""
     import gpu
 
     def build():
-        interface = gpu.types.GPUStageInterfaceInfo("piv_slice_preview_iface")
+        interface = gpu.types.GPUStageInterfaceInfo(f"piv_{name}_iface")
         interface.smooth("VEC2", "uv")
         info = gpu.types.GPUShaderCreateInfo()
         info.vertex_in(0, "VEC2", "position")
         info.vertex_out(interface)
-        info.sampler(0, "FLOAT_3D", "volume_texture")
-        info.push_constant("FLOAT", "slice_depth")
+        for slot, (kind, sampler) in enumerate(samplers):
+            info.sampler(slot, kind, sampler)
+        for kind, constant in push_constants:
+            info.push_constant(kind, constant)
         info.fragment_out(0, "VEC4", "out_colour")
         info.vertex_source(source("slice_preview_vert"))
-        info.fragment_source(source("volume_axes") + "\n" + source("slice_preview_frag"))
+        info.fragment_source("\n".join(source(part) for part in fragment_sources))
         return gpu.shader.create_from_info(info)
 
-    return cached_shader("slice_preview", build)
+    return cached_shader(name, build)
+
+
+def slice_preview_shader():
+    """Draws one depth slice of a 3D scalar texture over a screen quad: a debugging view of the
+    uploaded volume and the test that pins down upload order and linear filtering."""
+    return _screen_quad_shader("slice_preview", [("FLOAT_3D", "volume_texture")],
+                               [("FLOAT", "slice_depth")],
+                               ("volume_axes", "slice_preview_frag"))
 
 
 def gradient_probe_shader():
     """Writes the shader gradient (gradient.glsl) of a 3D scalar texture at the texture
     coordinates stored per pixel in ``probe_points`` (RGBA32F, xyz): the test that pins the
     volume shaders' gradient to ``core.shading.gradient_grid``."""
-    import gpu
-
-    def build():
-        interface = gpu.types.GPUStageInterfaceInfo("piv_gradient_probe_iface")
-        interface.smooth("VEC2", "uv")
-        info = gpu.types.GPUShaderCreateInfo()
-        info.vertex_in(0, "VEC2", "position")
-        info.vertex_out(interface)
-        info.sampler(0, "FLOAT_3D", "volume_texture")
-        info.sampler(1, "FLOAT_2D", "probe_points")
-        info.push_constant("VEC3", "box_size")
-        info.fragment_out(0, "VEC4", "out_colour")
-        info.vertex_source(source("slice_preview_vert"))
-        info.fragment_source("\n".join(source(name) for name in
-                                       ("volume_axes", "gradient", "gradient_probe_frag")))
-        return gpu.shader.create_from_info(info)
-
-    return cached_shader("gradient_probe", build)
+    return _screen_quad_shader("gradient_probe",
+                               [("FLOAT_3D", "volume_texture"), ("FLOAT_2D", "probe_points")],
+                               [("VEC3", "box_size")],
+                               ("volume_axes", "gradient", "gradient_probe_frag"))
 
 
 def volume_shader(variant):

@@ -3,6 +3,19 @@
  * crossed, front to back. Premultiplied colour. Requires: classification.glsl, lighting.glsl;
  * MODE, SHADING. */
 
+/* The DVR part, lit when shading is on: only the main field is lit, the emission field is
+ * added after (fire glows, it is not lit). */
+vec4 shaded_dvr_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length,
+                        inout SampleGradient gf, inout SampleGradient gb)
+{
+#if SHADING
+  return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
+                       pf, pb, length);
+#else
+  return dvr_segment(pf, pb, sf, sb, length);
+#endif
+}
+
 /* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the first
  * isosurface the ray crosses in it (paper §5.3: one table lookup for any number of
  * surfaces), with the DVR split exactly around it. Premultiplied RGBA. `gf`, `gb`: the
@@ -11,12 +24,7 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
                        inout SampleGradient gf, inout SampleGradient gb)
 {
 #if MODE == MODE_DVR
-#  if SHADING
-  return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
-                       pf, pb, length);
-#  else
-  return dvr_segment(pf, pb, sf, sb, length);
-#  endif
+  return shaded_dvr_segment(ray, pf, pb, sf, sb, length, gf, gb);
 #else
   /* Nearest texel: a hit/miss decision must not be blended. Consecutive segments share
    * their sample, so the closed-front/open-back rule of the table hits a surface once. */
@@ -24,12 +32,7 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   ivec2 texel = ivec2(floor(vec2(sb, sf) * (n - 1.0) + 0.5));
   vec4 surface = texelFetch(iso_table, texel, 0);
   if (surface.a <= 0.0) {
-#  if SHADING
-    return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
-                         pf, pb, length);
-#  else
-    return dvr_segment(pf, pb, sf, sb, length);
-#  endif
+    return shaded_dvr_segment(ray, pf, pb, sf, sb, length, gf, gb);
   }
   float weight = texelFetch(iso_weight, texel, 0).r;
   vec3 gradient_front = gradient_of(gf, pf);

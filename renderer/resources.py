@@ -135,33 +135,24 @@ class VolumeTextures:
         return (tf, first, last, settings.table_size, settings.table_method,
                 "nearest" if plan.split else "ratio")
 
-    def _start_table(self, tf, settings, plan, owner, interactive):
+    def _start_table(self, request, owner, interactive):
         """Final renders: choose the stack and start its bake; returns what
         ``_finish_table`` waits for. The viewport: whatever is ready now (see module)."""
-        request = self._table_request(tf, settings, plan)
+        tf = request[0]
         digest = tf.digest()
         now = clock()
         if digest != self.last_digest:   # an edit (after any frame, final or not)
             if self.last_digest is not None:
                 self.last_change = now
             self.last_digest = digest
+        ready = baker.ready(*request)
         if not interactive:
             # The worker chooses and bakes while this thread uploads the other textures.
-            choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
-            if choice is not None:
-                key = TableKey.of(tf, choice.size, request[4], choice.lengths)
-                stack = baker.cache.get(key)
-                if stack is not None:
-                    return key, stack, choice
-            return None, baker.submit(owner, *request), None
-        choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
-        if choice is not None:
-            key = TableKey.of(tf, choice.size, request[4], choice.lengths)
-            stack = baker.cache.get(key)
-            if stack is not None:
-                if self.keys.get("table") != key:
-                    self._use_stack(key, stack, choice)
-                return None
+            return ready or (None, baker.submit(owner, *request), None)
+        if ready is not None:
+            if self.keys.get("table") != ready[0]:
+                self._use_stack(*ready)
+            return None
         editing = now - self.last_change < EDIT_SETTLE_SECONDS
         pending = baker.submit(owner, *request, delay=EDIT_SETTLE_SECONDS if editing else 0.0)
         self.bake_progress = pending.progress
@@ -192,12 +183,12 @@ class VolumeTextures:
         self.table_size, self.table_lengths = size, TableLengths(length, 0.0, 1)
         self.table_method, self.provisional = "INTEGRAL", True
 
-    def _finish_table(self, started, owner):
+    def _finish_table(self, started, request, owner):
         key, stack, choice = started
         if not isinstance(stack, np.ndarray):
             stack.done.wait()
             # failed or cancelled on the worker: bake here, where errors raise
-            key, stack, choice = baker.bake_now(owner, *self._pending_request)
+            key, stack, choice = baker.bake_now(owner, *request)
         self._use_stack(key, stack, choice)
 
     def _update_emission(self, data, tf, settings, plan, owner, interactive):
@@ -208,16 +199,11 @@ class VolumeTextures:
         (no extinction) the partial-segment rule is exact, so one layer serves every length."""
         if data.emission is None or tf is None:
             raise ValueError(f"{owner}: the emission field has no data or transfer function")
-        first, last = plan.table_range
-        request = (tf, first, last, settings.table_size, settings.table_method,
-                   "nearest" if plan.split else "ratio")
+        request = self._table_request(tf, settings, plan)
+        first = request[1]
         name = owner + "#emission"
-        key = stack = None
+        key, stack, _choice = baker.ready(*request) or (None, None, None)
         if interactive:
-            choice = baker.choices.get(*request[:4], request[4].lower(), request[5])
-            if choice is not None:
-                key = TableKey.of(tf, choice.size, request[4], choice.lengths)
-                stack = baker.cache.get(key)
             if stack is None:
                 baker.submit(name, *request)
                 size = min(self.table_size or 128, PROVISIONAL_MAX_SIZE)
@@ -249,10 +235,10 @@ class VolumeTextures:
         self.box_min, self.box_size = data.box_min, data.box_size
         variant = VolumeVariant.of(settings, plan)
         needed = variant.textures()      # exactly what the variant binds
-        started = None
+        started = request = None
         if "table" in needed:
-            self._pending_request = self._table_request(tf, settings, plan)
-            started = self._start_table(tf, settings, plan, owner, interactive)
+            request = self._table_request(tf, settings, plan)
+            started = self._start_table(request, owner, interactive)
         if "classified" in needed:
             self._refresh("classified", (data.key, tf.digest()),
                           lambda: classified_texture(data.scalar, tf), data.scalar.size * 16)
@@ -268,7 +254,7 @@ class VolumeTextures:
         if "emission_table" in needed:
             self._update_emission(data, emission_tf, settings, plan, owner, interactive)
         if started is not None:
-            self._finish_table(started, owner)
+            self._finish_table(started, request, owner)
             self._update_scalar(data, variant)   # the chosen table size may need R32F
         return self
 

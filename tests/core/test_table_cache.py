@@ -119,3 +119,15 @@ def test_delayed_requests_wait_for_the_edit_to_settle_and_errors_are_kept():
     bad = baker.submit("w", fire(), 0.0, 0.04, 64, "exact")   # a zero length
     assert bad.done.wait(10.0) and "table bake failed" in baker.error("w")
     baker.stop()
+
+
+def test_ready_never_measures_or_bakes():
+    """The draw path's question: None until the request is chosen and baked, then exactly
+    what bake_now returns."""
+    baker = TableBaker()
+    assert baker.ready(fire(), 0.02, 0.04, 64, "EXACT") is None
+    assert len(baker.cache) == 0 and baker.choices.get(fire(), 0.02, 0.04, 64, "exact") is None
+    key, stack, choice = baker.bake_now("v", fire(), 0.02, 0.04, 64, "EXACT")
+    ready = baker.ready(fire(), 0.02, 0.04, 64, "EXACT")
+    assert ready[0] == key and ready[1] is stack and ready[2] is choice
+    baker.stop()
