@@ -68,9 +68,14 @@ def bake_tables(obj, method=None):
     settings (``method`` overrides the volume's table method): layer 0 of the stack the
     renderer draws, from the shared cache when it is there."""
     request = table_request(obj, method)
-    key, stack, choice = baker.bake_now(obj.data.name_full, *request)
+    key, stack, _choice = baker.bake_now(obj.data.name_full, *request)
+    return _baked(obj, key, stack, request[0])
+
+
+def _baked(obj, key, stack, tf):
+    """What bake_tables returns, for the stack of ``key``."""
     return (np.array(stack[0]), _iso_table(obj, key.size), key.lengths[0],
-            baker.bake_ms.get(key, 0.0), request[0])
+            baker.bake_ms.get(key, 0.0), tf)
 
 
 def store_image(name, rgba, image=None):
@@ -144,13 +149,12 @@ def _update_settled():
             continue
         try:
             request = table_request(obj)
-            key, choice = baker.key_for(*request)
-            stack = baker.cache.get(key)
-            if stack is None:
-                baker.submit(volume.name_full, *request)
+            ready = baker.ready(*request)
+            if ready is None:
+                baker.submit(volume.name_full, *request)   # chooses and bakes on the worker
                 continue
-            store_tables(obj, baked=(np.array(stack[0]), _iso_table(obj, key.size),
-                                     key.lengths[0], baker.bake_ms.get(key, 0.0), request[0]))
+            key, stack, _choice = ready
+            store_tables(obj, baked=_baked(obj, key, stack, request[0]))
         except (ValueError, MemoryError):
             pass  # the panel's next bake reports it; a timer has no one to tell
         _pending.discard(name)
