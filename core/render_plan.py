@@ -150,7 +150,7 @@ def splits_segments(technique, ray_samples, classification, mode="DVR", enabled=
 
 
 def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
-               sampling_rate=1.0, ray_samples="RAY", split=False):
+               sampling_rate=1.0, ray_samples="RAY", split=False, slab_spacing=None):
     """Everything the shaders need besides textures, for one volume and one camera.
 
     ``camera`` is a :class:`core.camera.Camera`; ``object_matrix`` maps object to world;
@@ -165,6 +165,10 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
     change), not linear as pre-integration assumes, so the shader also samples each
     segment's midpoint and integrates the two halves; the table stack then holds half
     lengths (same layer count, half the lengths), since no whole segment is looked up.
+
+    ``slab_spacing`` (view-aligned slabs only): the spacing of a set of planes shared with
+    overlapping volumes (:func:`shared_slab_spacing`) instead of this volume's own; the
+    table range stays the volume's own, so joining or leaving a group never re-bakes.
     """
     if technique not in TECHNIQUES:
         raise ValueError(f"unknown technique {technique!r}; expected one of {TECHNIQUES}")
@@ -188,8 +192,10 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
         # q(p_obj) = dot(forward, M·p_obj + t - eye): world distance in front of the eye.
         plane = np.concatenate([object_matrix[:3, :3].T @ forward,
                                 [forward @ (object_matrix[:3, 3] - camera.eye)]])
-        far_front, count = _slab_range(plane, corners, d, 0.0)
-        return FramePlan(technique, d, lengths, tuple(plane), far_front, d, count)
+        # Anchored at the eye, so every volume with the same spacing has the same planes.
+        spacing = float(slab_spacing) if slab_spacing else d
+        far_front, count = _slab_range(plane, corners, spacing, 0.0)
+        return FramePlan(technique, spacing, lengths, tuple(plane), far_front, spacing, count)
 
     # OBJECT_SLABS: the stack whose planes face the viewer most directly.
     view_axis = _view_axis(camera, centre_world)
@@ -213,6 +219,62 @@ def plan_frame(technique, camera, object_matrix, box_min, box_size, voxel_size,
                          max_segments=int(math.ceil(diagonal / spacing * 1.75)) + 4,
                          split=bool(split))
     return FramePlan(technique, spacing, lengths, tuple(plane), far_front, spacing, count)
+
+
+def world_bounds(object_matrix, box_min, box_size):
+    """(lower, upper) corners of the world axis-aligned box around a volume's box."""
+    object_matrix = np.asarray(object_matrix, dtype=np.float64)
+    world = box_corners(box_min, box_size) @ object_matrix[:3, :3].T + object_matrix[:3, 3]
+    return world.min(axis=0), world.max(axis=0)
+
+
+def overlap_groups(bounds):
+    """Indices of ``bounds`` [(lower, upper)] grouped into connected sets of overlapping
+    boxes (touching counts), each group and the groups in first-index order. Volumes in
+    different groups are apart, so whole-object order composites them correctly; a group
+    must be integrated interleaved."""
+    parent = list(range(len(bounds)))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, (lo_a, hi_a) in enumerate(bounds):
+        for j in range(i + 1, len(bounds)):
+            lo_b, hi_b = bounds[j]
+            if np.all(np.asarray(lo_a) <= hi_b) and np.all(np.asarray(lo_b) <= hi_a):
+                parent[root(j)] = root(i)
+    groups = {}
+    for i in range(len(bounds)):
+        groups.setdefault(root(i), []).append(i)
+    return sorted(groups.values())
+
+
+def shared_slab_spacing(object_matrices, voxel_sizes, sampling_rates):
+    """The spacing of the one set of view-aligned planes that overlapping volumes share:
+    the finest of their own (no volume is sampled more coarsely than it asks)."""
+    return min(nominal_segment_length(m, v, r)
+               for m, v, r in zip(object_matrices, voxel_sizes, sampling_rates))
+
+
+def interleaved_slabs(plans):
+    """(global slab, local slab index, plan index) in drawing order for view-aligned plans
+    with one shared spacing: farthest global slab first, every plan's slab there before
+    the next one (plans in the given order within a slab)."""
+    spacing = plans[0].slab_spacing
+    if any(abs(p.slab_spacing - spacing) > 1e-9 * spacing for p in plans):
+        raise ValueError("interleaved slab stacks must share one plane spacing")
+    farthest = [int(round(p.farthest_front / spacing)) for p in plans]
+    order = []
+    for k in range(max(farthest), min(f - p.slab_count + 1 for f, p in zip(farthest, plans)) - 1,
+                   -1):
+        for member, (far, plan) in enumerate(zip(farthest, plans)):
+            index = far - k
+            if 0 <= index < plan.slab_count:
+                order.append((k, index, member))
+    return order
 
 
 def screen_rectangle(view_projection, object_matrix, box_min, box_size, margin_pixels,

@@ -73,30 +73,44 @@ def gradient_probe_shader():
                                ("volume_axes", "gradient", "gradient_probe_frag"))
 
 
+def _volume_program(name, defines, uniform_blocks, samplers, fragment_source):
+    """A volume program over the screen rectangle (volume_vert gives ``slab_index``)."""
+    import gpu
+    from .variants import glsl_struct
+
+    interface = gpu.types.GPUStageInterfaceInfo(f"piv_volume_iface_{name}")
+    interface.flat("INT", "slab_index")
+    info = gpu.types.GPUShaderCreateInfo()
+    for define, value in defines.items():
+        info.define(define, value)
+    info.typedef_source(glsl_struct())
+    for slot, block in enumerate(uniform_blocks):
+        info.uniform_buf(slot, "VolumeParams", block)
+    info.push_constant("INT", "slab_base")
+    info.vertex_in(0, "VEC2", "position")
+    info.vertex_out(interface)
+    for sampler in samplers:
+        info.sampler(sampler.slot, sampler.glsl_type, sampler.name)
+    info.fragment_out(0, "VEC4", "out_colour")
+    info.vertex_source(source("volume_vert"))
+    info.fragment_source(fragment_source)
+    return gpu.shader.create_from_info(info)
+
+
 def volume_shader(variant):
     """The compiled program of a :class:`gpu_shaders.variants.VolumeVariant`: each variant
     its own, so a scene pays only for the features it uses; the variant says its defines,
     samplers and sources."""
-    import gpu
-    from .variants import glsl_struct
+    return cached_shader(variant.cache_key, lambda: _volume_program(
+        variant.fragment_body, variant.defines(), ["params"], variant.samplers(),
+        "\n".join(source(name) for name in variant.fragment_sources())))
 
-    def build():
-        body = variant.fragment_body
-        interface = gpu.types.GPUStageInterfaceInfo(f"piv_volume_iface_{body}")
-        interface.flat("INT", "slab_index")
-        info = gpu.types.GPUShaderCreateInfo()
-        for name, value in variant.defines().items():
-            info.define(name, value)
-        info.typedef_source(glsl_struct())
-        info.uniform_buf(0, "VolumeParams", "params")
-        info.vertex_in(0, "VEC2", "position")
-        info.vertex_out(interface)
-        for sampler in variant.samplers():
-            info.sampler(sampler.slot, sampler.glsl_type, sampler.name)
-        info.fragment_out(0, "VEC4", "out_colour")
-        info.vertex_source(source("volume_vert"))
-        parts = variant.fragment_sources()
-        info.fragment_source("\n".join(source(name) for name in parts))
-        return gpu.shader.create_from_info(info)
 
-    return cached_shader(variant.cache_key, build)
+def interleaved_shader(variant):
+    """The compiled program of a :class:`gpu_shaders.variants.InterleavedVariant`: several
+    ray-cast volumes marched in one pass, each with its own uniform block ``params_s<i>``."""
+    from .variants import slot_suffix
+    return cached_shader(variant.cache_key, lambda: _volume_program(
+        "interleaved", variant.defines(),
+        ["params" + slot_suffix(i) for i in range(len(variant.slots))],
+        [bound.sampler for bound in variant.samplers()], variant.fragment_source(source)))

@@ -15,6 +15,7 @@ the same offset under std140 and under Metal/Vulkan rules (no vec3, no implicit 
 ``check_layout`` enforces it.
 """
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,28 +182,35 @@ class VolumeVariant:
         """Both slab stacks share one fragment program; only their plane function differs."""
         return "raycast_frag" if self.technique == "RAYCAST" else "slab_frag"
 
+    def volume_sources(self):
+        """The GLSL files that draw this volume (everything reading ``params`` or its
+        textures), each after those it requires: what the interleaved pass compiles once per
+        volume."""
+        return (["rays"] + (["gradient"] if self.uses_gradient else [])
+                + ["classification", "lighting", "segment"]
+                + (["raycast_march"] if self.technique == "RAYCAST" else []))
+
     def fragment_sources(self):
         """The GLSL files of the fragment program, each after those it requires."""
-        return (["volume_axes", "rays", "segment_math"]
-                + (["gradient"] if self.uses_gradient else [])
-                + ["classification", "lighting", "segment", self.fragment_body])
+        return list(SHARED_SOURCES) + self.volume_sources() + [self.fragment_body]
 
     @property
     def cache_key(self):
         return ("volume", self.fragment_body, self.classification, self.mode, self.shading,
                 self.split, self.emission)
 
+    def feature_defines(self):
+        """The defines that differ between variants (suffixed per volume when interleaved)."""
+        return dict(CLASSIFICATION=str(CLASSIFICATIONS.index(self.classification)),
+                    MODE=str(MODES.index(self.mode)), SHADING=str(int(self.shading)),
+                    SPLIT_SEGMENTS=str(int(self.split)),
+                    EMISSION_FIELD=str(int(self.emission)),
+                    USES_GRADIENT=str(int(self.uses_gradient)),
+                    USES_SCALAR=str(int(self.uses_scalar)))
+
     def defines(self):
         """GLSL defines, the enum ordinals among them (GLSL never writes them itself)."""
-        defines = {name: str(index) for index, name in enumerate(CLASSIFICATIONS)}
-        defines.update({f"MODE_{name}": str(index) for index, name in enumerate(MODES)})
-        defines.update(CLASSIFICATION=str(CLASSIFICATIONS.index(self.classification)),
-                       MODE=str(MODES.index(self.mode)), SHADING=str(int(self.shading)),
-                       SPLIT_SEGMENTS=str(int(self.split)),
-                       EMISSION_FIELD=str(int(self.emission)),
-                       USES_GRADIENT=str(int(self.uses_gradient)),
-                       USES_SCALAR=str(int(self.uses_scalar)))
-        return defines
+        return {**enum_defines(), **self.feature_defines()}
 
     def samplers(self):
         return tuple(sampler for sampler, needed in _SAMPLERS if needed(self))
@@ -211,6 +219,16 @@ class VolumeVariant:
         """The VolumeTextures attributes this variant binds (what resources must build)."""
         return {sampler.texture for sampler in self.samplers() if sampler.texture}
 
+
+def enum_defines():
+    """The enum ordinals as defines, shared by every variant."""
+    defines = {name: str(index) for index, name in enumerate(CLASSIFICATIONS)}
+    defines.update({f"MODE_{name}": str(index) for index, name in enumerate(MODES)})
+    return defines
+
+
+# Pure functions every volume shares (they read no uniform and no texture).
+SHARED_SOURCES = ("volume_axes", "segment_math")
 
 # Which variants need which sampler: the one feature table.
 _SAMPLERS = (
@@ -227,3 +245,109 @@ _SAMPLERS = (
     (Sampler(6, "FLOAT_3D", "emission_volume", "emission_scalar"), lambda v: v.emission),
     (Sampler(7, "FLOAT_2D_ARRAY", "emission_table", "emission_table"), lambda v: v.emission),
 )
+
+
+# ------------------------------------------------------------------ interleaved volumes
+
+# The interleaved ray caster marches at most this many volumes in one pass
+# (interleaved_frag.glsl has a case per slot), and binds at most this many textures: the
+# fragment-stage minimum of OpenGL 4.5, Metal and Vulkan's common devices.
+MAX_INTERLEAVED = 4
+MAX_TEXTURE_UNITS = 16
+
+
+def slot_suffix(slot):
+    return f"_s{slot}"
+
+
+_TOP_LEVEL_NAME = re.compile(
+    r"^(?:const\s+)?(?:struct\s+(\w+)|\w+\s+(\w+)\s*[(;=\[])", re.MULTILINE)
+
+
+def top_level_names(text):
+    """Names a GLSL source defines at file level (functions, structs, globals, constants):
+    this repository's GLSL writes every top-level definition from column 0."""
+    return {struct or name for struct, name in _TOP_LEVEL_NAME.findall(text)}
+
+
+def suffixed(text, names, suffix):
+    """``text`` with every whole-word occurrence of ``names`` suffixed."""
+    if not names:
+        return text
+    pattern = re.compile(r"\b(" + "|".join(sorted(map(re.escape, names), key=len,
+                                                    reverse=True)) + r")\b")
+    return pattern.sub(lambda match: match.group(1) + suffix, text)
+
+
+@dataclass(frozen=True)
+class SlotSampler:
+    slot: int          # which volume (None: the scene depth, shared)
+    sampler: Sampler   # binding and GLSL name in the interleaved program
+
+
+@dataclass(frozen=True)
+class InterleavedVariant:
+    """Several ray-cast volumes in one program (interleaved_frag.glsl). Each volume keeps
+    its own variant: its sources are compiled once per slot with every top-level name, its
+    uniform block (``params``), its samplers and its feature defines suffixed
+    (:func:`slot_suffix`), so two volumes of different classifications, shading or fields
+    march side by side."""
+    slots: tuple
+
+    def __post_init__(self):
+        object.__setattr__(self, "slots", tuple(self.slots))
+        if not 2 <= len(self.slots) <= MAX_INTERLEAVED:
+            raise ValueError(f"the interleaved pass takes 2 to {MAX_INTERLEAVED} volumes, "
+                             f"got {len(self.slots)}")
+        if any(v.technique != "RAYCAST" for v in self.slots):
+            raise ValueError("only ray-cast volumes interleave in one pass")
+        if self.texture_units > MAX_TEXTURE_UNITS:
+            raise ValueError(f"{self.texture_units} textures for one pass (at most "
+                             f"{MAX_TEXTURE_UNITS})")
+
+    @staticmethod
+    def textures_needed(variants):
+        """Texture units a pass over ``variants`` binds (the scene depth once)."""
+        return 1 + sum(sum(1 for s in v.samplers() if s.texture is not None) for v in variants)
+
+    @property
+    def texture_units(self):
+        return self.textures_needed(self.slots)
+
+    @property
+    def cache_key(self):
+        return ("interleaved",) + tuple(v.cache_key for v in self.slots)
+
+    def samplers(self):
+        """Every binding of the pass: the scene depth at 0, then each volume's textures."""
+        bound = [SlotSampler(None, Sampler(0, "DEPTH_2D", "scene_depth", None))]
+        for index, variant in enumerate(self.slots):
+            for sampler in variant.samplers():
+                if sampler.texture is None:
+                    continue
+                bound.append(SlotSampler(index, Sampler(
+                    len(bound), sampler.glsl_type, sampler.name + slot_suffix(index),
+                    sampler.texture, sampler.part)))
+        return tuple(bound)
+
+    def defines(self):
+        defines = {**enum_defines(), "SLOTS": str(len(self.slots))}
+        for index, variant in enumerate(self.slots):
+            defines.update({name + slot_suffix(index): value
+                            for name, value in variant.feature_defines().items()})
+        return defines
+
+    def slot_renames(self, index, text):
+        """The names slot ``index``'s sources must suffix."""
+        variant = self.slots[index]
+        return (top_level_names(text) | {"params"} | set(variant.feature_defines())
+                | {s.name for s in variant.samplers() if s.texture is not None})
+
+    def fragment_source(self, source):
+        """The whole fragment program; ``source(name)`` reads a GLSL file."""
+        parts = [source(name) for name in SHARED_SOURCES]
+        for index, variant in enumerate(self.slots):
+            text = "\n".join(source(name) for name in variant.volume_sources())
+            parts.append(suffixed(text, self.slot_renames(index, text), slot_suffix(index)))
+        parts.append(source("interleaved_frag"))
+        return "\n".join(parts)

@@ -1,6 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The per-frame loop shared by the viewport and the render engine: which volumes are
-visible, their cached resources, far-to-near order, and the opaque meshes' depth."""
+visible, their cached resources, the groups of overlapping volumes (drawn interleaved, see
+:func:`interleaving`), far-to-near order between groups, and the opaque meshes' depth."""
+
+from dataclasses import dataclass
 
 import numpy as np
 import bpy
@@ -14,6 +17,7 @@ from ..core.table_cache import baker
 from ..blender import ramp, volume_source
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import snapshot
+from ..gpu_shaders import variants
 from . import resources, volume_draw
 
 
@@ -59,10 +63,11 @@ class FrameStats:
     bake_progress = None  # fraction of the exact stacks being baked, None when none is
     warnings = ()
     missing = ()          # volumes not drawn because their data cannot be read
+    whole_object = ()     # overlapping volumes that could not be interleaved
 
 
 def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing):
-    """(textures, box-to-world matrix, settings) of one volume, or None: nothing due this
+    """The :class:`PreparedVolume` of one volume, or None: nothing due this
     frame, or the reason appended to ``missing`` (data that cannot be read) or ``warnings``.
     A texture the GPU refuses is retried at half resolution."""
     while True:
@@ -97,12 +102,85 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
         warnings.extend(data.warnings)
         if textures.warning:
             warnings.append(f"{volume.name}: {textures.warning}")
-        return textures, matrix, settings
+        return PreparedVolume(volume.name, textures, matrix, settings, data)
+
+
+@dataclass
+class PreparedVolume:
+    name: str
+    textures: object      # resources.VolumeTextures
+    matrix: object        # box space -> world
+    settings: object      # core.volume_settings.VolumeSettings
+    data: object          # blender.volume_source.VolumeData
+
+    @property
+    def technique(self):
+        return self.settings.technique
+
+    def bounds(self):
+        return render_plan.world_bounds(self.matrix, self.textures.box_min,
+                                        self.textures.box_size)
+
+
+def interleaving(group):
+    """How a group of overlapping volumes is drawn: ("single" | "raycast" | "view_slabs",
+    None) or ("whole_object", the reason interleaving is not possible)."""
+    if len(group) == 1:
+        return "single", None
+    techniques = {member.technique for member in group}
+    if techniques == {"RAYCAST"}:
+        if len(group) > variants.MAX_INTERLEAVED:
+            return "whole_object", (f"{len(group)} overlapping ray-cast volumes, at most "
+                                    f"{variants.MAX_INTERLEAVED} are integrated together")
+        units = variants.InterleavedVariant.textures_needed(
+            [variants.VolumeVariant.of(m.settings, m.textures.plan) for m in group])
+        if units > variants.MAX_TEXTURE_UNITS:
+            return "whole_object", (f"together they need {units} textures, at most "
+                                    f"{variants.MAX_TEXTURE_UNITS} are bound in one pass")
+        return "raycast", None
+    if techniques == {"VIEW_SLABS"}:
+        return "view_slabs", None
+    if "OBJECT_SLABS" in techniques:
+        return "whole_object", ("object-aligned slabs cannot interleave, each volume has "
+                                "its own planes: use the Ray Caster or View-Aligned Slabs")
+    return "whole_object", "they use different techniques; give them one technique"
+
+
+def _draw_group(group, camera, scene_depth, warnings):
+    """Draw one group of overlapping volumes (farthest first within the group when it
+    cannot interleave); returns the names drawn whole-object."""
+    how, reason = interleaving(group)
+    if how == "single":
+        volume_draw.draw_volume(group[0].textures, group[0].settings, camera, group[0].matrix,
+                                scene_depth)
+    elif how == "raycast":
+        volume_draw.draw_interleaved([(m.textures, m.settings, m.matrix) for m in group],
+                                     camera, scene_depth)
+    elif how == "view_slabs":
+        spacing = render_plan.shared_slab_spacing(
+            [m.matrix for m in group], [m.data.voxel_size for m in group],
+            [m.settings.sampling_rate for m in group])
+        members = []
+        for m in group:
+            plan = render_plan.plan_frame(
+                "VIEW_SLABS", camera, m.matrix, m.data.box_min, m.data.box_size,
+                m.data.voxel_size, m.settings.sampling_rate, slab_spacing=spacing)
+            members.append((m.textures, m.settings, m.matrix, plan))
+        volume_draw.draw_shared_slabs(members, camera, scene_depth)
+    else:
+        names = ", ".join(m.name for m in group)
+        warnings.append(f"{names}: overlap but are drawn whole-object, one over another "
+                        f"({reason})")
+        for m in group:
+            volume_draw.draw_volume(m.textures, m.settings, camera, m.matrix, scene_depth)
+        return [m.name for m in group]
+    return []
 
 
 def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
                  interactive=False):
-    """Draw every visible volume for ``camera`` into the bound target, farthest first.
+    """Draw every visible volume for ``camera`` into the bound target: groups of
+    overlapping volumes farthest first, each group interleaved where its technique allows.
     ``interactive``: the viewport, where tables may be provisional while a ramp is edited."""
     items = sorted(visible_volumes(depsgraph, view_layer),
                    key=lambda item: -_distance(camera, item[2]))
@@ -111,19 +189,26 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     bake_ms = 0.0
     FrameStats.provisional = False
     progress = []
+    prepared = []
     for obj, volume, world in items:
-        prepared = _prepare(obj, volume, camera, world, depsgraph, interactive, warnings,
-                            missing)
-        if prepared is None:
+        member = _prepare(obj, volume, camera, world, depsgraph, interactive, warnings,
+                          missing)
+        if member is None:
             continue
-        textures, matrix, settings = prepared
-        volume_draw.draw_volume(textures, settings, camera, matrix, scene_depth)
+        prepared.append(member)
+        textures = member.textures
         gpu_bytes += sum(textures.gpu_bytes.values())
         FrameStats.provisional |= textures.provisional
         if textures.bake_progress is not None:
             progress.append(textures.bake_progress)
         if textures.table_bake_ms >= bake_ms:
             bake_ms, FrameStats.table_method = textures.table_bake_ms, textures.table_method
+    # Apart volumes are drawn whole, farthest first; overlapping ones together.
+    whole_object = []
+    for group in render_plan.overlap_groups([member.bounds() for member in prepared]):
+        whole_object += _draw_group([prepared[i] for i in group], camera, scene_depth,
+                                    warnings)
+    FrameStats.whole_object = tuple(whole_object)
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
     FrameStats.warnings = tuple(missing + warnings)
     FrameStats.missing = tuple(missing)

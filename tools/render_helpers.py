@@ -46,6 +46,25 @@ def add_volume(array, voxel_size=0.25, ramp=None, extinction=1.0, **settings):
     return obj
 
 
+def add_flame_grid(obj, flame, name="flame"):
+    """Rewrite ``obj``'s VDB file with a second grid ``name`` on the density grid's transform
+    (zeros inactive, so its dense box may be smaller and offset: placed by index)."""
+    from preintegrated_volumes.blender import vdb
+    openvdb = vdb.openvdb_module()
+    path = bpy.path.abspath(obj.data.filepath)
+    density = openvdb.read(path, "density")
+    grid = openvdb.FloatGrid()
+    grid.copyFromArray(np.ascontiguousarray(flame, dtype=np.float32))
+    grid.transform = density.transform
+    grid.name = name
+    new_path = path[:-4] + "_fire.vdb"
+    openvdb.write(new_path, grids=[density, grid])
+    obj.data.filepath = new_path
+    obj.data.piv.emission_grid = name
+    bpy.context.view_layer.update()
+    return new_path
+
+
 def place_camera(eye, target=(0.0, 0.0, 0.0), ortho_scale=None, lens=50.0,
                  clip=(0.01, 100.0)):
     scene = bpy.context.scene
@@ -81,12 +100,13 @@ def render(width=48, height=48, transparent=True, world=(0.0, 0.0, 0.0)):
     return LastRender.pixels, LastRender.camera
 
 
-def reference(obj, camera, step=None, depth=None):
-    """The converged CPU image of the same volume, transfer function, mode, isosurfaces,
-    lighting and camera: the renderer's own settings snapshot, handed to the reference."""
-    from preintegrated_volumes.core.reference import render_reference
+def _media_of(obj):
+    """(VolumeGrid of the main field, the core.reference_media media of ``obj``, settings):
+    the main field and, with an Emission Field, the glowing one."""
     from preintegrated_volumes.core.volume import VolumeGrid
-    from preintegrated_volumes.blender.ramp import volume_transfer_function
+    from preintegrated_volumes.core.reference_media import Medium, co_located
+    from preintegrated_volumes.blender.ramp import (emission_transfer_function,
+                                                    volume_transfer_function)
     from preintegrated_volumes.blender.settings import snapshot
     from preintegrated_volumes.blender.volume_source import load_object_data
     volume = obj.data
@@ -96,20 +116,37 @@ def reference(obj, camera, step=None, depth=None):
                       object_matrix=data.centred_matrix(matrix))
     settings = snapshot(volume, bpy.context.evaluated_depsgraph_get(),
                         data.world_centre(matrix))
+    media = [Medium(grid, volume_transfer_function(volume))]
     if settings.emission and data.emission is not None:
-        # two media, the main field and the glowing one (emission-absorption only)
-        from preintegrated_volumes.blender.ramp import emission_transfer_function
-        from preintegrated_volumes.core.reference_media import Medium, co_located, render_media
-        if settings.shading or (settings.drawn_mode or "DVR") != "DVR":
-            raise NotImplementedError("the multi-media reference has no shading/isosurfaces")
-        return render_media([Medium(grid, volume_transfer_function(volume)),
-                             Medium(co_located(grid, data.emission),
-                                    emission_transfer_function(volume))],
-                            camera, step=step, depth=depth)
-    return render_reference(grid, volume_transfer_function(volume), camera, step=step,
+        media.append(Medium(co_located(grid, data.emission), emission_transfer_function(volume)))
+    return grid, media, settings
+
+
+def reference(obj, camera, step=None, depth=None):
+    """The converged CPU image of the same volume, transfer function, mode, isosurfaces,
+    lighting and camera: the renderer's own settings snapshot, handed to the reference."""
+    from preintegrated_volumes.core.reference import render_reference
+    grid, media, settings = _media_of(obj)
+    if len(media) > 1:
+        return reference_scene([obj], camera, step=step, depth=depth)
+    return render_reference(grid, media[0].tf, camera, step=step,
                             depth=depth, mode=settings.drawn_mode or "ISOSURFACES",
                             shading=settings.shading, lighting=settings.lighting,
                             isosurfaces=list(settings.isosurfaces))
+
+
+def reference_scene(objects, camera, step=None, depth=None):
+    """The converged CPU image of several volumes together (each with its Emission Field
+    when on): every medium along each ray at once (core.reference_media.render_media),
+    emission-absorption only."""
+    from preintegrated_volumes.core.reference_media import render_media
+    media = []
+    for obj in objects:
+        _grid, obj_media, settings = _media_of(obj)
+        if settings.shading or (settings.drawn_mode or "DVR") != "DVR":
+            raise NotImplementedError("the multi-media reference has no shading/isosurfaces")
+        media += obj_media
+    return render_media(media, camera, step=step, depth=depth)
 
 
 def png_output(scene, size, filepath):
@@ -131,6 +168,19 @@ def output_path(name):
     directory = REPO_ROOT / "out"
     directory.mkdir(exist_ok=True)
     return directory / name
+
+
+def save_png(pixels, name, background=0.0):
+    """Premultiplied linear pixels (row 0 bottom) over a grey ``background`` as a PNG in
+    out/, for a person to look at."""
+    over = pixels[..., :3] + background * (1.0 - pixels[..., 3:4])
+    rgba = np.concatenate([over, np.ones_like(pixels[..., 3:4])], axis=-1)
+    image = bpy.data.images.new(name, rgba.shape[1], rgba.shape[0], float_buffer=True)
+    image.pixels.foreach_set(rgba.astype(np.float32).ravel())
+    image.filepath_raw = str(output_path(name))
+    image.file_format = "PNG"
+    image.save()
+    bpy.data.images.remove(image)
 
 
 def linear_ramp(colour=(1.0, 0.5, 0.25), alpha=1.0):

@@ -38,18 +38,6 @@ def _centroid(pixels):
     return float((xs * alpha).sum() / total), float((ys * alpha).sum() / total)
 
 
-def _save_png(pixels, name):
-    """Premultiplied pixels over mid grey, for a person to look at in out/."""
-    over = pixels[..., :3] + 0.5 * (1.0 - pixels[..., 3:4])
-    rgba = np.concatenate([over, np.ones_like(pixels[..., 3:4])], axis=-1)
-    image = bpy.data.images.new(name, rgba.shape[1], rgba.shape[0])
-    image.pixels.foreach_set(rgba.astype(np.float32).ravel())
-    image.filepath_raw = str(rh.output_path(name))
-    image.file_format = "PNG"
-    image.save()
-    bpy.data.images.remove(image)
-
-
 def _import_cache():
     from preintegrated_volumes import api
     assert bpy.ops.piv.import_volume(filepath=_frame_file(1)) == {"FINISHED"}
@@ -315,7 +303,8 @@ def test_fluid_domain_draws_its_cache(addon, tmp_path):
     scene.frame_set(16)
     last, camera = rh.render(60, 60)
     assert _coverage(last) > 2 * _coverage(first)
-    _save_png(np.concatenate([first, last], axis=1), "fluid_domain_frames_1_16.png")
+    rh.save_png(np.concatenate([first, last], axis=1), "fluid_domain_frames_1_16.png",
+                background=0.5)
     # The same cache imported as a Volume, placed by the domain's mapping, matches.
     from preintegrated_volumes.blender.volume_source import load_object_data
     data = load_object_data(domain)
@@ -490,8 +479,8 @@ def test_fluid_fire_emits_where_its_flame_is(addon, tmp_path):
     piv.emission_value_min, piv.emission_value_max = 0.0, flame_max
     piv.emission_strength = FLAME_RAMP_STRENGTH
     fire, _camera = rh.render(60, 60)
-    _save_png(np.kron(np.concatenate([smoke, fire], axis=1), np.ones((4, 4, 1))),
-              "fluid_fire_emission.png")
+    rh.save_png(np.kron(np.concatenate([smoke, fire], axis=1), np.ones((4, 4, 1))),
+                "fluid_fire_emission.png", background=0.5)
     # Where the flame projects: splat its voxels (box space -> world -> pixel).
     data = load_object_data(domain)
     assert data.emission is not None and data.emission.max() == pytest.approx(1.0)

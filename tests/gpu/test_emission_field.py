@@ -14,29 +14,10 @@ import render_helpers as rh
 pytestmark = pytest.mark.gpu
 
 
-def _add_flame_grid(obj, flame, name="flame"):
-    """Rewrite ``obj``'s VDB file with a second grid ``name`` on the density grid's transform
-    (zeros inactive, so its dense box may be smaller and offset: placed by index)."""
-    from preintegrated_volumes.blender import vdb
-    openvdb = vdb.openvdb_module()
-    path = bpy.path.abspath(obj.data.filepath)
-    density = openvdb.read(path, "density")
-    grid = openvdb.FloatGrid()
-    grid.copyFromArray(np.ascontiguousarray(flame, dtype=np.float32))
-    grid.transform = density.transform
-    grid.name = name
-    new_path = path[:-4] + "_fire.vdb"
-    openvdb.write(new_path, grids=[density, grid])
-    obj.data.filepath = new_path
-    obj.data.piv.emission_grid = name
-    bpy.context.view_layer.update()
-    return new_path
-
-
 def _fire(density, flame, voxel_size, ramp, extinction, emission_ramp, strength):
     from preintegrated_volumes.blender.ramp import ensure_emission_ramp_node, set_ramp_stops
     obj = rh.add_volume(density, voxel_size=voxel_size, ramp=ramp, extinction=extinction)
-    _add_flame_grid(obj, flame)
+    rh.add_flame_grid(obj, flame)
     piv = obj.data.piv
     piv.emission_value_min, piv.emission_value_max = 0.0, 1.0
     piv.emission_strength = strength

@@ -228,20 +228,7 @@ def test_fig10_preintegration_beats_post_classification(addon, tmp_path):
             assert pre1 < 0.6 * post1, variant
             assert errors["PRE_INTEGRATED", 2.0] <= 1.1 * post4, variant
     grid = np.concatenate(rows[::-1], axis=0)   # row 0 is the bottom: first variant on top
-    _save_png(grid, rh.output_path("fig10_grid.png"))
-
-
-def _save_png(pixels, path):
-    """Premultiplied linear RGBA -> sRGB PNG over black, via a Blender image."""
-    height, width = pixels.shape[:2]
-    opaque = np.array(pixels, dtype=np.float32)
-    opaque[..., 3] = 1.0   # premultiplied over black
-    image = bpy.data.images.new("piv_grid", width, height, alpha=True, float_buffer=True)
-    image.pixels.foreach_set(opaque.ravel())
-    image.filepath_raw = str(path)
-    image.file_format = "PNG"
-    image.save()
-    bpy.data.images.remove(image)
+    rh.save_png(grid, "fig10_grid.png")
 
 
 def test_oversized_volume_is_downsampled_with_a_warning(addon, monkeypatch):
