@@ -3,11 +3,10 @@
 render through PIV_RENDER, and the CPU reference of the same view. Needs the add-on loaded
 as ``preintegrated_volumes`` (tools/addon_loader.py) and registered."""
 
-import math
 
 import numpy as np
 import bpy
-from mathutils import Matrix, Vector
+from mathutils import Vector
 
 
 

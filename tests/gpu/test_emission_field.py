@@ -3,7 +3,6 @@
 drawn by the pre-integrated renderer against the closed form of two homogeneous media and
 against the multi-media CPU reference (core.reference_media.render_media)."""
 
-import math
 
 import numpy as np
 import pytest
