@@ -132,10 +132,18 @@ class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
-        piv = _active_volume(context).piv
+        from ..renderer.scene_draw import FrameStats
+        volume = _active_volume(context)
+        piv = volume.piv
         column = layout.column()
         column.prop(piv, "mode")
         column.prop(piv, "technique")
+        if volume.name in FrameStats.whole_object:
+            column.label(text="Overlaps another volume but drawn whole: see Statistics",
+                         icon="ERROR")
+        elif piv.technique == "OBJECT_SLABS":
+            column.label(text="Overlapping volumes are not interleaved with object slabs",
+                         icon="INFO")
         column.prop(piv, "classification")
         column.prop(piv, "sampling_rate")
         column = column.column()

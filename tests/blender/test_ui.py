@@ -348,3 +348,20 @@ def test_panel_draws_the_emission_field(addon):
     assert all(e.color[3] == 0.0 for e in ramp.elements)        # a pure emitter
     last = ramp.elements[-1].color
     assert max(last[:3]) == pytest.approx(1.0) and last[0] > last[1] > last[2]   # 2500 K
+
+
+def test_panel_says_when_overlapping_volumes_are_not_interleaved(addon):
+    """Object-aligned slabs cannot interleave: the Rendering panel says so for that technique,
+    and says the volume was drawn whole once a frame had to (FrameStats.whole_object)."""
+    from preintegrated_volumes.renderer.scene_draw import FrameStats
+    obj = _volume(technique="OBJECT_SLABS")
+    log = draw_all_panels(bpy.context)
+    assert ("label", "Overlapping volumes are not interleaved with object slabs") in log
+    obj.data.piv.technique = "RAYCAST"
+    assert not any("interleaved" in name for kind, name in draw_all_panels(bpy.context))
+    FrameStats.whole_object = (obj.data.name,)
+    try:
+        log = draw_all_panels(bpy.context)
+    finally:
+        FrameStats.whole_object = ()
+    assert ("label", "Overlaps another volume but drawn whole: see Statistics") in log

@@ -81,3 +81,51 @@ def test_fixed_steps_and_slabs_never_split():
 ])
 def test_which_settings_split(args, expected):
     assert render_plan.splits_segments(*args) is expected
+
+
+def test_overlap_groups_join_boxes_that_touch_through_a_chain():
+    boxes = [((0, 0, 0), (1, 1, 1)), ((5, 5, 5), (6, 6, 6)), ((0.5, 0.5, 0.5), (2, 2, 2)),
+             ((2, 0, 0), (3, 1, 1)), ((5.5, 9, 5), (6, 10, 6))]
+    assert render_plan.overlap_groups(boxes) == [[0, 2, 3], [1], [4]]
+    assert render_plan.overlap_groups([]) == []
+
+
+def test_world_bounds_of_a_rotated_box():
+    angle = math.pi / 4
+    matrix = np.eye(4)
+    matrix[:2, :2] = [[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]]
+    matrix[:3, 3] = (1.0, 2.0, 3.0)
+    lower, upper = render_plan.world_bounds(matrix, (-1, -1, -1), (2, 2, 2))
+    np.testing.assert_allclose(lower, (1 - math.sqrt(2), 2 - math.sqrt(2), 2))
+    np.testing.assert_allclose(upper, (1 + math.sqrt(2), 2 + math.sqrt(2), 4))
+
+
+def test_overlapping_view_slabs_share_planes_and_interleave_slab_by_slab():
+    """Two boxes of different voxel sizes: the finer spacing for both, planes at the same
+    eye distances, each global slab drawn for every volume holding it before the next."""
+    camera = _camera()
+    coarse = np.eye(4)
+    fine = np.eye(4)
+    fine[:3, 3] = (0.3, 0.2, 0.1)
+    spacing = render_plan.shared_slab_spacing([coarse, fine], [(0.25,) * 3, (0.1,) * 3],
+                                              [1.0, 1.0])
+    assert spacing == pytest.approx(0.1)
+    plans = [render_plan.plan_frame("VIEW_SLABS", camera, m, BOX_MIN, (2.0, 2.0, 1.0), v,
+                                    slab_spacing=spacing)
+             for m, v in ((coarse, (0.25,) * 3), (fine, (0.1,) * 3))]
+    for plan in plans:
+        assert plan.slab_spacing == pytest.approx(0.1)
+        k = plan.farthest_front / spacing
+        assert abs(k - round(k)) < 1e-9                       # on the shared planes
+    assert plans[0].table_range == render_plan.plan_frame(
+        "VIEW_SLABS", camera, coarse, BOX_MIN, (2.0, 2.0, 1.0), (0.25,) * 3).table_range
+    order = render_plan.interleaved_slabs(plans)
+    assert len(order) == sum(p.slab_count for p in plans)
+    globals_ = [k for k, _index, _member in order]
+    assert globals_ == sorted(globals_, reverse=True)       # farthest first
+    for member, plan in enumerate(plans):
+        indices = [index for _k, index, m in order if m == member]
+        assert indices == list(range(plan.slab_count))
+    with pytest.raises(ValueError, match="share"):
+        render_plan.interleaved_slabs([plans[0], render_plan.plan_frame(
+            "VIEW_SLABS", camera, coarse, BOX_MIN, BOX_SIZE, (0.25,) * 3)])

@@ -101,3 +101,86 @@ def test_every_variant_compiles(addon, gpu_run):
     # + 3 in isosurface mode = 15; plus the split ray caster: (DVR, MIXED) x shading = 4;
     # the emission field doubles the pre-integrated DVR/MIXED ones: 2 x 4 + 4
     assert gpu_run(compile_all) == 2 * 15 + 4 + 2 * 4 + 4
+
+
+def _raycast(**kwargs):
+    return VolumeVariant("RAYCAST", kwargs.pop("classification", "PRE_INTEGRATED"), **kwargs)
+
+
+def test_top_level_names_are_what_a_glsl_file_defines():
+    text = ("const float BIG = 1e30;\nstruct Ray {\n  vec3 origin;\n};\nRay current;\n"
+            "vec4 lookup(float s)\n{\n  float local = s;\n  return vec4(local);\n}\n"
+            "#if A\nfloat other(vec3 p,\n            float q)\n{\n  return q;\n}\n#endif\n")
+    assert variants.top_level_names(text) == {"BIG", "Ray", "current", "lookup", "other"}
+    renamed = variants.suffixed("Ray r = current; lookup(BIG); Rays origin", {"Ray", "current",
+                                                                               "lookup", "BIG"},
+                                "_s1")
+    assert renamed == "Ray_s1 r = current_s1; lookup_s1(BIG_s1); Rays origin"
+
+
+def test_interleaved_variant_binds_every_volume_once_with_its_own_names():
+    """Two volumes of different variants: scene depth shared at 0, then each volume's
+    textures at their own units under suffixed names; feature defines per slot; the cache
+    key tells the combinations apart."""
+    fire = _raycast(split=True, emission=True)
+    fog = _raycast(shading=True)
+    pair = variants.InterleavedVariant((fire, fog))
+    bound = pair.samplers()
+    assert [b.sampler.slot for b in bound] == list(range(len(bound)))
+    assert bound[0].slot is None and bound[0].sampler.name == "scene_depth"
+    names = [b.sampler.name for b in bound[1:]]
+    assert names == ["volume_texture_s0", "preintegration_table_s0", "emission_volume_s0",
+                     "emission_table_s0", "volume_texture_s1", "preintegration_table_s1"]
+    assert pair.texture_units == 7
+    defines = pair.defines()
+    assert defines["SLOTS"] == "2" and defines["EMISSION_FIELD_s0"] == "1"
+    assert defines["EMISSION_FIELD_s1"] == "0" and defines["SHADING_s1"] == "1"
+    assert "SHADING" not in defines and defines["PRE_INTEGRATED"] == "2"
+    assert pair.cache_key != variants.InterleavedVariant((fog, fire)).cache_key
+
+
+def test_interleaved_source_suffixes_each_volume_and_shares_the_pure_math():
+    from preintegrated_volumes import gpu_shaders
+    pair = variants.InterleavedVariant((_raycast(), _raycast(classification="POST_CLASSIFIED")))
+    text = pair.fragment_source(gpu_shaders.source)
+    assert text.count("float one_minus_exp(") == 1           # segment_math once
+    for suffix in ("_s0", "_s1"):
+        assert f"bool march_begin{suffix}()" in text
+        assert f"params{suffix}.segment_length" in text
+        assert f"#if CLASSIFICATION{suffix} == PRE_INTEGRATED" in text
+    assert "params." not in text.replace("params_s0.", "").replace("params_s1.", "")
+    assert "march_begin()" not in text
+
+
+def test_interleaved_variant_refuses_what_one_pass_cannot_hold():
+    with pytest.raises(ValueError, match="2 to"):
+        variants.InterleavedVariant((_raycast(),))
+    with pytest.raises(ValueError, match="2 to"):
+        variants.InterleavedVariant((_raycast(),) * (variants.MAX_INTERLEAVED + 1))
+    with pytest.raises(ValueError, match="ray-cast"):
+        variants.InterleavedVariant((_raycast(), VolumeVariant("VIEW_SLABS", "PRE_INTEGRATED")))
+    fires = (_raycast(emission=True),) * variants.MAX_INTERLEAVED     # 1 + 4 x 4 textures
+    assert variants.InterleavedVariant.textures_needed(fires) > variants.MAX_TEXTURE_UNITS
+    with pytest.raises(ValueError, match="textures"):
+        variants.InterleavedVariant(fires)
+
+
+@pytest.mark.gpu
+def test_interleaved_programs_compile(addon, gpu_run):
+    """Every slot count, and volumes of every classification and mode side by side."""
+    from preintegrated_volumes import gpu_shaders
+    from preintegrated_volumes.core.volume_settings import CLASSIFICATIONS, MODES
+
+    def compile_some():
+        mixed = [VolumeVariant("RAYCAST", c, m, True, True, False)
+                 for c in CLASSIFICATIONS for m in MODES]
+        built = 0
+        for count in range(2, variants.MAX_INTERLEAVED + 1):
+            gpu_shaders.interleaved_shader(variants.InterleavedVariant(tuple(mixed[:count])))
+            built += 1
+        for start in range(0, len(mixed) - 1, 2):
+            gpu_shaders.interleaved_shader(variants.InterleavedVariant(
+                tuple(mixed[start:start + 2])))
+            built += 1
+        return built
+    assert gpu_run(compile_some) == 3 + 4
