@@ -64,6 +64,8 @@ BENCHMARKS = (
      "frame time against error, every technique x classification x rate"),
     ("split", "bench_split.py", ("split.json", "split.md"),
      "the ray caster's midpoint split side by side"),
+    ("media", "bench_media.py", ("media.json", "media.md"),
+     "overlapping volumes and two-field fire: frame time against each alone"),
     ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),
      "frame time against the number of isosurfaces"),
     ("memory", "bench_memory.py", ("memory.json",),

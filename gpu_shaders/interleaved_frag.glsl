@@ -10,64 +10,24 @@
 
 #define MARCH_DONE 1e29 /* march_front's INFINITE_DISTANCE (rays.glsl) is 1e30 */
 
-float front_of(int slot)
-{
-  switch (slot) {
-#if SLOTS > 1
-    case 1:
-      return march_front_s1();
-#endif
-#if SLOTS > 2
-    case 2:
-      return march_front_s2();
-#endif
-#if SLOTS > 3
-    case 3:
-      return march_front_s3();
-#endif
-    default:
-      return march_front_s0();
-  }
-}
+/* Each slot is written out (no dispatch on a slot index: a switch in a loop makes a SIMD
+ * rasteriser run every slot's integration under a mask, measured 9x the sum of the volumes
+ * alone under llvmpipe). */
 
-float back_of(int slot)
-{
-  switch (slot) {
-#if SLOTS > 1
-    case 1:
-      return march_back_s1();
-#endif
-#if SLOTS > 2
-    case 2:
-      return march_back_s2();
-#endif
-#if SLOTS > 3
-    case 3:
-      return march_back_s3();
-#endif
-    default:
-      return march_back_s0();
-  }
-}
+vec4 segment;
+bool segment_empty;
 
-vec4 part_of(int slot, float t)
+void add_part(vec4 part)
 {
-  switch (slot) {
-#if SLOTS > 1
-    case 1:
-      return march_part_s1(t);
-#endif
-#if SLOTS > 2
-    case 2:
-      return march_part_s2(t);
-#endif
-#if SLOTS > 3
-    case 3:
-      return march_part_s3(t);
-#endif
-    default:
-      return march_part_s0(t);
+  /* a branch, not a select: the media rule (two logarithms, an exponential) only where two
+   * volumes share the piece */
+  if (segment_empty) {
+    segment = part;
   }
+  else {
+    segment = combine_segments(segment, part);
+  }
+  segment_empty = false;
 }
 
 void main()
@@ -88,28 +48,54 @@ void main()
   }
   vec4 result = vec4(0.0);
   for (;;) {
-    /* the earliest point not yet integrated, and the next cut after it */
-    float t = MARCH_DONE;
-    for (int slot = 0; slot < SLOTS; slot++) {
-      t = min(t, front_of(slot));
-    }
+    /* the earliest point not yet integrated, and the next cut after it: the nearest end of
+     * a piece that holds it, or the nearest entry of a volume not yet entered */
+    float f0 = march_front_s0();
+    float t = f0;
+#if SLOTS > 1
+    float f1 = march_front_s1();
+    t = min(t, f1);
+#endif
+#if SLOTS > 2
+    float f2 = march_front_s2();
+    t = min(t, f2);
+#endif
+#if SLOTS > 3
+    float f3 = march_front_s3();
+    t = min(t, f3);
+#endif
     if (t >= MARCH_DONE) {
       break;
     }
-    float cut = MARCH_DONE;
-    for (int slot = 0; slot < SLOTS; slot++) {
-      float front = front_of(slot);
-      cut = min(cut, (front > t) ? front : back_of(slot));
+    float cut = (f0 > t) ? f0 : march_back_s0();
+#if SLOTS > 1
+    cut = min(cut, (f1 > t) ? f1 : march_back_s1());
+#endif
+#if SLOTS > 2
+    cut = min(cut, (f2 > t) ? f2 : march_back_s2());
+#endif
+#if SLOTS > 3
+    cut = min(cut, (f3 > t) ? f3 : march_back_s3());
+#endif
+    segment_empty = true;
+    if (f0 <= t) {
+      add_part(march_part_s0(cut));
     }
-    vec4 segment = vec4(0.0);
-    bool first = true;
-    for (int slot = 0; slot < SLOTS; slot++) {
-      if (front_of(slot) <= t) {
-        vec4 part = part_of(slot, cut);
-        segment = first ? part : combine_segments(segment, part);
-        first = false;
-      }
+#if SLOTS > 1
+    if (f1 <= t) {
+      add_part(march_part_s1(cut));
     }
+#endif
+#if SLOTS > 2
+    if (f2 <= t) {
+      add_part(march_part_s2(cut));
+    }
+#endif
+#if SLOTS > 3
+    if (f3 <= t) {
+      add_part(march_part_s3(cut));
+    }
+#endif
     result += (1.0 - result.a) * segment;
     if (result.a >= params_s0.early_termination_alpha) {
       break;

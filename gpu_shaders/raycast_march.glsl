@@ -7,8 +7,9 @@
  * The march is a small state machine over global state (march_begin, march_front,
  * march_back, march_part), so one program can march several volumes at once: the
  * interleaved pass (interleaved_frag.glsl) compiles this file once per volume with every
- * top-level name suffixed (variants.InterleavedVariant) and cuts every volume's pieces
- * where another's begin or end. raycast_frag.glsl marches one volume.
+ * top-level name suffixed (variants.InterleavedVariant) and cuts every volume's segments
+ * where another's begin or end. raycast_frag.glsl marches one volume, a segment per loop
+ * turn.
  *
  * A piece is a stretch along which the scalar is taken linear (what pre-integration
  * assumes): a whole segment, or with SPLIT_SEGMENTS each half of one. Pre-integration
@@ -159,25 +160,38 @@ float march_front()
   return march.done ? INFINITE_DISTANCE : march.t_front;
 }
 
-/* Where the current piece ends. */
-float march_back()
+/* The part of the current piece from its front to `t`, premultiplied; the march moves to
+ * `t`, or to the next piece when `t` is at or past the piece's end. One integrate_segment
+ * either way (the end point is selected, not branched on), so the code that a SIMD
+ * rasteriser runs per piece is not doubled. */
+vec4 piece_part(float t)
 {
-  return march.t_back;
+  bool whole = t >= march.t_back;
+  float t_to = whole ? march.t_back : t;
+  vec3 p = whole ? march.p_back : object_point(march_ray, t);
+  float s = whole ? march.s_back
+                  : mix(march.s_front, march.s_back,
+                        (t - march.t_front) / max(march.t_back - march.t_front, 1e-30));
+  SampleGradient g = whole ? march.g_back : SampleGradient(vec3(0.0), false);
+  vec4 part = integrate_segment(march_ray, march.p_front, p, march.s_front, s,
+                                t_to - march.t_front, march.g_front, g);
+  if (whole) {
+    march.g_back = g;
+    next_piece();
+  }
+  else {
+    march.t_front = t;
+    march.p_front = p;
+    march.s_front = s;
+    march.g_front = g;
+  }
+  return part;
 }
 
-/* The whole current piece, premultiplied; the march moves to the next piece. */
-vec4 march_piece()
-{
-  vec4 piece = integrate_segment(march_ray, march.p_front, march.p_back, march.s_front,
-                                 march.s_back, march.t_back - march.t_front, march.g_front,
-                                 march.g_back);
-  next_piece();
-  return piece;
-}
-
-/* The whole current segment, premultiplied, from its front (both halves with
+/* The whole current segment from its front, premultiplied (both halves with
  * SPLIT_SEGMENTS); the march moves to the next segment. One volume alone needs no cuts, and
- * a loop turn per segment rather than per piece is a third cheaper under llvmpipe. */
+ * this straight-line form is a third cheaper under llvmpipe than march_part's branches
+ * (measured on 64³ at 512²: the same frame time as a loop with no state machine). */
 vec4 march_segment()
 {
 #if SPLIT_SEGMENTS
@@ -196,31 +210,34 @@ vec4 march_segment()
   next_piece();
   return front + (1.0 - front.a) * back;
 #else
-  return march_piece();
+  return piece_part(march.t_back);
 #endif
 }
 
-/* The part of the current piece from its front to `t` (<= march_back()), premultiplied;
- * the march moves to `t`, or to the next piece when `t` is the piece's end. */
+/* Where the current segment ends (the cuts of the interleaved pass are whole segments: a
+ * loop turn per piece would cost half as much again under llvmpipe). */
+float march_back()
+{
+#if SPLIT_SEGMENTS
+  return march.t_segment_end;
+#else
+  return march.t_back;
+#endif
+}
+
+/* The part of the current segment from its front to `t` (<= march_back()), premultiplied,
+ * both halves where it crosses the midpoint; the march moves to `t`, or to the next segment
+ * at its end. */
 vec4 march_part(float t)
 {
-  Ray ray = march_ray;
-  if (t >= march.t_back) {
-    vec4 piece = integrate_segment(ray, march.p_front, march.p_back, march.s_front,
-                                   march.s_back, march.t_back - march.t_front, march.g_front,
-                                   march.g_back);
-    next_piece();
-    return piece;
+#if SPLIT_SEGMENTS
+  bool crosses = march.first_half && t > march.t_back;
+#endif
+  vec4 part = piece_part(t);
+#if SPLIT_SEGMENTS
+  if (crosses) {
+    part += (1.0 - part.a) * piece_part(t);
   }
-  vec3 p = object_point(ray, t);
-  float s = mix(march.s_front, march.s_back,
-                (t - march.t_front) / max(march.t_back - march.t_front, 1e-30));
-  SampleGradient g = SampleGradient(vec3(0.0), false);
-  vec4 part = integrate_segment(ray, march.p_front, p, march.s_front, s, t - march.t_front,
-                                march.g_front, g);
-  march.t_front = t;
-  march.p_front = p;
-  march.s_front = s;
-  march.g_front = g;
+#endif
   return part;
 }
