@@ -167,6 +167,10 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     iso_table_image: PointerProperty(
         type=bpy.types.Image, name="Isosurface Table Image",
         description="Baked isosurface table (packed float Image)")
+    emission_table_image: PointerProperty(
+        type=bpy.types.Image, name="Emission Table Image",
+        description="Baked pre-integration table of the emission field (packed float Image, "
+                    "kept up to date with its ramp)")
     last_bake_ms: FloatProperty(
         name="Table Bake", default=0.0, subtype="TIME_ABSOLUTE", options={"SKIP_SAVE"},
         description="Milliseconds the last pre-integration table bake took")

@@ -9,7 +9,8 @@ import bpy
 from ..core import render_plan
 from ..core.table_cache import EDIT_SETTLE_SECONDS, baker
 from . import volume_source
-from .ramp import EMISSION_RAMP_TREE_PREFIX, RAMP_TREE_PREFIX, volume_transfer_function
+from .ramp import (EMISSION_RAMP_TREE_PREFIX, RAMP_TREE_PREFIX, emission_transfer_function,
+                   volume_transfer_function)
 from .settings import snapshot
 
 # Without readable voxel data a table is baked for this many voxels across the object.
@@ -19,6 +20,7 @@ IMAGE_POLL_SECONDS = 0.1
 
 TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
+EMISSION_IMAGE_PREFIX = "PIV Emission Table "
 
 
 def table_range(obj, data=None, settings=None):
@@ -52,6 +54,30 @@ def table_request(obj, method=None):
     first, last = table_range(obj, _object_data(obj), settings)
     return (volume_transfer_function(obj.data), first, last, settings.table_size,
             method or settings.table_method, settings.length_rule)
+
+
+def emission_owner(volume):
+    """The name the emission field's stack is baked under (as the renderer bakes it)."""
+    return volume.name_full + "#emission"
+
+
+def emission_table_request(obj, method=None):
+    """What the emission field's stack depends on (the main stack's lengths and rule, its
+    own transfer function), or None without an emission field."""
+    if not snapshot(obj.data).emission:
+        return None
+    tf, first, last, size, method, rule = table_request(obj, method)
+    return (emission_transfer_function(obj.data), first, last, size, method, rule)
+
+
+def bake_emission_table(obj, method=None):
+    """(table, segment length, tf) of layer 0 of the emission field's stack, or None without
+    an emission field."""
+    request = emission_table_request(obj, method)
+    if request is None:
+        return None
+    key, stack, _choice = baker.bake_now(emission_owner(obj.data), *request)
+    return np.array(stack[0]), key.lengths[0], request[0]
 
 
 def _iso_table(obj, size):
@@ -98,17 +124,22 @@ def store_image(name, rgba, image=None):
     return image
 
 
-def store_tables(obj, method=None, baked=None):
-    """Bake (unless ``baked`` is given) and store the volume's table (and iso table) Images;
+def store_tables(obj, method=None, baked=None, emission=None):
+    """Bake (unless ``baked``/``emission`` are given) and store the volume's table Images:
+    the main table, the iso table with isosurfaces, the emission field's table with one;
     returns (table, iso table or None, segment length, bake ms, tf)."""
     volume = obj.data
     piv = volume.piv
     baked = baked or bake_tables(obj, method)
+    emission = emission or bake_emission_table(obj, method)
     table, iso, _length, elapsed, _tf = baked
     piv.table_image = store_image(TABLE_IMAGE_PREFIX + volume.name, table, piv.table_image)
     if iso is not None:
         piv.iso_table_image = store_image(ISO_IMAGE_PREFIX + volume.name,
                                           iso.colour_opacity, piv.iso_table_image)
+    if emission is not None:
+        piv.emission_table_image = store_image(EMISSION_IMAGE_PREFIX + volume.name,
+                                               emission[0], piv.emission_table_image)
     piv.last_bake_ms = elapsed
     return baked
 
@@ -125,7 +156,8 @@ def sync_names(owners):
         for block, prefix in ((piv.ramp_tree, RAMP_TREE_PREFIX),
                               (piv.emission_ramp_tree, EMISSION_RAMP_TREE_PREFIX),
                               (piv.table_image, TABLE_IMAGE_PREFIX),
-                              (piv.iso_table_image, ISO_IMAGE_PREFIX)):
+                              (piv.iso_table_image, ISO_IMAGE_PREFIX),
+                              (piv.emission_table_image, EMISSION_IMAGE_PREFIX)):
             if (block is not None and block.name.startswith(prefix)
                     and block.name != prefix + owner.name):
                 block.name = prefix + owner.name
@@ -149,12 +181,23 @@ def _update_settled():
             continue
         try:
             request = table_request(obj)
+            emission_request = emission_table_request(obj)
             ready = baker.ready(*request)
-            if ready is None:
-                baker.submit(volume.name_full, *request)   # chooses and bakes on the worker
+            emission_ready = emission_request and baker.ready(*emission_request)
+            if ready is None or (emission_request and emission_ready is None):
+                # chosen and baked on the worker
+                if ready is None:
+                    baker.submit(volume.name_full, *request)
+                if emission_request and emission_ready is None:
+                    baker.submit(emission_owner(volume), *emission_request)
                 continue
             key, stack, _choice = ready
-            store_tables(obj, baked=_baked(obj, key, stack, request[0]))
+            emission = None
+            if emission_ready:
+                emission_key, emission_stack, _choice = emission_ready
+                emission = (np.array(emission_stack[0]), emission_key.lengths[0],
+                            emission_request[0])
+            store_tables(obj, baked=_baked(obj, key, stack, request[0]), emission=emission)
         except (ValueError, MemoryError):
             pass  # the panel's next bake reports it; a timer has no one to tell
         _pending.discard(name)

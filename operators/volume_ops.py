@@ -9,7 +9,7 @@ from bpy.props import BoolProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..blender.ramp import RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp
-from ..blender.tables import bake_tables, store_tables
+from ..blender.tables import bake_emission_table, bake_tables, store_tables
 from ..blender import grid_choice, volume_files, volume_source
 
 
@@ -133,8 +133,9 @@ class PIV_OT_isosurface_move(VolumeOperator, bpy.types.Operator):
 
 
 class PIV_OT_table_bake(VolumeOperator, bpy.types.Operator):
-    """Bake the pre-integration table (and the isosurface table, when isosurfaces are used)
-    into float Images packed with the .blend (Image Editor: front scalar up, back across)"""
+    """Bake the pre-integration table (and the isosurface and emission field tables, when
+    used) into float Images packed with the .blend (Image Editor: front scalar up, back
+    across)"""
     bl_idname = "piv.table_bake"
     bl_label = "Bake Table"
 
@@ -156,8 +157,8 @@ class PIV_OT_table_bake(VolumeOperator, bpy.types.Operator):
 
 
 class PIV_OT_table_export(VolumeOperator, ExportHelper, bpy.types.Operator):
-    """Write the pre-integration table (and the isosurface table) as EXR lookup textures with
-    their metadata, for game-engine shaders"""
+    """Write the pre-integration table (and the isosurface and emission field tables, when
+    used) as EXR lookup textures with their metadata, for game-engine shaders"""
     bl_idname = "piv.table_export"
     bl_label = "Export Table (EXR)"
     bl_options = {"REGISTER"}
@@ -184,6 +185,18 @@ class PIV_OT_table_export(VolumeOperator, ExportHelper, bpy.types.Operator):
                                 extra={"piv_content": "first isosurface: straight RGB, "
                                                       "opacity"}, **common)
                 written.append(iso_path)
+            emission = bake_emission_table(obj)
+            if emission is not None:
+                emission_table, emission_length, emission_tf = emission
+                emission_path = os.path.splitext(self.filepath)[0] + "_emission.exr"
+                write_table_exr(emission_path, emission_table,
+                                method=volume.piv.table_method.lower(),
+                                segment_length=emission_length,
+                                colour_model=emission_tf.colour_model,
+                                tf_digest=emission_tf.digest(), half=self.half,
+                                extra={"piv_content": "emission field: a pure emitter, "
+                                                      f"grid {volume.piv.emission_grid}"})
+                written.append(emission_path)
         except (OSError, ValueError, RuntimeError) as error:  # OpenEXR raises RuntimeError
             self.report({"ERROR"}, f"Export to {self.filepath} failed: {error}")
             return {"CANCELLED"}

@@ -16,7 +16,8 @@ def test_snapshot_reads_every_drawing_setting(addon):
     from preintegrated_volumes.core.volume_settings import VolumeSettings
     import render_helpers as rh
     not_drawing = {"enabled", "grid_name", "value_min", "value_max", "ramp_tree", "ramp_source",
-                   "ramp_material", "table_image", "iso_table_image", "last_bake_ms",
+                   "ramp_material", "table_image", "iso_table_image", "emission_table_image",
+                   "last_bake_ms",
                    "extinction", "colour_model",      # in the transfer function's digest
                    # the emission field's data and transfer function (its table's digest)
                    "emission_value_min", "emission_value_max", "emission_strength",

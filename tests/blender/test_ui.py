@@ -365,3 +365,46 @@ def test_panel_says_when_overlapping_volumes_are_not_interleaved(addon):
     finally:
         FrameStats.whole_object = ()
     assert ("label", "Overlaps another volume but drawn whole: see Statistics") in log
+
+
+def test_emission_field_table_is_baked_and_exported_with_the_main_one(addon, tmp_path):
+    """A fire's emission field has its own stack: Bake Table stores layer 0 of it as a packed
+    Image beside the main one, Export writes it as <name>_emission.exr with its own
+    transfer function's digest; both equal core's table of the emission TF at the drawn
+    length. An emission ramp edit updates the Image once the edit settles."""
+    from preintegrated_volumes.core.exr import read_table_exr
+    from preintegrated_volumes.core.preintegration import build_table
+    from preintegrated_volumes.blender import tables
+    from preintegrated_volumes.blender.ramp import (emission_transfer_function,
+                                                    ensure_emission_ramp_node)
+    obj = _volume(table_size="64")
+    rh.add_flame_grid(obj, np.linspace(0, 1, 512, dtype=np.float32).reshape(8, 8, 8)[::-1])
+    assert bpy.ops.piv.table_bake() == {"FINISHED"}
+    image = obj.data.piv.emission_table_image
+    assert image is not None and image.name == "PIV Emission Table " + obj.data.name
+    assert image.packed_file is not None
+    tf = emission_transfer_function(obj.data)
+    expected = build_table(tf, segment_length=0.125, size=64)
+    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(64, 64, 4)
+    np.testing.assert_array_equal(pixels, expected)
+    assert expected[..., 3].max() == 0.0 and expected[..., :3].max() > 0.0   # a pure emitter
+    path = tmp_path / "fire.exr"
+    assert bpy.ops.piv.table_export(filepath=str(path)) == {"FINISHED"}
+    table, meta = read_table_exr(str(tmp_path / "fire_emission.exr"))
+    np.testing.assert_array_equal(table, expected)
+    assert meta["tf_digest"] == tf.digest() != read_table_exr(str(path))[1]["tf_digest"]
+    # An edit of the emission ramp reaches the baked Image through the settled-edit timer.
+    ensure_emission_ramp_node(obj.data).color_ramp.elements[-1].color = (0.2, 0.4, 1.0, 0.0)
+    tables.ramp_changed(obj.data)
+    tables._update_settled()
+    from preintegrated_volumes.core.table_cache import baker
+    baker.wait_idle()
+    tables._update_settled()
+    edited = build_table(emission_transfer_function(obj.data), segment_length=0.125, size=64)
+    pixels = np.array(obj.data.piv.emission_table_image.pixels[:], np.float32).reshape(64, 64, 4)
+    np.testing.assert_array_equal(pixels, edited)
+    # Without an emission grid nothing is exported for it.
+    obj.data.piv.emission_grid = ""
+    (tmp_path / "fire_emission.exr").unlink()
+    assert bpy.ops.piv.table_export(filepath=str(path)) == {"FINISHED"}
+    assert not (tmp_path / "fire_emission.exr").exists()
