@@ -281,3 +281,34 @@ def test_more_overlapping_volumes_than_one_pass_takes_fall_back_with_a_warning(a
     assert FrameStats.whole_object == ()
     expected = _closed_form(boxes[:-1], camera)
     assert np.abs(pixels[..., 3] - expected[..., 3]).max() < 2e-3
+
+
+@pytest.mark.parametrize("technique", INTERLEAVED)
+def test_a_mesh_inside_overlapping_volumes_stops_every_ray_there(addon, technique):
+    """A black plane through a ball and the fog around it, seen from above: each volume's
+    march stops at the scene depth, so the colour is the reference of both media cut at the
+    plane and the volumes behind it are gone (uncut: RMSE 0.13). Bound 4e-3 and no worse
+    than the ball alone with the plane (measured 2.4e-3 ray caster, 2.5e-3 slabs; the ball
+    alone 2.9e-3 and 2.7e-3: its last segment is cut inside the dense core)."""
+    metrics = _metrics()
+    ball, fog = _ball_in_fog((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    _set((ball, fog), technique=technique)
+    bpy.ops.mesh.primitive_plane_add(size=6.0, location=(0, 0, 0.05))
+    plane = bpy.context.active_object
+    material = bpy.data.materials.new("Black")
+    material.diffuse_color = (0.0, 0.0, 0.0, 1.0)
+    plane.data.materials.append(material)
+    rh.place_camera((0, 0, 6), ortho_scale=2.6)
+    pixels, camera = rh.render(48, 48, transparent=True)
+    depth = np.full((48, 48), 6.0 - 0.05)
+    reference = rh.reference_scene((ball, fog), camera, depth=depth)
+    error = metrics.rmse(pixels[..., :3], reference[..., :3])
+    uncut = rh.reference_scene((ball, fog), camera)
+    fog.data.piv.enabled = False
+    alone, camera = rh.render(48, 48, transparent=True)
+    reference_alone = rh.reference_scene((ball,), camera, depth=depth)
+    error_alone = metrics.rmse(alone[..., :3], reference_alone[..., :3])
+    print(f"{technique} with a mesh: RMSE {error:.2e}, the ball alone {error_alone:.2e}")
+    assert error < 4e-3 and error < 1.2 * error_alone + 5e-4
+    assert metrics.rmse(pixels[..., :3], uncut[..., :3]) > 20 * error
+    np.testing.assert_allclose(pixels[..., 3], 1.0, atol=1e-5)   # the plane is opaque
