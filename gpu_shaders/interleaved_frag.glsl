@@ -35,8 +35,10 @@ void add_part(vec4 part)
 vec4 result;
 
 /* Every volume whose next segment ends before any other volume's front runs alone, whole
- * segments at a time, in a loop of its own: a SIMD rasteriser skips a loop no lane enters
- * but runs both sides of a branch, so a volume's code costs only where it is marched. */
+ * segments at a time (march_segment, also right from a cut segment's rest), in a loop of
+ * its own: a SIMD rasteriser (llvmpipe) skips a loop no lane enters but runs the body of an
+ * `if` whenever any lane takes it, so a loop is the only branch that saves work there
+ * (measured: a guarded first step before each loop cost 1.6x -> 1.43x when removed). */
 void solo_runs()
 {
   {
@@ -50,10 +52,6 @@ void solo_runs()
 #if SLOTS > 3
     others = min(others, march_front_s3());
 #endif
-    if (march_front_s0() < MARCH_DONE && march_back_s0() <= others &&
-        result.a < params_s0.early_termination_alpha) {
-      result += (1.0 - result.a) * march_part_s0(march_back_s0());
-    }
     while (march_front_s0() < MARCH_DONE && march_back_s0() <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s0();
@@ -71,10 +69,6 @@ void solo_runs()
 #if SLOTS > 3
     others = min(others, march_front_s3());
 #endif
-    if (march_front_s1() < MARCH_DONE && march_back_s1() <= others &&
-        result.a < params_s0.early_termination_alpha) {
-      result += (1.0 - result.a) * march_part_s1(march_back_s1());
-    }
     while (march_front_s1() < MARCH_DONE && march_back_s1() <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s1();
@@ -93,10 +87,6 @@ void solo_runs()
 #if SLOTS > 3
     others = min(others, march_front_s3());
 #endif
-    if (march_front_s2() < MARCH_DONE && march_back_s2() <= others &&
-        result.a < params_s0.early_termination_alpha) {
-      result += (1.0 - result.a) * march_part_s2(march_back_s2());
-    }
     while (march_front_s2() < MARCH_DONE && march_back_s2() <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s2();
@@ -115,10 +105,6 @@ void solo_runs()
 #if SLOTS > 2
     others = min(others, march_front_s2());
 #endif
-    if (march_front_s3() < MARCH_DONE && march_back_s3() <= others &&
-        result.a < params_s0.early_termination_alpha) {
-      result += (1.0 - result.a) * march_part_s3(march_back_s3());
-    }
     while (march_front_s3() < MARCH_DONE && march_back_s3() <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s3();

@@ -188,8 +188,9 @@ vec4 piece_part(float t)
   return part;
 }
 
-/* The whole current segment from its front, premultiplied (both halves with
- * SPLIT_SEGMENTS); the march moves to the next segment. One volume alone needs no cuts, and
+/* The rest of the current segment from its front, premultiplied (both halves with
+ * SPLIT_SEGMENTS; from the second half, that half and an empty one); the march moves to the
+ * next segment. One volume alone needs no cuts, and
  * this straight-line form is a third cheaper under llvmpipe than march_part's branches
  * (measured on 64³ at 512²: the same frame time as a loop with no state machine). */
 vec4 march_segment()
