@@ -53,6 +53,14 @@ smallest medium's ``default_step`` (1/32 of its smallest voxel), changes by 1.2e
 halving here. Cost: as ``render_reference`` per medium sample, plus one lockstep march
 per piece (at most ``2M - 1``).
 
+Single scattering (``core.scattering``): a medium with ``scattering`` (a
+``ScatteringMedium``) emits nothing; its source is ``sigma_s (sum_i E_i p_i T_i + L_amb)``
+with the scene's ``lighting`` (a ``SceneLighting``), ``T_i`` from a shadow ray per sample
+toward each light through *every* medium (so one volume shadows another), marched by the
+midpoint rule at ``shadow_step`` (default: the view step) from the sample to where the ray
+leaves the last box (a sun) or reaches the light. Cost: a shadow march per view sample and
+light, ``~(box / shadow_step)`` samples each.
+
 Not covered: shading, isosurfaces and ``MIXED`` (``render_reference`` alone has them);
 fields of one volume are separate grids, each trilinearly sampled in its own index space.
 """
@@ -76,14 +84,65 @@ from .reference import (
 )
 from .volume import VolumeGrid
 
-__all__ = ["Medium", "co_located", "media_pieces", "render_media"]
+__all__ = ["Medium", "co_located", "media_pieces", "optical_depth_toward", "render_media"]
 
 
 class Medium(NamedTuple):
-    """One participating medium: a placed scalar field and its transfer function."""
+    """One participating medium: a placed scalar field and its transfer function; with
+    ``scattering`` (a ``core.scattering.ScatteringMedium``) it scatters the scene's lights
+    instead of emitting."""
 
     volume: VolumeGrid
     tf: EmissionAbsorptionTF
+    scattering: object = None
+
+
+def _box_interval_world(volume, origins, directions):
+    """[t0, t1] of rays (P, 3) inside ``volume``'s box (empty where t1 <= t0)."""
+    w2t = volume.world_to_texture
+    o = origins @ w2t[:3, :3].T + w2t[:3, 3]
+    d = directions @ w2t[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = 1.0 / d
+        a = (0.0 - o) * inverse
+        b = (1.0 - o) * inverse
+    lo = np.where(np.isnan(a), -np.inf, np.minimum(a, b))
+    hi = np.where(np.isnan(b), np.inf, np.maximum(a, b))
+    inside_slab = (d != 0.0) | ((o >= 0.0) & (o <= 1.0))
+    lo = np.where(inside_slab, lo, np.inf)
+    hi = np.where(inside_slab, hi, -np.inf)
+    return lo.max(axis=-1), hi.min(axis=-1)
+
+
+def optical_depth_toward(media, points, light, step, chunk=1 << 15):
+    """Optical depth (P,) from world ``points`` (P, 3) toward ``light`` through every medium
+    of ``media``, by the midpoint rule at ``step`` (world units) from each point to where the
+    shadow ray leaves each box or reaches the light."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    depth = np.zeros(points.shape[0])
+    samplers = [(m.volume, _field_sampler(m.volume, m.tf, "continuous")) for m in media]
+    for start in range(0, points.shape[0], chunk):
+        p = points[start:start + chunk]
+        to_light, distance = light.toward(p)
+        for volume, sample in samplers:
+            t0, t1 = _box_interval_world(volume, p, to_light)
+            t0, t1 = np.maximum(t0, 0.0), np.minimum(t1, distance)
+            length = np.maximum(t1 - t0, 0.0)
+            count = np.ceil(length / step).astype(np.int64)
+            most = int(count.max()) if count.size else 0
+            if most == 0:
+                continue
+            dt = length / np.maximum(count, 1)
+            n = np.array(volume.shape, dtype=np.float64)
+            w2t = volume.world_to_texture
+            for k in range(most):
+                live = k < count
+                t = t0[live] + (k + 0.5) * dt[live]
+                world = p[live] + t[:, None] * to_light[live]
+                index = (world @ w2t[:3, :3].T + w2t[:3, 3]) * n - 0.5
+                tau, _emission = sample(index)
+                depth[start:start + chunk][live] += tau * dt[live]
+    return depth
 
 
 def co_located(volume: VolumeGrid, data) -> VolumeGrid:
@@ -120,6 +179,18 @@ def media_pieces(intervals_start, intervals_end):
     return a, b, covers
 
 
+def _scattered(media, medium, marcher, rays, t, tau, emission, lighting, shadow_step):
+    """The scattering source sigma_s (sum_i E_i p_i T_i + L_amb) at ray samples ``t`` (R, K)
+    of ``rays`` (``ScatteringMedium.coefficient`` gives sigma_s from the TF's values)."""
+    points = marcher.origins[rays][:, None, :] + t[..., None] * marcher.directions[rays][:, None, :]
+    directions = np.broadcast_to(marcher.directions[rays][:, None, :], points.shape)
+    flat = points.reshape(-1, 3)
+    transmittances = [np.exp(-optical_depth_toward(media, flat, light, shadow_step)).reshape(
+        t.shape) for light in lighting.lights]
+    source = lighting.source(points, directions, medium.scattering, transmittances)
+    return medium.scattering.coefficient(tau, emission) * source
+
+
 def render_media(
     media: Sequence[Medium],
     camera: Camera,
@@ -130,12 +201,17 @@ def render_media(
     clip_to_frustum: bool = True,
     min_transmittance: float = 1e-7,
     max_chunk_samples: int = 1 << 16,
+    lighting=None,
+    shadow_step: float | None = None,
 ) -> np.ndarray:
     """Converged image of several media, float32 ``(H, W, 4)`` premultiplied, row 0 bottom.
 
-    media: ``Medium(volume, tf)`` items (a sequence of pairs works). step: world-space step
-    (default: the smallest ``default_step`` of the media). ``classification``, ``background``,
-    ``depth``, ``clip_to_frustum``, ``min_transmittance``: as ``render_reference``.
+    media: ``Medium(volume, tf[, scattering])`` items (a sequence of pairs works). step:
+    world-space step (default: the smallest ``default_step`` of the media).
+    ``classification``, ``background``, ``depth``, ``clip_to_frustum``,
+    ``min_transmittance``: as ``render_reference``. ``lighting``: the
+    ``core.scattering.SceneLighting`` scattering media see (required when one scatters);
+    ``shadow_step``: the shadow rays' step (default ``step``).
     With one medium the result equals ``render_reference(volume, tf, camera, ...)`` exactly.
     """
     media = [Medium(*m) for m in media]
@@ -150,6 +226,12 @@ def render_media(
     dt = min(default_step(m.volume) for m in media) if step is None else float(step)
     if not dt > 0.0:
         raise ValueError("step must be positive")
+    scattering = any(m.scattering is not None for m in media)
+    if scattering and lighting is None:
+        raise ValueError("a scattering medium needs the scene's lighting")
+    if scattering and cls_mode != "continuous":
+        raise ValueError("scattering media are sampled continuously (no pre-classification)")
+    shadow_dt = dt if shadow_step is None else float(shadow_step)
 
     height, width = camera.height, camera.width
     rays = [_Marcher(m.volume, camera, depth, clip_to_frustum) for m in media]
@@ -167,12 +249,15 @@ def render_media(
             t_mid = 0.5 * (tb[:, :-1] + tb[:, 1:])
             tau = np.zeros(seg_len.shape)
             emission = np.zeros(seg_len.shape + (3,))
-            for marcher, sample, inside in zip(rays, samplers, cover):
+            for medium, marcher, sample, inside in zip(media, rays, samplers, cover):
                 sub = inside[active]
                 if not sub.any():
                     continue
                 tau_k, e_k = sample(marcher.index_points(active[sub, None], t_mid[sub]))
                 tau[sub] += tau_k
+                if medium.scattering is not None:
+                    e_k = _scattered(media, medium, marcher, active[sub], t_mid[sub], tau_k,
+                                     e_k, lighting, shadow_dt)
                 emission[sub] += e_k
             return _segment_events(tau, emission, seg_len)
 

@@ -1,0 +1,147 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Single scattering (core.scattering) and its CPU reference (render_media with lighting),
+bpy-free, against closed forms. Tolerances per test."""
+
+import math
+
+import numpy as np
+import pytest
+
+from preintegrated_volumes.core import fields
+from preintegrated_volumes.core.camera import Camera
+from preintegrated_volumes.core.reference_media import Medium, optical_depth_toward, render_media
+from preintegrated_volumes.core.scattering import (Light, ScatteringMedium, SceneLighting,
+                                                    henyey_greenstein)
+from preintegrated_volumes.core.volume import VolumeGrid
+from core_helpers import ConstantTF
+
+
+def _slab(tau, thickness=0.5, width=4.0, n=4, centre=(0.0, 0.0, 0.0)):
+    matrix = np.eye(4)
+    matrix[:3, 3] = centre
+    voxel = np.array([width, width, thickness]) / n
+    return VolumeGrid(fields.homogeneous(n, 0.5), voxel_size=voxel, object_matrix=matrix)
+
+
+def _camera(eye=(0, 0, 5), size=8):
+    up = (0, 1, 0)
+    return Camera.orthographic(eye, (0, 0, 0), up, 1.0, size, size, near=0.1, far=20.0)
+
+
+def test_henyey_greenstein_integrates_to_one_and_is_isotropic_at_zero():
+    mu = np.linspace(-1.0, 1.0, 200001)
+    for g in (-0.8, -0.3, 0.0, 0.4, 0.9):
+        total = 2.0 * math.pi * np.trapezoid(henyey_greenstein(mu, g), mu)
+        assert total == pytest.approx(1.0, abs=1e-4)
+    np.testing.assert_allclose(henyey_greenstein(mu[::1000], 0.0), 1.0 / (4.0 * math.pi))
+    assert henyey_greenstein(1.0, 0.5) > henyey_greenstein(-1.0, 0.5)   # forward peak
+    with pytest.raises(ValueError):
+        henyey_greenstein(0.0, 1.0)
+
+
+def test_lights_follow_blenders_units():
+    sun = Light("SUN", (1.0, 0.5, 0.25), 3.0, direction=(0, 0, -2), volume_factor=2.0)
+    np.testing.assert_allclose(sun.irradiance(np.zeros((2, 3))), [[6.0, 3.0, 1.5]] * 2)
+    to_light, distance = sun.toward(np.zeros((1, 3)))
+    np.testing.assert_allclose(to_light, [[0, 0, 1]]) and np.isinf(distance).all()
+    point = Light("POINT", (1, 1, 1), 100.0, position=(0, 0, 2))
+    expected = 100.0 / (4 * math.pi * 4.0)
+    np.testing.assert_allclose(point.irradiance(np.zeros((1, 3))), [[expected] * 3])
+    spot = Light("SPOT", (1, 1, 1), 100.0, position=(0, 0, 2), direction=(0, 0, -1),
+                 spot_size=math.radians(60), spot_blend=0.0)
+    inside, outside = spot.irradiance(np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    np.testing.assert_allclose(inside, expected) and np.testing.assert_allclose(outside, 0.0)
+    soft = Light("SPOT", (1, 1, 1), 1.0, position=(0, 0, 0), direction=(0, 0, -1),
+                 spot_size=math.radians(90), spot_blend=0.5)
+    edge = math.radians(40)   # inside the blend band (45 deg half angle)
+    factor = soft.spot_factor(np.array([math.sin(edge), 0.0, -math.cos(edge)]))
+    assert 0.0 < factor < 1.0
+    for bad in (dict(kind="AREA"), dict(kind="SUN", strength=-1.0),
+                dict(kind="SUN", colour=(1, 1)), dict(kind="SUN", direction=(0, 0, 0))):
+        with pytest.raises(ValueError):
+            Light(**bad)
+    with pytest.raises(ValueError, match="at most"):
+        SceneLighting(lights=(sun,) * 5)
+
+
+def test_shadow_ray_optical_depth_is_beer_lambert_through_every_box():
+    """Two stacked slabs above a point: the sun's shadow ray crosses both (tau L summed);
+    a point light between them sees only the lower one."""
+    lower, upper = _slab(2.0, 0.5, centre=(0, 0, 0)), _slab(3.0, 0.25, centre=(0, 0, 1.0))
+    media = [Medium(lower, ConstantTF(2.0, (1, 1, 1))), Medium(upper, ConstantTF(3.0, (1, 1, 1)))]
+    point = np.array([[0.1, 0.2, -0.1]])          # inside the lower slab, 0.35 below its top
+    sun = Light("SUN", direction=(0, 0, -1))
+    depth = optical_depth_toward(media, point, sun, step=0.01)
+    assert depth[0] == pytest.approx(2.0 * 0.35 + 3.0 * 0.25, rel=1e-9)
+    lamp = Light("POINT", position=(0.1, 0.2, 0.6))
+    assert optical_depth_toward(media, point, lamp, 0.01)[0] == pytest.approx(0.7, rel=1e-9)
+
+
+@pytest.mark.parametrize("g", (0.0, 0.6))
+def test_sunlit_slab_at_normal_incidence_is_the_closed_form(g):
+    """A homogeneous slab (extinction s, thickness L, albedo a) under a sun straight above,
+    seen straight down: L_out = a s E p(-1) (1 - exp(-2 s L)) / (2 s) (attenuated toward the
+    light and the viewer alike), alpha = 1 - exp(-s L). Bound 1e-4 relative at the default
+    steps (the midpoint rule on an exponential)."""
+    sigma, thickness, albedo, strength = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0
+    grid = _slab(sigma, thickness)
+    medium = Medium(grid, ConstantTF(sigma, (0.2, 0.2, 0.2)), ScatteringMedium(tuple(albedo), g))
+    lighting = SceneLighting((Light("SUN", strength=strength, direction=(0, 0, -1)),))
+    image = render_media([medium], _camera(), step=0.005, lighting=lighting)
+    phase = henyey_greenstein(-1.0, g)
+    expected = (albedo * sigma * strength * phase
+                * -np.expm1(-2 * sigma * thickness) / (2 * sigma))
+    np.testing.assert_allclose(image[4, 4, :3], expected, rtol=1e-4)
+    assert image[4, 4, 3] == pytest.approx(-math.expm1(-sigma * thickness), rel=1e-6)
+
+
+def test_ambient_light_scatters_unshadowed():
+    """World colour only: source a s L_amb, so the slab shows a L_amb alpha."""
+    sigma = 0.8
+    medium = Medium(_slab(sigma), ConstantTF(sigma, (1, 1, 1)), ScatteringMedium((0.5, 0.5, 1.0)))
+    image = render_media([medium], _camera(), lighting=SceneLighting((), (0.2, 0.4, 0.6)))
+    alpha = -math.expm1(-sigma * 0.5)
+    np.testing.assert_allclose(image[4, 4, :3], np.array([0.1, 0.2, 0.6]) * alpha, rtol=1e-5)
+
+
+def test_an_opaque_blocker_between_the_light_and_a_volume_leaves_it_dark():
+    """A thin lit slab; a dense (optical depth 60) non-scattering slab above it, outside the
+    view: the lit slab goes dark (< 1e-20 of its lit value), and it shadows only where it
+    covers."""
+    thin = Medium(_slab(0.5, 0.1), ConstantTF(0.5, (1, 1, 1)), ScatteringMedium((1, 1, 1)))
+    blocker = Medium(_slab(300.0, 0.2, width=2.0, centre=(-1.0, 0.0, 2.0)),
+                     ConstantTF(300.0, (0, 0, 0)))
+    lighting = SceneLighting((Light("SUN", strength=3.0, direction=(0, 0, -1)),))
+    camera = Camera.orthographic((0, 0, 1.5), (0, 0, 0), (0, 1, 0), 3.0, 12, 12, near=0.1,
+                                 far=20.0)
+    lit = render_media([thin], camera, lighting=lighting)
+    shadowed = render_media([thin, blocker], camera, lighting=lighting)
+    left, right = shadowed[6, 1, :3], shadowed[6, 10, :3]      # x < -0.? under the blocker
+    assert lit[6, 1, :3].min() > 1e-3
+    assert left.max() < 1e-20 * lit[6, 1, :3].min() + 1e-30
+    np.testing.assert_allclose(right, lit[6, 10, :3], rtol=1e-6)
+
+
+@pytest.mark.parametrize("g, ratio", ((0.0, 1.0), (0.5, ((1.5 / 0.5 ** 2) / (0.5 / 1.5 ** 2)))))
+def test_front_and_back_lighting_differ_by_the_phase_only(g, ratio):
+    """An optically thin slab seen from above, lit by a sun from behind the camera
+    (backscatter, cos theta = -1) and from below (forward, +1): with g = 0 the two views
+    agree (to the thin slab's O(sigma L) attenuation difference: 1e-3), and with g = 0.5
+    they differ by p(1) / p(-1) = 27."""
+    sigma = 0.01
+    medium = Medium(_slab(sigma, 0.2), ConstantTF(sigma, (1, 1, 1)), ScatteringMedium((1, 1, 1), g))
+    back = render_media([medium], _camera(), lighting=SceneLighting(
+        (Light("SUN", direction=(0, 0, -1)),)))
+    front = render_media([medium], _camera(), lighting=SceneLighting(
+        (Light("SUN", direction=(0, 0, 1)),)))
+    assert front[4, 4, 0] / back[4, 4, 0] == pytest.approx(ratio, rel=2e-3)
+
+
+def test_scattering_needs_lighting_and_continuous_samples():
+    medium = Medium(_slab(1.0), ConstantTF(1.0, (1, 1, 1)), ScatteringMedium())
+    with pytest.raises(ValueError, match="lighting"):
+        render_media([medium], _camera())
+    with pytest.raises(ValueError):
+        ScatteringMedium(albedo=(1.2, 0, 0))
+    with pytest.raises(ValueError):
+        ScatteringMedium(anisotropy=0.99)
