@@ -182,7 +182,7 @@ def test_emitter_behind_absorber_attenuated_by_its_transmittance():
     absorber = _box((0.0, 0.0, 1.75), (0.5, 0.5, 0.5), ConstantTF(tau_a, (0.0, 0.0, 0.0)))  # z in [1.25, 2.25]
     cam = _top_ortho(size=16, height=2.4)
     step = 1.0 / 128.0
-    alone = render_reference(*emitter, cam, step=step).astype(np.float64)
+    alone = render_reference(emitter.volume, emitter.tf, cam, step=step).astype(np.float64)
     both = render_media([emitter, absorber], cam, step=step).astype(np.float64)
     origins, _ = cam.rays()
     behind = np.all(np.abs(origins[..., :2]) < 0.5, axis=-1)
