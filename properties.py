@@ -243,6 +243,28 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
                                   description="Scene light giving the light direction")
     two_sided: BoolProperty(name="Two-Sided", default=True, update=_tag_redraw,
                             description="Light both sides of surfaces (normals face the viewer)")
+    scattering: BoolProperty(
+        name="Scatter Light", default=False, update=_tag_redraw,
+        description="Light the volume as a scattering medium (smoke, steam, clouds, fog): "
+                    "the scene's Sun, Point and Spot lights (up to 4), self-shadowed, and "
+                    "the world colour. Off: the ramp's colour is emitted (the fast path)")
+    albedo_source: EnumProperty(
+        name="Albedo", default="RAMP", update=_tag_redraw,
+        items=(("RAMP", "From Ramp", "The ramp's colour is the albedo: what it would emit, "
+                                     "it scatters instead"),
+               ("COLOUR", "Colour", "One albedo colour for the whole volume")),
+        description="Where the scattering albedo comes from")
+    albedo: FloatVectorProperty(
+        name="Albedo Colour", subtype="COLOR", size=3, min=0.0, max=1.0,
+        default=(0.8, 0.8, 0.8), update=_tag_redraw,
+        description="Fraction of the extinguished light that is scattered, per channel")
+    anisotropy: FloatProperty(
+        name="Anisotropy", default=0.0, min=-0.95, max=0.95, update=_tag_redraw,
+        description="Henyey-Greenstein g: 0 scatters evenly, > 0 forward (bright looking "
+                    "into the light, like Principled Volume's Anisotropy), < 0 back")
+    world_ambient: BoolProperty(
+        name="World Light", default=True, update=_tag_redraw,
+        description="Scatter the world colour as ambient light (unshadowed)")
 
     def enabled_isosurfaces(self):
         """Enabled surfaces inside the data range (others are never crossed)."""

@@ -4,6 +4,7 @@
 
 import numpy as np
 
+from ..core.scattering import ScatteringMedium
 from ..core.shading import Isosurface, Lighting
 from ..core.volume_settings import VolumeSettings
 
@@ -36,10 +37,18 @@ def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0)):
                         light_direction=light_direction(piv, depsgraph, centre))
     surfaces = tuple(Isosurface(iso.value, tuple(iso.colour), iso.opacity)
                      for iso in piv.enabled_isosurfaces())
+    scattering = scene = None
+    if piv.scattering:
+        scattering = ScatteringMedium(
+            None if piv.albedo_source == "RAMP" else tuple(piv.albedo), piv.anisotropy)
+        if depsgraph is not None:
+            from .lights import scene_lighting
+            scene, _dropped = scene_lighting(depsgraph, piv.world_ambient)
     return VolumeSettings(
         technique=piv.technique, classification=piv.classification, mode=piv.mode,
         sampling_rate=piv.sampling_rate, ray_samples=piv.ray_samples, jitter=piv.jitter,
         table_size=None if piv.table_size == "AUTO" else int(piv.table_size),
         table_method=piv.table_method, shading=piv.shading, lighting=lighting,
         isosurfaces=surfaces, split_segments=piv.split_segments,
-        emission=bool(piv.emission_grid) and piv.classification == "PRE_INTEGRATED")
+        emission=bool(piv.emission_grid) and piv.classification == "PRE_INTEGRATED",
+        scattering=scattering, scene_lighting=scene)

@@ -35,7 +35,10 @@ class VolumeSettings:
     (``core.table_plan``); ``isosurfaces`` holds the enabled ones inside the ramp's range;
     ``lighting`` carries the light direction resolved for this frame (None: headlight);
     ``emission``: a second, purely emitting field with its own table is drawn
-    (pre-integrated classification only, so it is False for the others)."""
+    (pre-integrated classification only, so it is False for the others); ``scattering``: a
+    ``core.scattering.ScatteringMedium`` when the volume scatters the scene's lights
+    (``scene_lighting``, a ``core.scattering.SceneLighting``), DVR mode only, in place of
+    Blinn-Phong shading."""
 
     technique: str = "RAYCAST"
     classification: str = "PRE_INTEGRATED"
@@ -50,6 +53,8 @@ class VolumeSettings:
     isosurfaces: tuple = ()
     split_segments: bool = True
     emission: bool = False
+    scattering: object = None
+    scene_lighting: object = None
 
     def __post_init__(self):
         _one_of("technique", self.technique, TECHNIQUES)
@@ -75,6 +80,19 @@ class VolumeSettings:
         if not all(isinstance(s, Isosurface) for s in surfaces):
             raise ValueError("isosurfaces must be core.shading.Isosurface values")
         object.__setattr__(self, "isosurfaces", surfaces)
+        from .scattering import ScatteringMedium, SceneLighting
+        if self.scattering is not None:
+            if not isinstance(self.scattering, ScatteringMedium):
+                raise ValueError("scattering must be a core.scattering.ScatteringMedium")
+            if self.mode != "DVR":
+                object.__setattr__(self, "scattering", None)   # isosurfaces stay Blinn-Phong
+        if self.scattering is not None:
+            lighting = self.scene_lighting or SceneLighting()
+            if not isinstance(lighting, SceneLighting):
+                raise ValueError("scene_lighting must be a core.scattering.SceneLighting")
+            object.__setattr__(self, "scene_lighting", lighting)
+        else:
+            object.__setattr__(self, "scene_lighting", None)
 
     @property
     def drawn_mode(self):
@@ -86,8 +104,14 @@ class VolumeSettings:
 
     @property
     def shaded(self):
-        """Whether the volume part is lit (isosurfaces always are)."""
-        return self.shading and self.drawn_mode != "ISOSURFACES"
+        """Whether the volume part is lit by Blinn-Phong (isosurfaces always are; a
+        scattering volume is lit by its scattering instead)."""
+        return self.shading and self.drawn_mode != "ISOSURFACES" and self.scattering is None
+
+    @property
+    def lights(self):
+        """The scene lights a scattering volume is lit by (() when it does not scatter)."""
+        return self.scene_lighting.lights if self.scattering is not None else ()
 
     @property
     def splits(self):

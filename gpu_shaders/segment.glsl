@@ -3,12 +3,15 @@
  * crossed, front to back. Premultiplied colour. Requires: classification.glsl, lighting.glsl;
  * MODE, SHADING. */
 
-/* The DVR part, lit when shading is on: only the main field is lit, the emission field is
- * added after (fire glows, it is not lit). */
+/* The DVR part, lit when shading is on or scattering its lights (scattering.glsl): only the
+ * main field is lit, the emission field is added after (fire glows, it is not lit). */
 vec4 shaded_dvr_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length,
                         inout SampleGradient gf, inout SampleGradient gb)
 {
-#if SHADING
+#if SCATTERING
+  return with_emission(scattered_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb),
+                       pf, pb, length);
+#elif SHADING
   return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
                        pf, pb, length);
 #else

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.scattering import MAX_LIGHTS
 from ..core.volume_settings import CLASSIFICATIONS, MODES, TECHNIQUES
 
 # ------------------------------------------------------------------ the uniform block
@@ -61,7 +62,17 @@ PARAMS = (
     ("float", "emission_table_layers", "layers of the emission table stack"),
     ("float", "emission_table_first_length", "segment length of its layer 0"),
     ("float", "emission_table_layer_spacing", "its length step between layers"),
-)
+    ("mat4", "object_to_world", "the volume's box space -> world (scattering: light positions)"),
+    ("vec4", "ambient_radiance", "rgb: world light scattered unshadowed; w: HG anisotropy g"),
+    ("vec4", "albedo", "rgb: scattering albedo; w: 1 takes sigma_s from the ramp's emission"),
+) + tuple(
+    row for k in range(MAX_LIGHTS) for row in (
+        ("vec4", f"light_{k}_vector", "xyz: a sun's travel direction or a light's position; "
+                                      "w: 0 sun, 1 point, 2 spot"),
+        ("vec4", f"light_{k}_radiance", "rgb: colour x strength x volume factor; w: spot blend"
+                                        " width (1 - cos half angle) x blend"),
+        ("vec4", f"light_{k}_axis", "xyz: a spot's axis (travel direction); w: cos half angle"),
+    ))
 _FLOATS = {"mat4": 16, "vec4": 4, "float": 1}
 
 
@@ -144,6 +155,8 @@ class VolumeVariant:
     shading: bool = False
     split: bool = False
     emission: bool = False
+    scattering: bool = False
+    lights: int = 0
 
     def __post_init__(self):
         for name, value, allowed in (("technique", self.technique, TECHNIQUES),
@@ -157,12 +170,22 @@ class VolumeVariant:
                            and self.classifies("PRE_INTEGRATED"))
         object.__setattr__(self, "emission", bool(self.emission)
                            and self.classifies("PRE_INTEGRATED"))
+        # Scattering lights DVR in place of Blinn-Phong; one shadow texture per light.
+        scattering = bool(self.scattering) and self.mode == "DVR"
+        object.__setattr__(self, "scattering", scattering)
+        if scattering:
+            object.__setattr__(self, "shading", False)
+        lights = int(self.lights) if scattering else 0
+        if not 0 <= lights <= MAX_LIGHTS:
+            raise ValueError(f"{lights} lights; at most {MAX_LIGHTS}")
+        object.__setattr__(self, "lights", lights)
 
     @classmethod
     def of(cls, settings, plan):
         """The variant drawing ``settings`` (a VolumeSettings) with ``plan`` (a FramePlan)."""
         return cls(settings.technique, settings.classification, settings.drawn_mode,
-                   settings.shaded, plan.split, settings.emission)
+                   settings.shaded, plan.split, settings.emission,
+                   settings.scattering is not None, len(settings.lights))
 
     def classifies(self, classification):
         """Whether the volume part is drawn with ``classification``."""
@@ -187,7 +210,8 @@ class VolumeVariant:
         textures), each after those it requires: what the interleaved pass compiles once per
         volume."""
         return (["rays"] + (["gradient"] if self.uses_gradient else [])
-                + ["classification", "lighting", "segment"]
+                + ["classification", "lighting"]
+                + (["scattering"] if self.scattering else []) + ["segment"]
                 + (["raycast_march"] if self.technique == "RAYCAST" else []))
 
     def fragment_sources(self):
@@ -197,7 +221,7 @@ class VolumeVariant:
     @property
     def cache_key(self):
         return ("volume", self.fragment_body, self.classification, self.mode, self.shading,
-                self.split, self.emission)
+                self.split, self.emission, self.scattering, self.lights)
 
     def feature_defines(self):
         """The defines that differ between variants (suffixed per volume when interleaved)."""
@@ -205,6 +229,7 @@ class VolumeVariant:
                     MODE=str(MODES.index(self.mode)), SHADING=str(int(self.shading)),
                     SPLIT_SEGMENTS=str(int(self.split)),
                     EMISSION_FIELD=str(int(self.emission)),
+                    SCATTERING=str(int(self.scattering)), LIGHT_COUNT=str(self.lights),
                     USES_GRADIENT=str(int(self.uses_gradient)),
                     USES_SCALAR=str(int(self.uses_scalar)))
 
@@ -244,7 +269,9 @@ _SAMPLERS = (
     (Sampler(5, "FLOAT_2D", "iso_weight", "iso", 1), lambda v: v.mode != "DVR"),
     (Sampler(6, "FLOAT_3D", "emission_volume", "emission_scalar"), lambda v: v.emission),
     (Sampler(7, "FLOAT_2D_ARRAY", "emission_table", "emission_table"), lambda v: v.emission),
-)
+) + tuple(
+    (Sampler(8 + k, "FLOAT_3D", f"light_transmittance_{k}", "light_transmittance", k),
+     lambda v, k=k: v.lights > k) for k in range(MAX_LIGHTS))
 
 
 # ------------------------------------------------------------------ interleaved volumes

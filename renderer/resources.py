@@ -99,6 +99,9 @@ class VolumeTextures:
     emission_table_size: int = 0
     emission_table_lengths: TableLengths = None
     emission_provisional: bool = False   # viewport: one fast layer until the stack is baked
+    light_transmittance: tuple = ()      # scattering: one 3D texture per light
+    light_keys: list = field(default_factory=list)
+    light_bake_ms: float = 0.0           # the last light-transmittance volume's time
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
     table_method: str = ""       # method of the table in use (INTEGRAL while provisional)
@@ -225,12 +228,14 @@ class VolumeTextures:
                       lambda: volume_texture(data.emission, format=fmt),
                       data.emission.size * (2 if fmt == "R16F" else 4))
 
-    def update(self, data, tf, settings, plan, owner="", interactive=False, emission_tf=None):
+    def update(self, data, tf, settings, plan, owner="", interactive=False, emission_tf=None,
+               world=None):
         """Rebuild whatever the inputs changed; cheap when nothing did. ``settings``: a
         ``core.volume_settings.VolumeSettings``; ``interactive``: drawing for the viewport,
         which never waits for a table bake; ``owner``: the name table bakes are tracked
         under (the datablock's ``name_full``); ``emission_tf``: the emitting field's
-        transfer function (``blender.ramp.emission_transfer_function``)."""
+        transfer function (``blender.ramp.emission_transfer_function``); ``world``: the
+        object's world matrix (where scattering's lights shine from)."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
         variant = VolumeVariant.of(settings, plan)
@@ -253,10 +258,38 @@ class VolumeTextures:
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
         if "emission_table" in needed:
             self._update_emission(data, emission_tf, settings, plan, owner, interactive)
+        if "light_transmittance" in needed:
+            self._update_light_transmittance(data, tf, settings, world)
         if started is not None:
             self._finish_table(started, request, owner)
             self._update_scalar(data, variant)   # the chosen table size may need R32F
         return self
+
+    def _update_light_transmittance(self, data, tf, settings, world):
+        """One transmittance texture per light (core.light_volume), rebuilt only when the
+        light, the volume's placement, its data or its extinction change: never for a
+        camera move."""
+        from ..core.light_volume import light_transmittance
+        from ..core.volume import VolumeGrid
+        placement = np.asarray(data.centred_matrix(np.eye(4) if world is None else world))
+        textures, keys = [], []
+        for k, light in enumerate(settings.lights):
+            key = (data.key, tf.digest(), light, placement.round(9).tobytes())
+            keys.append(key)
+            old = self.light_keys[k] if k < len(self.light_keys) else None
+            if old == key:
+                textures.append(self.light_transmittance[k])
+                continue
+            start = clock()
+            grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=placement)
+            transmittance = light_transmittance(grid, tf, light)
+            try:
+                textures.append(volume_texture(transmittance, format="R16F"))
+            except Exception as error:   # the gpu module reports allocation failures so
+                raise TextureAllocationError(f"light transmittance texture: {error}") from error
+            self.light_bake_ms = (clock() - start) * 1000.0
+        self.light_transmittance, self.light_keys = tuple(textures), keys
+        self.gpu_bytes["light_transmittance"] = data.scalar.size * 2 * len(textures)
 
     def _update_scalar(self, data, variant):
         if variant.uses_scalar:
@@ -269,6 +302,7 @@ class VolumeTextures:
         for name in ("scalar", "classified", "table", "transfer_function", "iso",
                      "emission_scalar", "emission_table"):
             setattr(self, name, None)
+        self.light_transmittance, self.light_keys = (), []
         self.keys.clear()
         self.gpu_bytes.clear()
         self._provisional_table = self._provisional_tf = None

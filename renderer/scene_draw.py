@@ -85,7 +85,8 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
                 settings.splits)
             textures = resources.cache.textures_for(volume.name_full).update(
                 data, volume_transfer_function(volume), settings, plan, volume.name_full,
-                interactive, emission_transfer_function(volume) if settings.emission else None)
+                interactive, emission_transfer_function(volume) if settings.emission else None,
+                world=world)
         except volume_source.MissingVolumeData as error:
             missing.append(str(error))
             return None

@@ -115,7 +115,7 @@ def _media_of(obj):
                       object_matrix=data.centred_matrix(matrix))
     settings = snapshot(volume, bpy.context.evaluated_depsgraph_get(),
                         data.world_centre(matrix))
-    media = [Medium(grid, volume_transfer_function(volume))]
+    media = [Medium(grid, volume_transfer_function(volume), settings.scattering)]
     if settings.emission and data.emission is not None:
         media.append(Medium(co_located(grid, data.emission), emission_transfer_function(volume)))
     return grid, media, settings
@@ -126,7 +126,7 @@ def reference(obj, camera, step=None, depth=None):
     lighting and camera: the renderer's own settings snapshot, handed to the reference."""
     from preintegrated_volumes.core.reference import render_reference
     grid, media, settings = _media_of(obj)
-    if len(media) > 1:
+    if len(media) > 1 or settings.scattering is not None:
         return reference_scene([obj], camera, step=step, depth=depth)
     return render_reference(grid, media[0].tf, camera, step=step,
                             depth=depth, mode=settings.drawn_mode or "ISOSURFACES",
@@ -134,18 +134,20 @@ def reference(obj, camera, step=None, depth=None):
                             isosurfaces=list(settings.isosurfaces))
 
 
-def reference_scene(objects, camera, step=None, depth=None):
+def reference_scene(objects, camera, step=None, depth=None, shadow_step=None):
     """The converged CPU image of several volumes together (each with its Emission Field
-    when on): every medium along each ray at once (core.reference_media.render_media),
-    emission-absorption only."""
+    when on, scattering the scene's lights when it scatters, with shadow rays through every
+    medium): every medium along each ray at once (core.reference_media.render_media)."""
     from preintegrated_volumes.core.reference_media import render_media
-    media = []
+    media, lighting = [], None
     for obj in objects:
         _grid, obj_media, settings = _media_of(obj)
-        if settings.shading or (settings.drawn_mode or "DVR") != "DVR":
+        if settings.shaded or (settings.drawn_mode or "DVR") != "DVR":
             raise NotImplementedError("the multi-media reference has no shading/isosurfaces")
         media += obj_media
-    return render_media(media, camera, step=step, depth=depth)
+        lighting = settings.scene_lighting or lighting
+    return render_media(media, camera, step=step, depth=depth, lighting=lighting,
+                        shadow_step=shadow_step)
 
 
 def png_output(scene, size, filepath):

@@ -26,7 +26,8 @@ def test_snapshot_reads_every_drawing_setting(addon):
     read = {"technique", "classification", "mode", "sampling_rate", "ray_samples", "jitter",
             "table_size", "table_method", "shading", "ambient", "diffuse", "specular",
             "shininess", "light_source", "light_object", "two_sided", "isosurfaces",
-            "split_segments", "emission_grid"}
+            "split_segments", "emission_grid", "scattering", "albedo_source", "albedo",
+            "anisotropy", "world_ambient"}
     properties = set(bpy.types.Volume.bl_rna.properties["piv"].fixed_type.properties.keys())
     assert properties - not_drawing == read
     obj = rh.add_volume(np.zeros((4, 4, 4), np.float32), technique="VIEW_SLABS",

@@ -13,7 +13,7 @@ from preintegrated_volumes.gpu_shaders.variants import VolumeVariant
 
 def test_uniform_block_layout_is_std140_without_padding():
     offsets = variants.check_layout()
-    assert variants.PARAMS_FLOATS == 80 and variants.PARAMS_FLOATS % 4 == 0
+    assert variants.PARAMS_FLOATS == 152 and variants.PARAMS_FLOATS % 4 == 0
     assert offsets["inverse_view_projection"] == (0, 16) and offsets["world_to_object"] == (16, 16)
     for glsl_type, name, _meaning in variants.PARAMS:     # rows start on 16 bytes
         if glsl_type != "float":

@@ -1,0 +1,53 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The scene's lights and world colour as a ``core.scattering.SceneLighting`` (what
+scattering volumes are lit by), read from the evaluated depsgraph."""
+
+import math
+
+import numpy as np
+
+from ..core.scattering import LIGHT_KINDS, MAX_LIGHTS, Light, SceneLighting
+
+
+def world_colour(scene):
+    """The world's uniform colour (its Background node's colour x strength where it has nodes
+    and they are not driven by a texture), scene-linear RGB; black without a world."""
+    world = scene.world
+    if world is None:
+        return (0.0, 0.0, 0.0)
+    tree = world.node_tree if getattr(world, "use_nodes", True) else None
+    if tree is not None:
+        background = next((n for n in tree.nodes if n.type == "BACKGROUND"), None)
+        if background is not None and not background.inputs["Color"].is_linked:
+            strength = background.inputs["Strength"].default_value
+            return tuple(float(c) * strength for c in background.inputs["Color"].default_value[:3])
+    return tuple(float(c) for c in world.color[:3])
+
+
+def _light(obj, matrix):
+    data = obj.data
+    matrix = np.array([list(row) for row in matrix], dtype=np.float64)
+    travel = -matrix[:3, 2]            # Blender lights shine along their local -Z
+    kind = data.type
+    return Light(kind=kind, colour=tuple(data.color), strength=max(float(data.energy), 0.0),
+                 position=tuple(matrix[:3, 3]), direction=tuple(travel),
+                 spot_size=float(data.spot_size) if kind == "SPOT" else math.pi,
+                 spot_blend=float(data.spot_blend) if kind == "SPOT" else 0.0,
+                 volume_factor=max(float(getattr(data, "volume_factor", 1.0)), 0.0))
+
+
+def scene_lighting(depsgraph, ambient=True):
+    """(SceneLighting, names of the lights left out past MAX_LIGHTS): Sun, Point and Spot
+    lights of the evaluated scene in name order (Area lights are not modelled), and the world
+    colour as ambient light when ``ambient``."""
+    found = []
+    for instance in depsgraph.object_instances:
+        obj = instance.object
+        if obj.type != "LIGHT" or obj.data.type not in LIGHT_KINDS:
+            continue
+        found.append((obj.name, _light(obj, instance.matrix_world)))
+    found.sort(key=lambda item: item[0])
+    kept = [light for _name, light in found[:MAX_LIGHTS]]
+    dropped = tuple(name for name, _light in found[MAX_LIGHTS:])
+    colour = world_colour(depsgraph.scene) if ambient else (0.0, 0.0, 0.0)
+    return SceneLighting(tuple(kept), colour), dropped

@@ -1,0 +1,209 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Lit media through PIV_RENDER: single scattering of scene lights with self-shadowing
+(gpu_shaders/scattering.glsl, core/light_volume.py) against closed forms and the CPU
+reference with shadow rays (render_media with lighting). Bounds per test."""
+
+import math
+
+import numpy as np
+import pytest
+import bpy
+
+import render_helpers as rh
+
+pytestmark = pytest.mark.gpu
+
+
+def _sun(rotation=(0.0, 0.0, 0.0), strength=5.0, colour=(1.0, 1.0, 1.0), name="Sun"):
+    light = bpy.data.lights.new(name, "SUN")
+    light.energy, light.color = strength, colour
+    obj = bpy.data.objects.new(name, light)
+    bpy.context.collection.objects.link(obj)
+    obj.rotation_euler = rotation
+    bpy.context.view_layer.update()
+    return obj
+
+
+def _slab(sigma, thickness=0.5, width=3.0, albedo=(0.9, 0.6, 0.3), g=0.0):
+    from preintegrated_volumes import api
+    obj = api.add_volume(np.full((8, 8, 8), 0.5, np.float32), name="Slab", voxel_size=1.0 / 8)
+    api.set_ramp(obj, *rh.linear_ramp((0.2, 0.2, 0.2)), extinction=sigma)
+    obj.scale = (width, width, thickness)
+    piv = obj.data.piv
+    piv.scattering, piv.albedo_source, piv.albedo = True, "COLOUR", albedo
+    piv.anisotropy, piv.world_ambient = g, False
+    bpy.context.view_layer.update()
+    return obj
+
+
+@pytest.mark.parametrize("g", (0.0, 0.6))
+def test_sunlit_slab_at_normal_incidence_is_the_closed_form(addon, g):
+    """A homogeneous slab (extinction s, thickness L, albedo a) under a sun straight above,
+    seen straight down: L_out = a s E p(-1) (1 - exp(-2 s L)) / (2 s), alpha = 1 - exp(-s L),
+    at the centre to 3e-3 relative (measured below; light taken constant over a segment,
+    the transmittance volume in half floats)."""
+    from preintegrated_volumes.core.scattering import henyey_greenstein
+    sigma, thickness, albedo, strength = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0
+    _slab(sigma, thickness, albedo=tuple(albedo), g=g)
+    _sun(strength=strength)
+    rh.place_camera((0, 0, 4), ortho_scale=1.0)
+    pixels, _camera = rh.render(16, 16)
+    expected = (albedo * sigma * strength * henyey_greenstein(-1.0, g)
+                * -math.expm1(-2 * sigma * thickness) / (2 * sigma))
+    centre = pixels[8, 8]
+    print(f"g={g}: {centre[:3]} vs {expected}, relative "
+          f"{np.abs(centre[:3] / expected - 1).max():.2e}")
+    np.testing.assert_allclose(centre[:3], expected, rtol=3e-3)
+    assert centre[3] == pytest.approx(-math.expm1(-sigma * thickness), abs=1e-3)
+
+
+def _blob(n=24, name="Smoke"):
+    from preintegrated_volumes import api
+    x = (np.arange(n) + 0.5) / n - 0.5
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    data = np.exp(-((X - 0.08) ** 2 + Y ** 2 + (Z + 0.05) ** 2) / (2 * 0.2 ** 2))
+    data += 0.35 * np.exp(-((X + 0.2) ** 2 + (Y - 0.15) ** 2 + (Z - 0.2) ** 2) / (2 * 0.1 ** 2))
+    obj = api.add_volume(data.astype(np.float32), name=name, voxel_size=1.0 / n)
+    api.set_ramp(obj, [0.0, 0.2, 1.0], [(0.9, 0.9, 0.9, 0.0), (0.8, 0.8, 0.85, 0.3),
+                                        (0.7, 0.7, 0.75, 1.0)], extinction=10.0)
+    piv = obj.data.piv
+    piv.scattering, piv.world_ambient = True, True
+    rh.set_world_colour(bpy.context.scene, (0.05, 0.07, 0.1))
+    return obj
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ("SUN", "POINT", "SPOT"))
+def test_lit_smoke_matches_the_shadow_ray_reference(addon, kind):
+    """Self-shadowed smoke (albedo from the ramp, g = 0.3) lit by one light and the world,
+    rotated, in perspective, at 1 sample per voxel, against the CPU reference with shadow
+    rays at fine steps: RMSE within the renderer's bound 5e-3 (measured in the print; the
+    light is taken constant over each segment and from the swept transmittance volume)."""
+    metrics_module = __import__("preintegrated_volumes.core.metrics", fromlist=["rmse"])
+    obj = _blob()
+    obj.data.piv.anisotropy = 0.3
+    obj.rotation_euler = (0.3, 0.2, 0.5)
+    light = bpy.data.lights.new("Key", kind)
+    light.energy = 12.0 if kind == "SUN" else 1000.0
+    if kind == "SPOT":
+        light.spot_size, light.spot_blend = math.radians(50), 0.3
+    lamp = bpy.data.objects.new("Key", light)
+    bpy.context.collection.objects.link(lamp)
+    lamp.location = (1.5, -1.0, 2.0)
+    lamp.rotation_euler = (0.6, 0.5, 0.0)
+    if kind == "SPOT":     # aim it at the smoke
+        from mathutils import Vector
+        lamp.rotation_euler = (Vector((0, 0, 0)) - lamp.location).to_track_quat(
+            "-Z", "Y").to_euler()
+    bpy.context.view_layer.update()
+    rh.place_camera((1.8, -2.2, 1.2), lens=45.0)
+    pixels, camera = rh.render(40, 40)
+    reference = rh.reference_scene((obj,), camera, shadow_step=1.0 / 96)
+    error = metrics_module.rmse(pixels, reference)
+    peak = float(reference[..., :3].max())
+    print(f"{kind}: RMSE {error:.2e} (peak {peak:.3f})")
+    rh.save_png(np.kron(np.concatenate([pixels, reference], axis=1), np.ones((4, 4, 1))),
+                f"lit_smoke_{kind.lower()}.png", background=0.1)
+    assert peak > 0.05                      # lit, not black
+    assert error < 5e-3
+
+
+def test_an_opaque_layer_between_the_light_and_thin_smoke_leaves_it_dark(addon):
+    """One volume: thin smoke below, a dense layer (optical depth ~50 toward the sun) above
+    it, seen from below so that the layer is behind the smoke: the smoke under the layer is
+    dark (< 1e-3 of the same smoke lit without the layer) and lit where the layer stops."""
+    from preintegrated_volumes import api
+    n = 16
+    data = np.full((n, n, n), 0.1, np.float32)
+    data[: n // 2, :, 12:15] = 1.0                      # a dense roof over the x < 0 half
+    obj = api.add_volume(data, name="Roofed", voxel_size=1.0 / n)
+    api.set_ramp(obj, [0.0, 0.5, 1.0], [(1, 1, 1, 0.0), (1, 1, 1, 0.002), (1, 1, 1, 1.0)],
+                 extinction=300.0)
+    piv = obj.data.piv
+    piv.scattering, piv.world_ambient, piv.albedo_source = True, False, "COLOUR"
+    _sun(strength=10.0)
+    rh.place_camera((0, 0, -4), ortho_scale=1.0)        # from below, looking up
+    shadowed, _camera = rh.render(16, 16)
+    data[:] = 0.1
+    obj2 = api.add_volume(data, name="Open", voxel_size=1.0 / n)
+    api.set_ramp(obj2, [0.0, 0.5, 1.0], [(1, 1, 1, 0.0), (1, 1, 1, 0.002), (1, 1, 1, 1.0)],
+                 extinction=300.0)
+    obj2.data.piv.scattering, obj2.data.piv.world_ambient = True, False
+    obj2.data.piv.albedo_source = "COLOUR"
+    obj.hide_render = True
+    bpy.context.view_layer.update()
+    open_sky, _camera = rh.render(16, 16)
+    # image x runs opposite to world x when looking up (+z) with up = +y
+    under_roof = shadowed[8, 11, :3].max()
+    beside = shadowed[8, 4, :3].max()
+    lit = open_sky[8, 11, :3].max()
+    print(f"under the roof {under_roof:.2e}, beside {beside:.3e}, open sky {lit:.3e}")
+    assert lit > 1e-2
+    assert under_roof < 1e-3 * lit
+    assert beside == pytest.approx(open_sky[8, 4, :3].max(), rel=5e-2)
+
+
+@pytest.mark.parametrize("g", (0.0, 0.5))
+def test_isotropic_scattering_looks_the_same_from_front_and_back(addon, g):
+    """An optically thin slab lit from behind the camera (back-scatter) and from behind the
+    slab (forward): equal for g = 0 (to the thin slab's attenuation, 2e-2), p(1)/p(-1) = 27
+    apart for g = 0.5 (5e-2 relative)."""
+    obj = _slab(0.02, thickness=0.2, albedo=(1.0, 1.0, 1.0), g=g)
+    sun = _sun(strength=10.0)
+    rh.place_camera((0, 0, 4), ortho_scale=1.0)
+    back, _camera = rh.render(8, 8)
+    sun.rotation_euler = (math.pi, 0.0, 0.0)            # shining up, toward the camera
+    bpy.context.view_layer.update()
+    front, _camera = rh.render(8, 8)
+    ratio = front[4, 4, 0] / back[4, 4, 0]
+    expected = 1.0 if g == 0.0 else (1.5 / 0.25) / (0.5 / 2.25)
+    print(f"g={g}: front/back {ratio:.4f} (expected {expected:.4f})")
+    assert ratio == pytest.approx(expected, rel=2e-2 if g == 0.0 else 5e-2)
+    assert obj.data.piv.scattering
+
+
+def test_scattering_off_is_todays_image_bit_for_bit_and_unlit_smoke_is_dark(addon):
+    """The same volume with Scatter Light never touched, switched on and off again: equal
+    pixels bit for bit (the emission-absorption program, no light textures). On with every
+    light hidden and no world light: nothing reaches it, so it only absorbs (black)."""
+    obj = _blob()
+    obj.data.piv.scattering = False
+    rh.place_camera((1.8, -2.2, 1.2), lens=45.0)
+    before, _camera = rh.render(24, 24)
+    sun = _sun(strength=8.0)
+    obj.data.piv.scattering = True
+    lit, _camera = rh.render(24, 24)
+    obj.data.piv.scattering = False
+    after, _camera = rh.render(24, 24)
+    assert np.array_equal(before, after)
+    assert np.abs(lit - before).max() > 1e-2
+    obj.data.piv.scattering, obj.data.piv.world_ambient = True, False
+    sun.hide_render = True
+    bpy.context.view_layer.update()
+    dark, _camera = rh.render(24, 24)
+    assert dark[..., :3].max() < 1e-6 and dark[..., 3].max() > 0.3
+
+
+def test_light_volumes_are_rebuilt_only_when_what_they_depend_on_changes(addon):
+    """Camera moves reuse the transmittance volume; moving the light, the volume or editing
+    its ramp rebuild it (counted by the light keys the textures hold)."""
+    from preintegrated_volumes.renderer import resources
+    obj = _blob()
+    sun = _sun(rotation=(0.4, 0.2, 0.0))
+    rh.place_camera((1.8, -2.2, 1.2), lens=45.0)
+    rh.render(16, 16)
+    textures = resources.cache.textures_for(obj.data.name_full)
+    first = list(textures.light_keys)
+    assert len(first) == 1
+    rh.place_camera((-2.0, -1.5, 1.0), lens=35.0)
+    rh.render(16, 16)
+    assert textures.light_keys == first
+    sun.rotation_euler = (0.5, 0.2, 0.0)
+    bpy.context.view_layer.update()
+    rh.render(16, 16)
+    moved_light = list(textures.light_keys)
+    assert moved_light != first
+    obj.location = (0.1, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    rh.render(16, 16)
+    assert textures.light_keys != moved_light
