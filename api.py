@@ -95,3 +95,22 @@ def set_ramp(obj, positions, rgba, extinction=None, colour_model="tau_c",
         volume.piv.extinction = extinction
     volume.piv.colour_model = colour_model
     return volume
+
+
+def set_scattering(obj, enabled=True, albedo=None, anisotropy=0.0, world_light=True):
+    """Light the volume as a scattering medium (or, ``enabled=False``, back to emission):
+    ``albedo`` an RGB in [0, 1] (None: the ramp's colour is the albedo), Henyey–Greenstein
+    ``anisotropy`` in [-0.95, 0.95], ``world_light``: the world colour scatters as ambient
+    light. The scene's Sun, Point and Spot lights (up to core.scattering.MAX_LIGHTS) light
+    it, each self-shadowed. Bad values raise ValueError and change nothing."""
+    volume = _volume_of(obj)
+    from .core.scattering import ScatteringMedium
+    medium = ScatteringMedium(None if albedo is None else tuple(albedo), float(anisotropy))
+    piv = volume.piv
+    piv.scattering = bool(enabled)
+    piv.albedo_source = "RAMP" if medium.albedo is None else "COLOUR"
+    if medium.albedo is not None:
+        piv.albedo = medium.albedo
+    piv.anisotropy = medium.anisotropy
+    piv.world_ambient = bool(world_light)
+    return volume

@@ -202,8 +202,10 @@ class PIV_PT_lighting(VolumePanel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         piv = _active_volume(context).piv
-        layout.active = piv.shading or piv.mode != "DVR"
+        layout.active = (piv.shading and not piv.scattering) or piv.mode != "DVR"
         column = layout.column()
+        if piv.scattering and piv.mode == "DVR":
+            column.label(text="Scattering lights this volume (see Scattering)", icon="INFO")
         column.prop(piv, "ambient")
         column.prop(piv, "diffuse")
         column.prop(piv, "specular")
@@ -212,6 +214,40 @@ class PIV_PT_lighting(VolumePanel, bpy.types.Panel):
         if piv.light_source == "OBJECT":
             column.prop(piv, "light_object")
         column.prop(piv, "two_sided")
+
+
+class PIV_PT_scattering(VolumePanel, bpy.types.Panel):
+    """Lit media: the volume scatters the scene's lights, self-shadowed."""
+    bl_label = "Scattering"
+    bl_parent_id = "PIV_PT_volume"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw_header(self, context):
+        self.layout.prop(_active_volume(context).piv, "scattering", text="")
+
+    def draw(self, context):
+        from ..core.scattering import MAX_LIGHTS
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        piv = _active_volume(context).piv
+        layout.active = piv.scattering
+        column = layout.column()
+        column.prop(piv, "albedo_source")
+        row = column.row()
+        row.active = piv.albedo_source == "COLOUR"
+        row.prop(piv, "albedo")
+        column.prop(piv, "anisotropy")
+        column.prop(piv, "world_ambient")
+        if piv.mode != "DVR":
+            column.label(text="Scattering lights Direct Volume Rendering only", icon="INFO")
+        lights = [o for o in context.scene.objects
+                  if o.type == "LIGHT" and o.data.type in ("SUN", "POINT", "SPOT")
+                  and o.visible_get()]
+        text = f"{min(len(lights), MAX_LIGHTS)} scene light(s) reach it"
+        if len(lights) > MAX_LIGHTS:
+            text += f" (the first {MAX_LIGHTS} by name; {len(lights) - MAX_LIGHTS} left out)"
+        column.label(text=text, icon="LIGHT")
 
 
 class PIV_PT_tables(VolumePanel, bpy.types.Panel):
@@ -243,6 +279,6 @@ class PIV_PT_tables(VolumePanel, bpy.types.Panel):
 
 
 classes = (PIV_UL_isosurfaces, PIV_PT_volume, PIV_PT_transfer_function, PIV_PT_rendering,
-           PIV_PT_isosurfaces, PIV_PT_lighting, PIV_PT_tables)
+           PIV_PT_isosurfaces, PIV_PT_lighting, PIV_PT_scattering, PIV_PT_tables)
 
 register, unregister = bpy.utils.register_classes_factory(classes)

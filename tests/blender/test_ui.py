@@ -408,3 +408,16 @@ def test_emission_field_table_is_baked_and_exported_with_the_main_one(addon, tmp
     (tmp_path / "fire_emission.exr").unlink()
     assert bpy.ops.piv.table_export(filepath=str(path)) == {"FINISHED"}
     assert not (tmp_path / "fire_emission.exr").exists()
+
+
+def test_scattering_panel_shows_its_settings_and_the_lights_that_reach(addon):
+    obj = _volume()
+    for k in range(5):
+        light = bpy.data.objects.new(f"Lamp{k}", bpy.data.lights.new(f"Lamp{k}", "POINT"))
+        bpy.context.collection.objects.link(light)
+    obj.data.piv.scattering = True
+    log = draw_all_panels(bpy.context)
+    drawn = {name for kind, name in log}
+    assert {"scattering", "albedo_source", "albedo", "anisotropy", "world_ambient"} <= drawn
+    assert ("label", "4 scene light(s) reach it (the first 4 by name; 1 left out)") in log
+    assert ("label", "Scattering lights this volume (see Scattering)") in log

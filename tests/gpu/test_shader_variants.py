@@ -184,3 +184,41 @@ def test_interleaved_programs_compile(addon, gpu_run):
             built += 1
         return built
     assert gpu_run(compile_some) == 3 + 4
+
+
+def test_scattering_replaces_shading_and_binds_one_texture_per_light():
+    lit = VolumeVariant("RAYCAST", "PRE_INTEGRATED", "DVR", True, True, False, True, 3)
+    assert lit.scattering and not lit.shading and lit.lights == 3
+    names = [s.name for s in lit.samplers()]
+    assert names[-3:] == ["light_transmittance_0", "light_transmittance_1",
+                          "light_transmittance_2"]
+    assert "scattering" in lit.volume_sources()
+    assert lit.defines()["SCATTERING"] == "1" and lit.defines()["LIGHT_COUNT"] == "3"
+    iso = VolumeVariant("RAYCAST", "PRE_INTEGRATED", "MIXED", True, True, False, True, 2)
+    assert not iso.scattering and iso.lights == 0 and iso.shading   # isosurfaces: Blinn-Phong
+    plain = VolumeVariant("RAYCAST", "PRE_INTEGRATED", "DVR", False, True, False, False, 2)
+    assert plain.lights == 0 and plain.cache_key == VolumeVariant(
+        "RAYCAST", "PRE_INTEGRATED", "DVR", False, True).cache_key
+    with pytest.raises(ValueError, match="at most"):
+        VolumeVariant("RAYCAST", "PRE_INTEGRATED", "DVR", False, True, False, True, 5)
+
+
+@pytest.mark.gpu
+def test_scattering_variants_compile(addon, gpu_run):
+    """Every technique and classification with 0 to 4 lights, with an emission field, and a
+    lit volume interleaved with an unlit one."""
+    from preintegrated_volumes import gpu_shaders
+    from preintegrated_volumes.core.volume_settings import CLASSIFICATIONS, TECHNIQUES
+
+    def compile_all():
+        count = 0
+        for technique, classification, lights in itertools.product(
+                TECHNIQUES, CLASSIFICATIONS, range(5)):
+            gpu_shaders.volume_shader(VolumeVariant(technique, classification, "DVR", False,
+                                                    True, True, True, lights))
+            count += 1
+        gpu_shaders.interleaved_shader(variants.InterleavedVariant((
+            _raycast(scattering=True, lights=2, split=True),
+            _raycast(emission=True, split=True))))
+        return count + 1
+    assert gpu_run(compile_all) == 3 * 3 * 5 + 1
