@@ -66,6 +66,8 @@ BENCHMARKS = (
      "the ray caster's midpoint split side by side"),
     ("media", "bench_media.py", ("media.json", "media.md"),
      "overlapping volumes and two-field fire: frame time against each alone"),
+    ("lit", "bench_lit.py", ("lit.json", "lit.md", "lit_vs_cycles.png"),
+     "lit smoke beside Cycles (single scattering, one sun), and what lighting costs"),
     ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),
      "frame time against the number of isosurfaces"),
     ("memory", "bench_memory.py", ("memory.json",),

@@ -85,6 +85,9 @@ void begin_segment(float t_back)
   march.t_back = 0.5 * (march.t_front + t_back);
   march.p_back = 0.5 * (march.p_front + p_back); /* the map to object space is affine */
   march.s_back = scalar_at(march.p_back);
+#  if SCATTERING
+  segment_light = in_scattered(march_ray, march.p_back);
+#  endif
 #else
   march.t_back = t_back;
   march.p_back = p_back;

@@ -71,13 +71,23 @@ vec3 in_scattered(Ray ray, vec3 p)
   return total;
 }
 
+#if SPLIT_SEGMENTS
+/* The split ray caster evaluates the light once per segment, at its midpoint (the sample
+ * both halves share), when it begins the segment (raycast_march.glsl): the halves and any
+ * cut parts of the segment use it. Once per half would double the lit frame's extra cost
+ * under llvmpipe for no visible gain (the light is smooth across one voxel). */
+vec3 segment_light;
+#endif
+
 /* A DVR segment from pf to pb lit by scattering: the coefficient integrated over the
  * segment times the light at its midpoint. */
 vec4 scattered_segment(vec4 segment, Ray ray, vec3 pf, vec3 pb)
 {
-  if (segment.a <= 0.0 && all(equal(segment.rgb, vec3(0.0)))) {
-    return segment; /* empty space needs no light */
-  }
+#if SPLIT_SEGMENTS
+  vec3 light = segment_light;
+#else
+  vec3 light = in_scattered(ray, 0.5 * (pf + pb));
+#endif
   vec3 coefficient = (params.albedo.w > 0.5) ? segment.rgb : params.albedo.rgb * segment.a;
-  return vec4(coefficient * in_scattered(ray, 0.5 * (pf + pb)), segment.a);
+  return vec4(coefficient * light, segment.a);
 }

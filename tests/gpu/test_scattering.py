@@ -40,7 +40,7 @@ def _slab(sigma, thickness=0.5, width=3.0, albedo=(0.9, 0.6, 0.3), g=0.0):
 def test_sunlit_slab_at_normal_incidence_is_the_closed_form(addon, g):
     """A homogeneous slab (extinction s, thickness L, albedo a) under a sun straight above,
     seen straight down: L_out = a s E p(-1) (1 - exp(-2 s L)) / (2 s), alpha = 1 - exp(-s L),
-    at the centre to 3e-3 relative (measured below; light taken constant over a segment,
+    at the centre to 3e-3 relative (measured 2.3e-3: light taken constant over a segment,
     the transmittance volume in half floats)."""
     from preintegrated_volumes.core.scattering import henyey_greenstein
     sigma, thickness, albedo, strength = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0
@@ -78,7 +78,8 @@ def test_lit_smoke_matches_the_shadow_ray_reference(addon, kind):
     """Self-shadowed smoke (albedo from the ramp, g = 0.3) lit by one light and the world,
     rotated, in perspective, at 1 sample per voxel, against the CPU reference with shadow
     rays at fine steps: RMSE within the renderer's bound 5e-3 (measured in the print; the
-    light is taken constant over each segment and from the swept transmittance volume)."""
+    light is taken constant over each segment, at its midpoint, and from the swept
+    transmittance volume; measured 5.7e-4 sun, 3.5e-4 point and spot at peak 0.3)."""
     metrics_module = __import__("preintegrated_volumes.core.metrics", fromlist=["rmse"])
     obj = _blob()
     obj.data.piv.anisotropy = 0.3
