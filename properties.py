@@ -70,13 +70,13 @@ def _data_range(isosurface):
 
 
 def _emission_grid_changed(self, context):
-    """A new emission grid gets the default blackbody ramp (drawing must not create data) and
-    its value range over the animation, as the main grid does."""
+    """A new emission grid gets its value range over the animation, as the main grid does,
+    then (drawing must not create data) the default fire ramp for that range."""
+    from .blender.grid_choice import on_emission_grid_changed
+    on_emission_grid_changed(self, context)
     if self.emission_grid and self.emission_ramp_tree is None:
         from .blender.ramp import ensure_emission_ramp_node
         ensure_emission_ramp_node(self.id_data)
-    from .blender.grid_choice import on_emission_grid_changed
-    on_emission_grid_changed(self, context)
     _tag_redraw(self, context)
 
 
@@ -146,7 +146,8 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     emission_strength: FloatProperty(
         name="Emission Strength", default=1.0, min=0.0, soft_max=100.0, update=_tag_redraw,
         description="Emission per Blender unit at emission ramp colour 1 (the emitting "
-                    "field absorbs nothing)")
+                    "field absorbs nothing). The default fire ramp is Principled Volume's "
+                    "blackbody emission, so 1 matches its Blackbody Intensity 1")
     emission_ramp_tree: PointerProperty(
         type=bpy.types.NodeTree, name="Emission Ramp Node Tree",
         description="Node tree owning the emission field's ColorRamp")

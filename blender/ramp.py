@@ -45,26 +45,99 @@ def ensure_ramp_node(volume):
 
 
 EMISSION_RAMP_TREE_PREFIX = ".PIV Emission Ramp "
-# The default emission ramp: black at 0, then blackbody colours from 1000 K to 2500 K whose
-# brightest channel grows with the flame value (alpha 0 everywhere: a pure emitter).
-EMISSION_KELVIN = (1000.0, 2500.0)
-EMISSION_STOPS = 5
+
+# The default emission ramp is Blender's fire (docs/design.md §5, *The emission field*): what
+# Cycles' Principled Volume emits for a Mantaflow domain at Blackbody Intensity 1, so that
+# emission strength 1 renders the same light. Cycles (``svm_node_principled_volume``) emits
+# ``sigma_SB·1e-6/pi · T⁴ · Blackbody(T)`` per Blender unit with T = Temperature (1000 K by
+# default) × the ``temperature`` attribute, and a domain's ``temperature`` attribute is
+# ``FluidDomainSettings.temperature_grid`` ("range 0 to 1 represents 0 to 1000K"), made from
+# the flame: ``flame_ignition + flame·(flame_max_temp − flame_ignition)`` where flame > 0.01,
+# else 0 (``rna_FluidModifier_temperature_grid_get``).
+BLACKBODY_SIGMA = 5.670373e-8 * 1e-6 / np.pi
+FLAME_KELVIN_PER_UNIT = 1000.0
+FLAME_IGNITION = 1.5      # FluidDomainSettings.flame_ignition's default (× 1000 K)
+FLAME_MAX_TEMP = 3.0      # FluidDomainSettings.flame_max_temp's default (× 1000 K)
+FLAME_THRESHOLD = 0.01    # flame at or below it has no temperature
+# Stops from the threshold to the range's end, evenly in flame: the piecewise-linear ramp is
+# within 1e-3 of its peak of the continuous emission over 1500–3000 K (24: 4e-4, 8: 4e-3).
+EMISSION_STOPS = 16
+# Width (in ramp position) of the rise at the threshold: a jump, without two stops at one
+# position (Blender's order of tied stops is not defined).
+EMISSION_JUMP = 1e-5
 
 
-def default_emission_stops():
-    """(positions, rgba) of the default emission ramp."""
-    positions = np.linspace(0.0, 1.0, EMISSION_STOPS)
-    kelvin = EMISSION_KELVIN[0] + positions * (EMISSION_KELVIN[1] - EMISSION_KELVIN[0])
-    rgb = np.array([blackbody_rgb(k, clip_negative=True) for k in kelvin], dtype=np.float64)
-    rgb = rgb / rgb.max(axis=1, keepdims=True) * positions[:, None]
-    return list(positions), [(*c, 0.0) for c in rgb]
+def flame_kelvin(flame, ignition=FLAME_IGNITION, max_temp=FLAME_MAX_TEMP):
+    """Blender's temperature (K) of a Mantaflow flame value: 0 at or below the threshold."""
+    flame = np.asarray(flame, dtype=np.float64)
+    kelvin = FLAME_KELVIN_PER_UNIT * (ignition + flame * (max_temp - ignition))
+    return np.where(flame > FLAME_THRESHOLD, kelvin, 0.0)
+
+
+def blackbody_emission(kelvin):
+    """Principled Volume's blackbody emission per Blender unit at ``kelvin`` (Blackbody
+    Intensity 1, white tint): Stefan–Boltzmann × the Blackbody node's colour of luminance 1
+    (``core.blackbody``, clamped at 0 as the node); 0 at 0 K. Float64 (..., 3)."""
+    t = np.asarray(kelvin, dtype=np.float64)
+    out = np.zeros(t.shape + (3,))
+    hot = t > 0.0
+    if np.any(hot):
+        out[hot] = (BLACKBODY_SIGMA * t[hot] ** 4)[:, None] * \
+            blackbody_rgb(t[hot], clip_negative=True)
+    return out
+
+
+def default_emission_stops(value_min=0.0, value_max=1.0, ignition=FLAME_IGNITION,
+                           max_temp=FLAME_MAX_TEMP):
+    """(positions, rgba) of the default emission ramp for the emission range
+    ``value_min … value_max`` (ramp position s is the flame value value_min + s·(max − min)):
+    black up to the flame threshold, then Blender's fire emission
+    ``blackbody_emission(flame_kelvin(flame))`` (colours above 1: light per Blender unit),
+    alpha 0 (a pure emitter). With emission strength 1 it emits what Principled Volume at
+    Blackbody Intensity 1 emits on a fire domain whose flame temperatures are ``ignition``
+    and ``max_temp`` (× 1000 K); the strength then plays Blackbody Intensity's part."""
+    lo, hi = float(value_min), float(value_max)
+    if not hi > lo:
+        return [0.0, 1.0], [(0.0, 0.0, 0.0, 0.0)] * 2
+    start = max(lo, FLAME_THRESHOLD)
+    if start >= hi:       # nothing in the range is hot enough to glow
+        return [0.0, 1.0], [(0.0, 0.0, 0.0, 0.0)] * 2
+    flame = np.linspace(start, hi, EMISSION_STOPS)
+    positions = (flame - lo) / (hi - lo)
+    kelvin = FLAME_KELVIN_PER_UNIT * (ignition + flame * (max_temp - ignition))
+    colours = blackbody_emission(kelvin)
+    if start > lo:        # black below the threshold, the jump just above it
+        positions[0] = min(positions[0] + EMISSION_JUMP, 0.5 * (positions[0] + positions[1]))
+        positions = np.concatenate([[0.0, (start - lo) / (hi - lo)], positions])
+        colours = np.concatenate([np.zeros((2, 3)), colours])
+    return [float(p) for p in positions], [(*map(float, c), 0.0) for c in colours]
+
+
+def flame_temperatures(owner):
+    """(flame_ignition, flame_max_temp) of the fluid domain using ``owner`` (its mesh), else
+    Mantaflow's defaults (a Volume object, e.g. an imported cache, carries none)."""
+    from .volume_source import fluid_modifier
+    for obj in bpy.data.objects:
+        if obj.data == owner:
+            modifier = fluid_modifier(obj)
+            if modifier is not None:
+                settings = modifier.domain_settings
+                return float(settings.flame_ignition), float(settings.flame_max_temp)
+    return FLAME_IGNITION, FLAME_MAX_TEMP
+
+
+def emission_stops(owner):
+    """The default emission ramp of ``owner`` for its emission range and flame temperatures."""
+    piv = owner.piv
+    return default_emission_stops(piv.emission_value_min, piv.emission_value_max,
+                                  *flame_temperatures(owner))
 
 
 def ensure_emission_ramp_node(volume):
     """The emission field's ColorRamp node of ``volume`` (created on first use with the
-    default blackbody ramp)."""
+    default fire ramp for the volume's emission range, which should be read first)."""
     return _ensure_ramp(volume, "emission_ramp_tree", EMISSION_RAMP_TREE_PREFIX,
-                        default_emission_stops)
+                        lambda: emission_stops(volume))
 
 
 def set_ramp_stops(ramp, positions, rgba, interpolation="LINEAR"):
@@ -206,12 +279,14 @@ def emission_transfer_function(volume):
     if not settings.emission_grid:
         return None
     ramp = emission_ramp(volume)
-    key = (ramp_signature(ramp) if ramp is not None else None, settings.emission_strength)
+    key = (ramp_signature(ramp) if ramp is not None else
+           ("default", settings.emission_value_min, settings.emission_value_max,
+            flame_temperatures(volume)), settings.emission_strength)
     cached = _emission_tf_cache.get(volume.name_full)
     if cached is not None and cached[0] == key:
         return cached[1]
     if ramp is None:
-        positions, rgba = default_emission_stops()
+        positions, rgba = emission_stops(volume)
     else:
         elements = sorted(ramp.elements, key=lambda e: e.position)
         positions, rgba = [e.position for e in elements], [tuple(e.color) for e in elements]

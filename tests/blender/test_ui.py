@@ -346,5 +346,7 @@ def test_panel_draws_the_emission_field(addon):
     ramp = piv.emission_ramp_tree.nodes["PIV Ramp"].color_ramp
     assert ramp.elements[0].color[:3] == pytest.approx((0.0, 0.0, 0.0))
     assert all(e.color[3] == 0.0 for e in ramp.elements)        # a pure emitter
-    last = ramp.elements[-1].color
-    assert max(last[:3]) == pytest.approx(1.0) and last[0] > last[1] > last[2]   # 2500 K
+    last = ramp.elements[-1].color      # Blender's fire at flame 1: 3000 K, light per unit
+    from preintegrated_volumes.blender.ramp import blackbody_emission
+    assert last[:3] == pytest.approx(tuple(blackbody_emission(3000.0)), rel=1e-6)
+    assert last[0] > last[1] > last[2] > 0.0
