@@ -70,6 +70,9 @@ BENCHMARKS = (
      "peak memory, add_volume and the first shaded frame at 512^3"),
     ("peers", "bench_peers.py", ("peers.json", "peers.md", "peers_error_vs_time.png"),
      "beside Cycles and EEVEE (~13 min full, ~2 min quick on the 2-core machine)"),
+    ("fire", "bench_fire.py", ("fire_vs_cycles.json", "fire_vs_cycles.md",
+                               "fire_vs_cycles.png"),
+     "the real Mantaflow fire at its defaults beside Cycles' Principled Volume"),
 )
 
 
