@@ -595,7 +595,7 @@ WHAT_DIFFERS = """\
   T⁴'s curvature over a voxel (Cycles a little brighter); at the flame's edge Blender's
   temperature falls from at least 1500 K to 0 within one voxel, so Cycles' emission fades
   linearly to 0 there, while the add-on's stays near that of 1500 K until the interpolated
-  flame itself drops to 0.01 (the add-on brighter: the red rims of the difference image).
+  flame itself drops to 0.01 (the add-on brighter: the bright rims of the difference image).
   Cycles alone changes by about the whole difference when its temperature is computed
   from the interpolated flame (an Attribute node, which reads the interpolated value), and
   the add-on's own two media pre-classified (each voxel classified, then interpolated) on
@@ -684,8 +684,9 @@ def write_markdown(report, path, image_names):
                   "ends a voxel further out and its field fades to 0 past the outer voxel "
                   "centres, as Cycles' does: the boundary rule removed.",
                   "- *T after interpolation*: Cycles with the temperature computed from the "
-                  "interpolated flame (the add-on's order) instead of interpolated from "
-                  "Blender's per-voxel temperature grid: the threshold's placement removed.",
+                  "interpolated flame (an Attribute node `flame` and Math nodes into "
+                  "Temperature: the add-on's order) instead of read from Blender's per-voxel "
+                  "temperature grid.",
                   "- *Cycles' model*: Cycles' Principled Volume reads its grids by "
                   "stochastic trilinear filtering (`interp_stochastic`: each sample takes one "
                   "of the 8 voxels with its trilinear weight), so its expected emission is "
