@@ -809,7 +809,6 @@ def measure(args, log=print):
         fire.set_frame(args.frames[0])
         fire.show("PIV")
         render_piv(scene, 16)
-        report["warm_up_table_bake_ms"] = round(fire.volume.piv.last_bake_ms, 1)
         report["gpu"] = br.gpu_info()
         fire.show("CYCLES")
         cycles_render(scene, bp.cycles_settings(1, True, 1.0), 16, folder)
