@@ -80,7 +80,7 @@ def build_scene(n):
     density = np.exp(-(X ** 2 + Y ** 2 + Z ** 2) / (2 * 0.2 ** 2))
     flame = np.exp(-(X ** 2 + Y ** 2 + (Z + 0.1) ** 2) / (2 * 0.1 ** 2))
     soot = ([0.0, 1.0], [(0.05, 0.05, 0.05, 0.0), (0.1, 0.1, 0.1, 1.0)])
-    strength = 6.0
+    strength = 1.0      # Blackbody Intensity 1 with the default (physical) ramp
     fire = api.add_volume(density, name="Fire", voxel_size=1.0 / n)
     api.set_ramp(fire, *soot, extinction=8.0)
     rh.add_flame_grid(fire, flame)
