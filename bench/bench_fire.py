@@ -287,6 +287,7 @@ class FireScene:
             raise RuntimeError("Use Pre-Integrated Display failed on the fire domain")
         self.volume = self.domain.data
         piv = self.volume.piv
+        piv.scattering = False          # the no-scattering comparison (Color black below)
         if piv.emission_grid != "flame":
             raise RuntimeError(f"a fire domain's Emission Field is {piv.emission_grid!r}")
         ramp = emission_ramp(self.volume)

@@ -56,11 +56,32 @@ class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
             if found:
                 piv.emission_grid = found          # reads its range, adds its ramp
                 emission = f"; {found!r} glows (Emission Field)"
+        smoke = ""
+        if volume_source.fluid_modifier(obj) is not None or emission:
+            smoke = principled_smoke(piv, value_range)
         piv.enabled = True
         frames = f" over {len(files)} frames" if len(files) > 1 else ""
         self.report({"INFO"}, f"{volume.name}: grid {grid_name!r}, range "
-                              f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}{emission}")
+                              f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}{emission}"
+                              f"{smoke}")
         return {"FINISHED"}
+
+
+# What Blender's Quick Smoke / Quick Fire give a domain: Principled Volume at Density 5 and
+# its default grey Color, which scatters the scene's lights.
+PRINCIPLED_DENSITY = 5.0
+PRINCIPLED_COLOUR = (0.5, 0.5, 0.5)
+
+
+def principled_smoke(piv, value_range):
+    """A simulation's smoke as Principled Volume draws it at Blender's defaults: extinction
+    Density x the grid's value (the default ramp's alpha is linear over the range) and
+    scattering with its Color as albedo, lit by the scene's lights and the world."""
+    low, high = value_range
+    piv.extinction = PRINCIPLED_DENSITY * max(high - low, 1e-6)
+    piv.scattering, piv.albedo_source, piv.albedo = True, "COLOUR", PRINCIPLED_COLOUR
+    piv.anisotropy, piv.world_ambient = 0.0, True
+    return f"; smoke as Principled Volume (Density {PRINCIPLED_DENSITY:g}, scattering)"
 
 
 class PIV_OT_range_read(VolumeOperator, bpy.types.Operator):
