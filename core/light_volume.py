@@ -109,15 +109,34 @@ def _sweep(sigma, light, to_index, index_to_world, axis, order, first_length):
     return tau
 
 
-def light_transmittance(volume: VolumeGrid, tf, light) -> np.ndarray:
-    """Transmittance (float32, the grid's shape) from every voxel centre toward ``light`` (a
-    ``core.scattering.Light``) through ``volume`` with extinction ``tf.extinction_at``.
+def coarse_extinction(sigma, max_edge):
+    """``sigma`` block-averaged so that no edge exceeds ``max_edge`` (the mean extinction of a
+    block keeps its optical depth), edges padded by repetition to whole blocks."""
+    factor = int(np.ceil(max(sigma.shape) / max_edge))
+    if factor <= 1:
+        return sigma
+    pad = [(0, (-n) % factor) for n in sigma.shape]
+    padded = np.pad(sigma, pad, mode="edge")
+    a, b, c = (n // factor for n in padded.shape)
+    return padded.reshape(a, factor, b, factor, c, factor).mean(axis=(1, 3, 5))
+
+
+def light_transmittance(volume: VolumeGrid, tf, light, max_edge=None) -> np.ndarray:
+    """Transmittance (float32, the grid's shape, or coarser: at most ``max_edge`` voxels per
+    edge) from every voxel centre toward ``light`` (a ``core.scattering.Light``) through
+    ``volume`` with extinction ``tf.extinction_at``. The coarse grid spans the same box (its
+    voxels slightly stretched where an edge is not a whole number of blocks): a texture of it
+    is sampled with the same coordinates.
 
     A sun is one sweep along the axis its direction is most aligned with. A point or spot
     light is six: each voxel takes the sweep along the axis (and side) its own direction to
     the light is most aligned with, so its ray stays within that sweep's pyramid of voxels
     around the light (the light may be inside the box)."""
     sigma = extinction_grid(volume, tf)
+    if max_edge is not None and max(sigma.shape) > max_edge:
+        sigma = coarse_extinction(sigma, max_edge)
+        volume = VolumeGrid(sigma, voxel_size=volume.box_size / np.array(sigma.shape),
+                            object_matrix=volume.object_matrix)
     to_index, index_to_world = _index_frame(volume)
     shape = sigma.shape
     if light.kind == "SUN":

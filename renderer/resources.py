@@ -34,6 +34,10 @@ def clock():
 
 PROVISIONAL_MAX_SIZE = 256
 
+# The viewport's light-transmittance volumes are at most this many voxels per edge: a 64³
+# sweep takes ~30 ms, a 128³ one ~0.25 s (core/light_volume.py).
+INTERACTIVE_LIGHT_EDGE = 64
+
 
 # Post-classification reads the transfer function from a 1D lookup this fine, so its error
 # is the sampling of the ray, not the resolution of the lookup.
@@ -101,6 +105,7 @@ class VolumeTextures:
     emission_provisional: bool = False   # viewport: one fast layer until the stack is baked
     light_transmittance: tuple = ()      # scattering: one 3D texture per light
     light_keys: list = field(default_factory=list)
+    light_bytes: dict = field(default_factory=dict)
     light_bake_ms: float = 0.0           # the last light-transmittance volume's time
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
@@ -259,22 +264,24 @@ class VolumeTextures:
         if "emission_table" in needed:
             self._update_emission(data, emission_tf, settings, plan, owner, interactive)
         if "light_transmittance" in needed:
-            self._update_light_transmittance(data, tf, settings, world)
+            self._update_light_transmittance(data, tf, settings, world, interactive)
         if started is not None:
             self._finish_table(started, request, owner)
             self._update_scalar(data, variant)   # the chosen table size may need R32F
         return self
 
-    def _update_light_transmittance(self, data, tf, settings, world):
+    def _update_light_transmittance(self, data, tf, settings, world, interactive):
         """One transmittance texture per light (core.light_volume), rebuilt only when the
         light, the volume's placement, its data or its extinction change: never for a
-        camera move."""
+        camera move. The viewport builds it at most INTERACTIVE_LIGHT_EDGE voxels per edge
+        (dragging a light stays interactive), final renders at the volume's resolution."""
         from ..core.light_volume import light_transmittance
         from ..core.volume import VolumeGrid
         placement = np.asarray(data.centred_matrix(np.eye(4) if world is None else world))
         textures, keys = [], []
         for k, light in enumerate(settings.lights):
-            key = (data.key, tf.digest(), light, placement.round(9).tobytes())
+            edge = INTERACTIVE_LIGHT_EDGE if interactive else None
+            key = (data.key, tf.digest(), light, placement.round(9).tobytes(), edge)
             keys.append(key)
             old = self.light_keys[k] if k < len(self.light_keys) else None
             if old == key:
@@ -282,14 +289,16 @@ class VolumeTextures:
                 continue
             start = clock()
             grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=placement)
-            transmittance = light_transmittance(grid, tf, light)
+            transmittance = light_transmittance(grid, tf, light, max_edge=edge)
+            self.light_bytes[k] = transmittance.size * 2
             try:
                 textures.append(volume_texture(transmittance, format="R16F"))
             except Exception as error:   # the gpu module reports allocation failures so
                 raise TextureAllocationError(f"light transmittance texture: {error}") from error
             self.light_bake_ms = (clock() - start) * 1000.0
         self.light_transmittance, self.light_keys = tuple(textures), keys
-        self.gpu_bytes["light_transmittance"] = data.scalar.size * 2 * len(textures)
+        self.gpu_bytes["light_transmittance"] = sum(self.light_bytes.get(k, 0)
+                                                    for k in range(len(textures)))
 
     def _update_scalar(self, data, variant):
         if variant.uses_scalar:

@@ -88,3 +88,18 @@ def test_a_128_cube_takes_well_under_a_second():
     print(f"128³ sweep {elapsed * 1000:.0f} ms")
     assert T.shape == (128, 128, 128) and T.dtype == np.float32
     assert elapsed < 10.0 and 0.0 < T.min() < 0.5 and math.isclose(T.max(), 1.0, abs_tol=0.02)
+
+
+def test_a_coarse_light_volume_spans_the_same_box_and_keeps_optical_depth():
+    """A 40³ constant box under an axis sun swept at most 16 per edge: 14³ cells (blocks of
+    3, the last padded), Beer–Lambert of the same extinction at the coarse centres."""
+    from preintegrated_volumes.core.light_volume import coarse_extinction
+    sigma = np.arange(8.0).reshape(2, 2, 2).repeat(2, axis=0).repeat(2, axis=1).repeat(2, axis=2)
+    np.testing.assert_allclose(coarse_extinction(sigma, 2), np.arange(8.0).reshape(2, 2, 2))
+    volume = VolumeGrid(fields.homogeneous(40, 0.5), voxel_size=0.05)
+    T = light_transmittance(volume, ConstantTF(2.0, (1, 1, 1)), Light("SUN", direction=(0, 0, -1)),
+                            max_edge=16)
+    assert T.shape == (14, 14, 14)
+    cell = 2.0 / 14
+    np.testing.assert_allclose(T[5, 5, :], np.exp(-2.0 * (14 - 0.5 - np.arange(14)) * cell),
+                               rtol=1e-5)
