@@ -22,6 +22,11 @@ A sun has one direction and so one offset for every voxel; a point or spot light
 per voxel, and when it lies within the grid's range along the sweep axis the grid is swept
 from the light's slice outward both ways. Rays that leave the box sideways between two
 slices see no further medium.
+
+Other volumes' shadows (``caster_transmittance``) come from shadow rays through them at the
+centres of a coarse grid over the receiving volume (at most ``CASTER_EDGE`` per edge),
+resampled linearly and multiplied in: a shadow from another volume is as sharp as that
+grid.
 """
 
 from __future__ import annotations
@@ -30,7 +35,10 @@ import numpy as np
 
 from .volume import VolumeGrid
 
-__all__ = ["extinction_grid", "light_transmittance"]
+CASTER_EDGE = 24
+
+__all__ = ["caster_transmittance", "coarse_extinction", "extinction_grid",
+           "light_transmittance", "resample_linear"]
 
 
 def extinction_grid(volume: VolumeGrid, tf) -> np.ndarray:
@@ -165,3 +173,36 @@ def light_transmittance(volume: VolumeGrid, tf, light, max_edge=None) -> np.ndar
                            lambda k, axis=axis: min(abs(light_index[axis] - k), 0.5))
             tau[chosen] = swept[chosen]
     return np.exp(-tau).astype(np.float32)
+
+
+def resample_linear(array, shape):
+    """``array`` resampled to ``shape`` by separable linear interpolation between voxel
+    centres (both grids spanning the same box; clamped at the edges)."""
+    result = np.asarray(array, dtype=np.float64)
+    for axis, n in enumerate(shape):
+        m = result.shape[axis]
+        if m == n:
+            continue
+        source = (np.arange(n) + 0.5) * m / n - 0.5
+        lo = np.clip(np.floor(source).astype(np.int64), 0, m - 1)
+        hi = np.minimum(lo + 1, m - 1)
+        w = np.clip(source - lo, 0.0, 1.0)
+        shape_w = [1, 1, 1]
+        shape_w[axis] = n
+        w = w.reshape(shape_w)
+        result = (np.take(result, lo, axis=axis) * (1.0 - w)
+                  + np.take(result, hi, axis=axis) * w)
+    return result
+
+
+def caster_transmittance(volume: VolumeGrid, casters, light, shape, step):
+    """Transmittance (float32, ``shape``) toward ``light`` through the other volumes
+    ``casters`` (``reference_media.Medium`` items) at the centres of a ``shape`` grid over
+    ``volume``'s box: shadow rays at ``step``, so one volume's shadow falls on another."""
+    from .reference_media import optical_depth_toward
+    n = np.array(shape, dtype=np.float64)
+    index = np.stack(np.meshgrid(*[np.arange(k, dtype=np.float64) for k in shape],
+                                 indexing="ij"), axis=-1)
+    world = volume.texture_to_world_points((index + 0.5) / n)
+    depth = optical_depth_toward(list(casters), world.reshape(-1, 3), light, step)
+    return np.exp(-depth).reshape(shape).astype(np.float32)

@@ -106,6 +106,8 @@ class VolumeTextures:
     light_transmittance: tuple = ()      # scattering: one 3D texture per light
     light_keys: list = field(default_factory=list)
     light_bytes: dict = field(default_factory=dict)
+    light_self: dict = field(default_factory=dict)        # self-shadow arrays per light
+    light_casters_key: dict = field(default_factory=dict)  # what other volumes' shadow is in
     light_bake_ms: float = 0.0           # the last light-transmittance volume's time
     keys: dict = field(default_factory=dict)
     table_bake_ms: float = 0.0
@@ -290,6 +292,8 @@ class VolumeTextures:
             start = clock()
             grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=placement)
             transmittance = light_transmittance(grid, tf, light, max_edge=edge)
+            self.light_self[k] = transmittance
+            self.light_casters_key[k] = None
             self.light_bytes[k] = transmittance.size * 2
             try:
                 textures.append(volume_texture(transmittance, format="R16F"))
@@ -299,6 +303,37 @@ class VolumeTextures:
         self.light_transmittance, self.light_keys = tuple(textures), keys
         self.gpu_bytes["light_transmittance"] = sum(self.light_bytes.get(k, 0)
                                                     for k in range(len(textures)))
+
+    def apply_casters(self, data, settings, world, casters):
+        """Multiply other volumes' shadows into the light-transmittance textures:
+        ``casters`` [(key, reference_media.Medium)] of the other visible volumes. Rebuilt
+        only when a light's self-shadow or a caster changed."""
+        from ..core.light_volume import CASTER_EDGE, caster_transmittance, resample_linear
+        from ..core.volume import VolumeGrid
+        if not settings.lights:
+            return
+        placement = np.asarray(data.centred_matrix(np.eye(4) if world is None else world))
+        grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=placement)
+        caster_keys = tuple(key for key, _medium in casters)
+        media = [medium for _key, medium in casters]
+        textures = list(self.light_transmittance)
+        for k, light in enumerate(settings.lights):
+            key = (self.light_keys[k], caster_keys)
+            if self.light_casters_key.get(k) == key:
+                continue
+            own = self.light_self[k]
+            self.light_casters_key[k] = key
+            if not media and textures[k] is not None:
+                continue                 # the self-shadow texture is already bound
+            if media:
+                coarse = tuple(min(n, CASTER_EDGE) for n in own.shape)
+                step = min(float(np.min(m.volume.world_voxel_size)) for m in media) / 2.0
+                shadow = caster_transmittance(grid, media, light, coarse, step)
+                combined = (own * resample_linear(shadow, own.shape)).astype(np.float32)
+            else:
+                combined = own
+            textures[k] = volume_texture(combined, format="R16F")
+        self.light_transmittance = tuple(textures)
 
     def _update_scalar(self, data, variant):
         if variant.uses_scalar:
@@ -312,6 +347,8 @@ class VolumeTextures:
                      "emission_scalar", "emission_table"):
             setattr(self, name, None)
         self.light_transmittance, self.light_keys = (), []
+        self.light_self.clear()
+        self.light_casters_key.clear()
         self.keys.clear()
         self.gpu_bytes.clear()
         self._provisional_table = self._provisional_tf = None

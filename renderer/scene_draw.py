@@ -103,7 +103,8 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
         warnings.extend(data.warnings)
         if textures.warning:
             warnings.append(f"{volume.name}: {textures.warning}")
-        return PreparedVolume(volume.name, textures, matrix, settings, data)
+        return PreparedVolume(volume.name, textures, matrix, settings, data, world,
+                              volume_transfer_function(volume))
 
 
 @dataclass
@@ -113,10 +114,22 @@ class PreparedVolume:
     matrix: object        # box space -> world
     settings: object      # core.volume_settings.VolumeSettings
     data: object          # blender.volume_source.VolumeData
+    world: object = None  # the object's world matrix
+    tf: object = None     # the main field's transfer function
 
     @property
     def technique(self):
         return self.settings.technique
+
+    def caster(self):
+        """(key, reference_media.Medium) of this volume as a shadow caster."""
+        from ..core.reference_media import Medium
+        from ..core.volume import VolumeGrid
+        placement = np.asarray(self.data.centred_matrix(self.world))
+        key = (self.name, self.data.key, self.tf.digest(), placement.round(9).tobytes())
+        grid = VolumeGrid(self.data.scalar, voxel_size=self.data.voxel_size,
+                          object_matrix=placement)
+        return key, Medium(grid, self.tf)
 
     def bounds(self):
         return render_plan.world_bounds(self.matrix, self.textures.box_min,
@@ -204,6 +217,16 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
             progress.append(textures.bake_progress)
         if textures.table_bake_ms >= bake_ms:
             bake_ms, FrameStats.table_method = textures.table_bake_ms, textures.table_method
+    # Scattering volumes are shadowed by the others too.
+    lit = [member for member in prepared if member.settings.lights]
+    if lit and len(prepared) > 1:
+        casters = {member.name: member.caster() for member in prepared}
+        for member in lit:
+            member.textures.apply_casters(member.data, member.settings, member.world,
+                                          [c for name, c in casters.items()
+                                           if name != member.name])
+    elif lit:
+        lit[0].textures.apply_casters(lit[0].data, lit[0].settings, lit[0].world, [])
     # Apart volumes are drawn whole, farthest first; overlapping ones together.
     whole_object = []
     for group in render_plan.overlap_groups([member.bounds() for member in prepared]):

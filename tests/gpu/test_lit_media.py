@@ -240,3 +240,29 @@ def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gp
     print(f"coarse viewport light volume: max abs {error:.2e}")
     assert error < 5e-3 and rendered[..., :3].max() > 0.05
     viewport.stop_watching_baker()
+
+
+def test_one_volume_shadows_another(addon):
+    """Thin scattering smoke under a separate, dense, non-scattering cloud that covers half of
+    it from the sun: the covered half is dark (measured 2.7e-5 against 0.081 lit), the rest
+    lit, and the frame matches the reference whose shadow rays cross both volumes: RMSE
+    bound 1e-2, measured 6.4e-3, all of it at the shadow's edge, which is linear across one
+    voxel of the receiving volume (its light volume's resolution, 0.25 here) where the
+    reference's is sharp."""
+    from preintegrated_volumes import api
+    from preintegrated_volumes.core import metrics
+    smoke = _slab(0.8, thickness=0.3, width=2.0, albedo=(0.9, 0.9, 0.9))
+    cloud = api.add_volume(np.full((8, 8, 8), 0.5, np.float32), name="Cloud", voxel_size=1 / 8)
+    api.set_ramp(cloud, *rh.linear_ramp((0.0, 0.0, 0.0)), extinction=40.0)
+    cloud.scale = (1.0, 2.2, 0.2)
+    cloud.location = (-0.5, 0.0, 1.0)
+    _sun(strength=6.0)
+    rh.place_camera((0, 0, -4), ortho_scale=2.4)          # from below: the cloud is behind
+    bpy.context.view_layer.update()
+    pixels, camera = rh.render(24, 24)
+    reference = rh.reference_scene((smoke, cloud), camera, shadow_step=1.0 / 64)
+    error = metrics.rmse(pixels, reference)
+    shaded, lit = pixels[12, 18, :3].max(), pixels[12, 5, :3].max()   # x < 0 | x > 0
+    print(f"shadow from another volume: RMSE {error:.2e}, shaded {shaded:.2e}, lit {lit:.3f}")
+    assert lit > 0.05 and shaded < 1e-3 * lit
+    assert error < 1e-2
