@@ -11,7 +11,8 @@ Henyey–Greenstein g = 0.3, one sun (strength 3, tilted), black world, rendered
   Volume Absorption (colour 0.8: absorption density x (1 - 0.8)) on the same ``density``
   grid, so extinction and albedo are the add-on's; direct light only (no bounces: single
   scattering), ``--samples`` per pixel, volume step rate 0.25;
-- by the CPU reference (``render_media`` with shadow rays).
+- by the CPU reference (``render_media`` with shadow rays; view steps of 1/8 voxel, shadow
+  steps of 1/4).
 
 RMSE (premultiplied linear RGB) and CIEDE2000 of each against the reference and of the
 add-on against Cycles; frame times (the add-on's median of 3 frames after a warm-up that
@@ -59,7 +60,7 @@ EYE, LENS = (2.6, -3.0, 1.4), 50.0
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", type=int, default=48, help="smoke voxels per edge (48)")
-    parser.add_argument("--resolution", type=int, default=128, help="frame edge (128)")
+    parser.add_argument("--resolution", type=int, default=96, help="frame edge (96)")
     parser.add_argument("--samples", type=int, default=128, help="Cycles samples (128)")
     parser.add_argument("--cost-size", type=int, default=128,
                         help="voxels per edge of the cost measurement (128)")
@@ -156,7 +157,8 @@ def measure_peers(args, folder, out, log):
         ours, camera = rh.render(size, size)
         times.append(LastRender.frame_ms)
     start = time.perf_counter()
-    reference = rh.reference_scene((obj,), camera, shadow_step=2.0 / args.size / 4)
+    voxel = 2.0 / args.size
+    reference = rh.reference_scene((obj,), camera, step=voxel / 8, shadow_step=voxel / 4)
     reference_s = time.perf_counter() - start
     settings = peers.cycles_settings(args.samples, biased=False, step_rate=0.25)
     peers.apply_settings(scene, "CYCLES", settings)

@@ -31,6 +31,8 @@ grid.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .volume import VolumeGrid
@@ -42,7 +44,15 @@ __all__ = ["caster_transmittance", "coarse_extinction", "extinction_grid",
 
 
 def extinction_grid(volume: VolumeGrid, tf) -> np.ndarray:
-    """sigma_t at the voxel centres (float64, the grid's shape)."""
+    """sigma_t at the voxel centres (float64, the grid's shape). A ramp transfer function's
+    knots go through numpy's interp (several times faster than the general right-continuous
+    lookup, and equal to it except exactly on a jump, which shadows cannot see)."""
+    knots, values = getattr(tf, "knots", None), getattr(tf, "knot_tau", None)
+    hold = getattr(tf, "_hold_until", None)
+    if knots is not None and values is not None and hold is not None:
+        s = np.clip(volume.data, 0.0, 1.0)
+        sigma = np.interp(s, knots, values)
+        return np.where(s <= hold, values[0], sigma) if hold >= 0.0 else sigma
     return np.asarray(tf.extinction_at(volume.data.astype(np.float64)), dtype=np.float64)
 
 
@@ -74,6 +84,29 @@ def _index_frame(volume: VolumeGrid):
     return to_index, index_to_world
 
 
+def _shifted_bilinear(planes, offset_a, offset_b):
+    """``planes`` (C, na, nb) sampled at every (i + offset_a, j + offset_b): the same rule as
+    :func:`_bilinear` (0 beyond the border voxels' centres) for one offset everywhere, by
+    slicing a zero-padded copy instead of gathering; also the outside mask (na, nb)."""
+    channels, na, nb = planes.shape
+    ia, ib = math.floor(offset_a), math.floor(offset_b)
+    fa, fb = offset_a - ia, offset_b - ib
+    pad = max(abs(ia), abs(ib)) + 2
+    padded = np.zeros((channels, na + 2 * pad, nb + 2 * pad))
+    padded[:, pad:pad + na, pad:pad + nb] = planes
+
+    def window(da, db):
+        a0, b0 = pad + ia + da, pad + ib + db
+        return padded[:, a0:a0 + na, b0:b0 + nb]
+
+    value = ((1 - fa) * ((1 - fb) * window(0, 0) + fb * window(0, 1))
+             + fa * ((1 - fb) * window(1, 0) + fb * window(1, 1)))
+    a = np.arange(na) + offset_a
+    b = np.arange(nb) + offset_b
+    outside = (((a < -0.5) | (a > na - 0.5))[:, None]) | (((b < -0.5) | (b > nb - 0.5))[None, :])
+    return value, outside
+
+
 def _slice_points(shape, axis, k):
     """Index coordinates (na, nb, 3) of slice ``k`` across ``axis``."""
     others = [a for a in range(3) if a != axis]
@@ -89,9 +122,9 @@ def _sweep(sigma, light, to_index, index_to_world, axis, order, first_length):
     from the one before; NaN elsewhere. ``first_length(k)``: voxels from slice ``k`` to
     where the light's ray leaves the medium (in steps of the sweep axis)."""
     others = [a for a in range(3) if a != axis]
-    tau = np.full(sigma.shape, np.nan)
-    sigma_s = np.moveaxis(sigma, axis, 0)
-    tau_s = np.moveaxis(tau, axis, 0)
+    # slices contiguous in memory (a strided slice costs more than the arithmetic on it)
+    sigma_s = np.ascontiguousarray(np.moveaxis(sigma, axis, 0))
+    tau_s = np.full(sigma_s.shape, np.nan)
     cached = None
     previous = None
     for k in order:
@@ -106,6 +139,12 @@ def _sweep(sigma, light, to_index, index_to_world, axis, order, first_length):
         a, b, h = cached
         if previous is None:
             tau_s[k] = sigma_s[k] * first_length(k) * h
+        elif light.kind == "SUN":      # one offset for the whole slice: slices, not gathers
+            values, outside = _shifted_bilinear(
+                np.stack([tau_s[previous], sigma_s[previous]]),
+                float(a.flat[0] - grid_a.flat[0]), float(b.flat[0] - grid_b.flat[0]))
+            sigma_prev = np.where(outside, sigma_s[k], values[1])
+            tau_s[k] = values[0] + 0.5 * (sigma_s[k] + sigma_prev) * h
         else:
             # no medium outside the box: depth 0 beyond its faces, and the step's extinction
             # there is this voxel's (the ray leaves within the step)
@@ -114,7 +153,7 @@ def _sweep(sigma, light, to_index, index_to_world, axis, order, first_length):
             sigma_prev = np.where(outside, sigma_s[k], sigma_prev)
             tau_s[k] = tau_prev + 0.5 * (sigma_s[k] + sigma_prev) * h
         previous = k
-    return tau
+    return np.moveaxis(tau_s, 0, axis)
 
 
 def coarse_extinction(sigma, max_edge):

@@ -103,3 +103,18 @@ def test_a_coarse_light_volume_spans_the_same_box_and_keeps_optical_depth():
     cell = 2.0 / 14
     np.testing.assert_allclose(T[5, 5, :], np.exp(-2.0 * (14 - 0.5 - np.arange(14)) * cell),
                                rtol=1e-5)
+
+
+def test_the_fast_extinction_lookup_is_the_transfer_functions():
+    """extinction_grid's numpy interp of a ramp's knots equals TransferFunction.extinction_at
+    (bound 1e-12) away from a jump's exact position."""
+    from preintegrated_volumes.core.light_volume import extinction_grid
+    from preintegrated_volumes.core.transfer import TransferFunction
+    tf = TransferFunction.from_ramp([0.0, 0.3, 0.3, 0.7, 1.0],
+                                    [(1, 1, 1, 0.0), (1, 1, 1, 0.2), (1, 1, 1, 0.9),
+                                     (1, 1, 1, 0.4), (1, 1, 1, 1.0)], extinction=5.0)
+    data = np.random.default_rng(1).random((9, 9, 9))
+    data[data.shape[0] // 2] = 0.0
+    volume = VolumeGrid(data, voxel_size=0.1)
+    np.testing.assert_allclose(extinction_grid(volume, tf),
+                               tf.extinction_at(volume.data.astype(np.float64)), atol=1e-12)

@@ -186,8 +186,8 @@ def test_scattering_off_is_todays_image_bit_for_bit_and_unlit_smoke_is_dark(addo
 
 
 def test_light_volumes_are_rebuilt_only_when_what_they_depend_on_changes(addon):
-    """Camera moves reuse the transmittance volume; moving the light, the volume or editing
-    its ramp rebuild it (counted by the light keys the textures hold)."""
+    """Camera moves reuse the transmittance volume; moving the light, the volume or changing
+    its transfer function rebuild it (counted by the light keys the textures hold)."""
     from preintegrated_volumes.renderer import resources
     obj = _blob()
     sun = _sun(rotation=(0.4, 0.2, 0.0))
@@ -207,7 +207,11 @@ def test_light_volumes_are_rebuilt_only_when_what_they_depend_on_changes(addon):
     obj.location = (0.1, 0.0, 0.0)
     bpy.context.view_layer.update()
     rh.render(16, 16)
-    assert textures.light_keys != moved_light
+    moved_volume = list(textures.light_keys)
+    assert moved_volume != moved_light
+    obj.data.piv.extinction = 12.0                     # the transfer function
+    rh.render(16, 16)
+    assert textures.light_keys != moved_volume
 
 
 def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gpu_run):
