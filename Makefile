@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 EXT_TOOL = $$(ls .venv/lib/python3.13/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py | head -n 1)
 
-.PHONY: setup demo test test-fast bench build validate clean
+.PHONY: setup demo test test-fast bench thumbnails build validate clean
 
 setup:
 	@bash tools/bootstrap.sh
@@ -18,6 +18,9 @@ test-fast: setup
 
 bench: setup
 	$(PY) bench/run_all.py
+
+thumbnails: setup
+	$(PY) tools/preset_thumbnails.py
 
 build: setup
 	$(PY) tools/fetch_wheels.py

@@ -114,3 +114,86 @@ def set_scattering(obj, enabled=True, albedo=None, anisotropy=0.0, world_light=T
     piv.anisotropy = medium.anisotropy
     piv.world_ambient = bool(world_light)
     return volume
+
+
+# ------------------------------------------------------------------ the effects library
+
+def _root_package():
+    return PACKAGE.rsplit(".", 1)[0] if PACKAGE.endswith(".api") else PACKAGE
+
+
+def list_presets():
+    """Every factory and user preset: [{id, name, category, tags, description, source
+    ("factory" | "user"), path, generator}] sorted by category and name. Preset files that do
+    not validate are left out (``piv.presets_check`` / the panel name them)."""
+    from .blender import presets
+    found, _errors = presets.library(_root_package())
+    rows = [{"id": pid, "name": p["name"], "category": p["category"], "tags": list(p["tags"]),
+             "description": p["description"], "source": source, "path": str(path),
+             "generator": p["generator"]["name"] if p["generator"] else None}
+            for pid, (p, path, source) in found.items()]
+    return sorted(rows, key=lambda row: (row["category"], row["name"]))
+
+
+def apply_preset(obj, preset_id, overrides=None):
+    """Give a volume (or smoke/fire domain) the look of preset ``preset_id``, with
+    ``overrides`` (nested keys of the preset, e.g. ``{"look": {"extinction":
+    {"optical_depth": 2}}}``) merged in first. The preset is validated whole before anything
+    changes: a bad id or override raises ValueError and changes nothing."""
+    from .blender import presets
+    owner = _volume_of(obj)
+    preset, path, _source = presets.find(_root_package(), preset_id)
+    preset = presets.with_overrides(preset, overrides, f"{path} with overrides")
+    target = obj if isinstance(obj, bpy.types.Object) else next(
+        o for o in bpy.data.objects if o.data == owner)
+    presets.apply(owner, target, preset)
+    return owner
+
+
+def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None):
+    """A new Volume object playing preset ``preset_id``'s procedural effect: its generator's
+    grids (``resolution``: "low" | "medium" | "high" or voxels per edge; ``seed``; at
+    ``frame``, default the current one, time = frame / fps) written as a VDB next to the
+    .blend (``cache_directory``), in a 2-unit box at the 3D cursor, with the preset's look.
+    No UI context needed: ``blender --background --python`` scripts use it."""
+    from .blender import presets
+    preset, _path, _source = presets.find(_root_package(), preset_id)
+    scene = bpy.context.scene
+    frame = scene.frame_current if frame is None else frame
+    fps = scene.render.fps / scene.render.fps_base
+    grids = presets.effect_grids(preset, resolution, seed, frame / fps)
+    n = next(iter(grids.values())).shape[0]
+    name = name or preset["name"]
+    path = presets.write_effect_file(os.path.join(cache_directory(), _file_name(name)),
+                                     grids, 2.0 / n)
+    volume = bpy.data.volumes.new(name)
+    volume.filepath = link_path(path)
+    volume.piv.grid_name = "density"
+    volume.piv.value_min, volume.piv.value_max = 0.0, 1.0
+    ensure_ramp_node(volume)
+    obj = bpy.data.objects.new(name, volume)
+    bpy.context.collection.objects.link(obj)
+    obj.location = scene.cursor.location
+    bpy.context.view_layer.update()
+    presets.apply(volume, obj, preset)
+    return obj
+
+
+def save_preset(obj, name, category="Smoke"):
+    """Save the volume's current look as a user preset ``user.<name>`` in the extension's
+    user folder (kept across extension updates); returns its path."""
+    from .blender import presets
+    from .core.presets import to_json
+    owner = _volume_of(obj)
+    target = obj if isinstance(obj, bpy.types.Object) else next(
+        o for o in bpy.data.objects if o.data == owner)
+    slug = re.sub(r"[^a-z0-9_]+", "_", str(name).lower()).strip("_")
+    if not slug:
+        raise ValueError(f"a preset name needs letters or digits, got {name!r}")
+    preset = presets.preset_of(owner, target, f"user.{slug}", str(name), category)
+    directory = presets.user_directory(_root_package(), create=True)
+    path = directory / f"{preset['id']}.json"
+    path.write_text(to_json(preset), encoding="utf-8")
+    owner.piv.preset_id, owner.piv.preset_version = preset["id"], preset["schema_version"]
+    owner.piv.preset_digest = presets.look_digest(owner)
+    return str(path)

@@ -263,6 +263,15 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         name="Anisotropy", default=0.0, min=-0.95, max=0.95, update=_tag_redraw,
         description="Henyey-Greenstein g: 0 scatters evenly, > 0 forward (bright looking "
                     "into the light, like Principled Volume's Anisotropy), < 0 back")
+    preset_id: StringProperty(
+        name="Preset", default="",
+        description="The effect preset this volume's look came from (empty: none)")
+    preset_version: IntProperty(name="Preset Schema", default=0, min=0,
+                                description="Schema version of that preset")
+    preset_digest: StringProperty(
+        name="Preset Digest", default="", options={"HIDDEN"},
+        description="The look's settings right after the preset was applied (to tell an "
+                    "edited look from the preset's)")
     world_ambient: BoolProperty(
         name="World Light", default=True, update=_tag_redraw,
         description="Scatter the world colour as ambient light (unshadowed)")

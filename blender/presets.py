@@ -1,0 +1,234 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Effect presets on Blender data: the factory and user libraries, applying a preset to a
+volume (whole or not at all), reading a volume's look back into a preset, and building an
+effect volume from a preset's generator (docs/design.md §11)."""
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import bpy
+from mathutils import Vector
+
+from ..core import presets as core_presets
+from ..core.blackbody import blackbody_rgb
+from ..core.effects import RESOLUTIONS, generate
+from .ramp import (BLACKBODY_SIGMA, ensure_emission_ramp_node, ensure_ramp_node,
+                   set_ramp_stops, volume_ramp)
+
+FACTORY_DIRECTORY = Path(__file__).resolve().parent.parent / "presets"
+USER_FALLBACK = "piv_presets"      # outside the extension system (a checkout, the tests)
+BLACKBODY_STOPS = 9
+
+
+def user_directory(package, create=False):
+    """Where user presets live: the extension's user folder (kept across extension updates;
+    the extension's own folder is replaced by an update), or, when the add-on does not run as
+    an installed extension, Blender's config folder."""
+    try:
+        return Path(bpy.utils.extension_path_user(package, path="presets", create=create))
+    except ValueError:
+        path = Path(bpy.utils.user_resource("CONFIG", path=USER_FALLBACK, create=create))
+        return path
+
+
+def library(package):
+    """({id: (preset, path, "factory" | "user")}, [PresetError]) of the factory presets and
+    the user's (a user preset with a factory id replaces it)."""
+    found, errors = core_presets.scan_library([FACTORY_DIRECTORY, user_directory(package)])
+    return ({pid: (preset, path, "factory" if index == 0 else "user")
+             for pid, (preset, path, index) in found.items()}, errors)
+
+
+def find(package, preset_id):
+    presets, _errors = library(package)
+    if preset_id not in presets:
+        raise ValueError(f"no preset {preset_id!r}; known: {sorted(presets)}")
+    return presets[preset_id]
+
+
+def _merge(base, overrides):
+    merged = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def with_overrides(preset, overrides, source):
+    """``preset`` with ``overrides`` (nested keys) merged in, validated again."""
+    if not overrides:
+        return preset
+    return core_presets.validate(_merge(json.loads(core_presets.to_json(preset)), overrides),
+                                 source)
+
+
+def blackbody_stops(kelvin, normalise):
+    """(positions, rgba) of a blackbody emission ramp from ``kelvin[0]`` at position 0 to
+    ``kelvin[1]`` at 1 (black below the low end's glow: position 0 is black). ``peak``: the
+    hottest stop's brightest channel is 1 (strength sets the light); ``physical``: light per
+    Blender unit (Stefan–Boltzmann x the Blackbody colour, as Principled Volume emits)."""
+    positions = np.linspace(0.0, 1.0, BLACKBODY_STOPS)
+    temperatures = kelvin[0] + positions * (kelvin[1] - kelvin[0])
+    colours = np.array([blackbody_rgb(t, clip_negative=True) for t in temperatures])
+    if normalise == "physical":
+        colours *= (BLACKBODY_SIGMA * temperatures ** 4)[:, None]
+    else:
+        colours *= (temperatures / kelvin[1])[:, None] ** 4
+        colours /= colours[-1].max()
+    colours[0] = 0.0
+    return [float(p) for p in positions], [(*map(float, c), 0.0) for c in colours]
+
+
+def largest_extent(obj):
+    """The object's largest world extent (its bounding box), what optical depths are across."""
+    corners = np.array([obj.matrix_world @ Vector(c) for c in obj.bound_box])
+    extent = float((corners.max(axis=0) - corners.min(axis=0)).max())
+    return extent if extent > 0 else 1.0
+
+
+def apply(owner, obj, preset):
+    """Give volume ``owner`` (on object ``obj``) the look of a validated ``preset``: every
+    setting it names, in one go (it was validated whole before), and remember where it came
+    from."""
+    look, piv = preset["look"], owner.piv
+    extent = largest_extent(obj)
+    ramp = look["ramp"]
+    set_ramp_stops(ensure_ramp_node(owner).color_ramp, ramp["positions"],
+                   [tuple(c) for c in ramp["colours"]], ramp["interpolation"])
+    piv.ramp_source = "VOLUME"
+    extinction = look["extinction"]
+    piv.extinction = (extinction["optical_depth"] / extent if "optical_depth" in extinction
+                      else extinction["per_unit"])
+    piv.colour_model = look["colour_model"]
+    emission = look["emission"]
+    if emission is None:
+        piv.emission_grid = ""
+    else:
+        piv.emission_grid = emission["grid"]         # reads its range, adds its ramp tree
+        piv.emission_value_min, piv.emission_value_max = 0.0, 1.0
+        if "blackbody" in emission:
+            stops = blackbody_stops(emission["blackbody"]["kelvin"],
+                                    emission["blackbody"]["normalise"])
+            interpolation = "LINEAR"
+        else:
+            stops = (emission["ramp"]["positions"],
+                     [tuple(c) for c in emission["ramp"]["colours"]])
+            interpolation = emission["ramp"]["interpolation"]
+        set_ramp_stops(ensure_emission_ramp_node(owner).color_ramp, *stops, interpolation)
+        piv.emission_strength = emission["strength"] / extent
+    scattering = look["scattering"]
+    piv.scattering = scattering is not None
+    if scattering is not None:
+        piv.albedo_source = "RAMP" if scattering["albedo"] == "ramp" else "COLOUR"
+        if scattering["albedo"] != "ramp":
+            piv.albedo = scattering["albedo"]
+        piv.anisotropy, piv.world_ambient = scattering["anisotropy"], scattering["world_light"]
+    render = preset["render"]
+    piv.technique, piv.classification = render["technique"], render["classification"]
+    piv.sampling_rate = render["sampling_rate"]
+    piv.isosurfaces.clear()
+    for surface in preset["isosurfaces"]:
+        item = piv.isosurfaces.add()
+        item.value, item.colour, item.opacity = (surface["value"], surface["colour"],
+                                                 surface["opacity"])
+    piv.mode = "MIXED" if preset["isosurfaces"] else "DVR"
+    piv.enabled = True
+    piv.preset_id, piv.preset_version = preset["id"], preset["schema_version"]
+    piv.preset_digest = look_digest(owner)
+
+
+def look_digest(owner):
+    """A digest of the settings a preset sets, to tell whether the look was edited since."""
+    piv = owner.piv
+    ramp = volume_ramp(owner)
+    stops = ([(e.position, tuple(e.color)) for e in ramp.elements] if ramp is not None else [])
+    emission = []
+    if piv.emission_grid and piv.emission_ramp_tree is not None:
+        node = ensure_emission_ramp_node(owner)
+        emission = [(e.position, tuple(e.color)) for e in node.color_ramp.elements]
+    fields = (stops, piv.extinction, piv.colour_model, piv.emission_grid, emission,
+              piv.emission_strength, piv.scattering, piv.albedo_source, tuple(piv.albedo),
+              piv.anisotropy, piv.world_ambient, piv.technique, piv.classification,
+              piv.sampling_rate, [(i.value, tuple(i.colour), i.opacity) for i in piv.isosurfaces])
+    return hashlib.sha1(repr(fields).encode()).hexdigest()[:16]
+
+
+def is_modified(owner):
+    piv = owner.piv
+    return bool(piv.preset_id) and look_digest(owner) != piv.preset_digest
+
+
+def preset_of(owner, obj, preset_id, name, category="Smoke"):
+    """The volume's current look as a preset (validated): its ramp, extinction as an optical
+    depth across the object, emission field, scattering, render settings, isosurfaces."""
+    piv = owner.piv
+    extent = largest_extent(obj)
+    ramp = volume_ramp(owner)
+    elements = sorted(ramp.elements, key=lambda e: e.position) if ramp is not None else []
+    look = {"ramp": {"positions": [e.position for e in elements],
+                     "colours": [list(e.color) for e in elements],
+                     "interpolation": ramp.interpolation if ramp is not None else "LINEAR"},
+            "colour_model": piv.colour_model,
+            "blend": "EMISSIVE" if piv.emission_grid or not piv.scattering else "ABSORBING",
+            "extinction": {"optical_depth": piv.extinction * extent}}
+    if piv.emission_grid:
+        node = ensure_emission_ramp_node(owner)
+        stops = sorted(node.color_ramp.elements, key=lambda e: e.position)
+        look["emission"] = {"grid": piv.emission_grid,
+                            "strength": piv.emission_strength * extent,
+                            "ramp": {"positions": [e.position for e in stops],
+                                     "colours": [list(e.color) for e in stops],
+                                     "interpolation": node.color_ramp.interpolation}}
+    if piv.scattering:
+        look["scattering"] = {"albedo": "ramp" if piv.albedo_source == "RAMP"
+                              else list(piv.albedo), "anisotropy": piv.anisotropy,
+                              "world_light": piv.world_ambient}
+    data = {"schema_version": core_presets.SCHEMA_VERSION, "id": preset_id, "name": name,
+            "category": category, "tags": ["user"], "description": f"Saved from {owner.name}.",
+            "look": look,
+            "render": {"technique": piv.technique, "classification": piv.classification,
+                       "sampling_rate": piv.sampling_rate},
+            "isosurfaces": [{"value": i.value, "colour": list(i.colour), "opacity": i.opacity}
+                            for i in piv.isosurfaces]}
+    return core_presets.validate(data, f"the look of {owner.name}")
+
+
+def write_effect_file(path, grids, voxel_size):
+    """The generator's grids as one VDB file (every grid on one transform, so the density and
+    the flame share voxels), through Blender's bundled OpenVDB."""
+    from .vdb import openvdb_module
+    openvdb = openvdb_module()
+    written = []
+    for name, array in grids.items():
+        grid = openvdb.FloatGrid()
+        grid.copyFromArray(np.ascontiguousarray(array, dtype=np.float32))
+        v = float(voxel_size)
+        t = (0.5 - array.shape[0] / 2.0) * v      # voxel centres centred on the origin
+        grid.transform = openvdb.createLinearTransform(
+            matrix=[[v, 0, 0, 0], [0, v, 0, 0], [0, 0, v, 0], [t, t, t, 1]])
+        grid.name = name
+        written.append(grid)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    openvdb.write(str(path), grids=written)
+    return path
+
+
+def effect_grids(preset, resolution=None, seed=None, time=0.0):
+    """The preset generator's grids (``resolution``: a tier name or voxels per edge)."""
+    generator = preset["generator"]
+    if generator is None:
+        raise ValueError(f"preset {preset['id']!r} has no generator: apply it to a volume "
+                         "instead")
+    tier = resolution or generator["resolution"]
+    if isinstance(tier, str):
+        if tier not in RESOLUTIONS:
+            raise ValueError(f"resolution {tier!r} is not one of {sorted(RESOLUTIONS)} or a "
+                             "number of voxels")
+        tier = RESOLUTIONS[tier]
+    return generate(generator["name"], int(tier), time,
+                    generator["seed"] if seed is None else int(seed), generator["parameters"])

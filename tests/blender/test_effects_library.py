@@ -1,0 +1,115 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The effects library in Blender: every factory preset builds its effect, renders
+non-empty through PIV_RENDER and matches the CPU reference; presets apply whole or not at
+all; user presets save and reload; the volume remembers its preset."""
+
+import numpy as np
+import pytest
+import bpy
+
+import render_helpers as rh
+
+pytestmark = pytest.mark.gpu
+
+
+@pytest.fixture
+def user_presets(tmp_path, monkeypatch):
+    """User presets in a folder of this test (never the machine's own)."""
+    from preintegrated_volumes.blender import presets
+    folder = tmp_path / "user_presets"
+    folder.mkdir()
+    monkeypatch.setattr(presets, "user_directory", lambda _package, create=False: folder)
+    return folder
+
+
+def _lights():
+    rh.set_world_colour(bpy.context.scene, (0.05, 0.06, 0.08))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 4.0
+    sun.rotation_euler = (0.7, 0.2, 0.5)
+    bpy.context.collection.objects.link(sun)
+    bpy.context.view_layer.update()
+
+
+def test_the_library_lists_the_factory_presets(addon, user_presets):
+    from preintegrated_volumes import api
+    rows = api.list_presets()
+    assert len(rows) >= 15 and all(row["source"] == "factory" for row in rows)
+    assert {row["category"] for row in rows} == {"Fire", "Smoke", "Atmosphere", "Magic"}
+    assert [row["category"] for row in rows] == sorted(row["category"] for row in rows)
+
+
+@pytest.mark.slow
+def test_every_factory_preset_renders_its_effect_and_matches_the_reference(addon,
+                                                                          user_presets):
+    """Each preset's effect at the low tier (32³), seen from 5.5 units under a sun and a dim
+    world: not empty, and within RMSE 5e-3 of the reference of its own media (emission
+    field, scattering with shadow rays) at 1 sample per voxel. out/effects_contact_sheet.png
+    shows them all."""
+    from preintegrated_volumes import api
+    from preintegrated_volumes.core import metrics
+    _lights()
+    rh.place_camera((0.0, -5.5, 1.0), target=(0.0, 0.0, 0.0), lens=50.0)
+    tiles, errors = [], {}
+    for row in api.list_presets():
+        obj = api.add_effect(row["id"], resolution="low")
+        assert obj.data.piv.preset_id == row["id"]
+        pixels, camera = rh.render(32, 32)
+        voxel = 2.0 / 32
+        reference = rh.reference(obj, camera, step=voxel / 4) if not obj.data.piv.scattering \
+            else rh.reference_scene((obj,), camera, step=voxel / 4, shadow_step=voxel / 2)
+        errors[row["id"]] = metrics.rmse(pixels, reference)
+        # glows (emissive) or covers (absorbing), and is never black
+        assert max(pixels[..., 3].max(), pixels[..., :3].max()) > 0.05, row["id"]
+        assert pixels[..., :3].max() > 0.02, row["id"]
+        tiles.append(pixels)
+        obj.hide_render = True
+    print({pid: f"{e:.1e}" for pid, e in errors.items()})
+    sheet = np.concatenate([np.concatenate(tiles[i:i + 5], axis=1)
+                            for i in range(0, 15, 5)][::-1], axis=0)
+    rh.save_png(np.kron(sheet, np.ones((3, 3, 1))), "effects_contact_sheet.png", 0.1)
+    assert max(errors.values()) < 5e-3, errors
+
+
+def test_a_bad_override_changes_nothing(addon, user_presets):
+    from preintegrated_volumes import api
+    obj = api.add_effect("fire.candle", resolution="low")
+    piv = obj.data.piv
+    before = (piv.extinction, piv.emission_strength, piv.preset_id, piv.technique)
+    with pytest.raises(ValueError, match="look.extinction.optical_depth"):
+        api.apply_preset(obj, "fire.torch",
+                         overrides={"look": {"extinction": {"optical_depth": -1.0}}})
+    with pytest.raises(ValueError, match="no preset 'fire.lava'"):
+        api.apply_preset(obj, "fire.lava")
+    assert (piv.extinction, piv.emission_strength, piv.preset_id, piv.technique) == before
+    api.apply_preset(obj, "fire.torch", overrides={"render": {"sampling_rate": 2.0}})
+    assert piv.preset_id == "fire.torch" and piv.sampling_rate == 2.0
+
+
+def test_user_presets_save_reload_and_remember_where_a_look_came_from(addon, user_presets):
+    """Apply a factory preset: the volume remembers it, unmodified; edit it: modified; save
+    it as a user preset: the file is in the user folder, the library lists it as the user's,
+    and applying it to another volume gives the same look (same digest and pixels)."""
+    from preintegrated_volumes import api
+    from preintegrated_volumes.blender import presets
+    obj = api.add_effect("smoke.steam", resolution="low")
+    assert obj.data.piv.preset_id == "smoke.steam" and not presets.is_modified(obj.data)
+    obj.data.piv.anisotropy = 0.1
+    assert presets.is_modified(obj.data)
+    path = api.save_preset(obj, "My Steam")
+    assert path.startswith(str(user_presets)) and path.endswith("user.my_steam.json")
+    rows = {row["id"]: row for row in api.list_presets()}
+    assert rows["user.my_steam"]["source"] == "user"
+    other = api.add_effect("smoke.steam", resolution="low", name="Other")
+    api.apply_preset(other, "user.my_steam")
+    assert presets.look_digest(other.data) == presets.look_digest(obj.data)
+    assert other.data.piv.anisotropy == pytest.approx(0.1)
+    _lights()
+    rh.place_camera((0.0, -5.5, 1.0), target=(0.0, 0.0, 0.0), lens=50.0)
+    obj.hide_render = True
+    bpy.context.view_layer.update()
+    second, _camera = rh.render(24, 24)
+    obj.hide_render, other.hide_render = False, True
+    bpy.context.view_layer.update()
+    first, _camera = rh.render(24, 24)
+    np.testing.assert_allclose(first, second, atol=1e-6)
