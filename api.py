@@ -155,28 +155,88 @@ def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None):
     grids (``resolution``: "low" | "medium" | "high" or voxels per edge; ``seed``; at
     ``frame``, default the current one, time = frame / fps) written as a VDB next to the
     .blend (``cache_directory``), in a 2-unit box at the 3D cursor, with the preset's look.
-    No UI context needed: ``blender --background --python`` scripts use it."""
+    ``bake_effect`` writes it over a frame range so it plays on the timeline. No UI context
+    needed: ``blender --background --python`` scripts use it."""
+    import json
     from .blender import presets
     preset, _path, _source = presets.find(_root_package(), preset_id)
+    spec = presets.effect_spec(preset, resolution, seed)
     scene = bpy.context.scene
     frame = scene.frame_current if frame is None else frame
-    fps = scene.render.fps / scene.render.fps_base
-    grids = presets.effect_grids(preset, resolution, seed, frame / fps)
-    n = next(iter(grids.values())).shape[0]
+    grids = presets.effect_grids(spec, presets.frame_time(scene, frame))
     name = name or preset["name"]
     path = presets.write_effect_file(os.path.join(cache_directory(), _file_name(name)),
-                                     grids, 2.0 / n)
+                                     grids, 2.0 / spec["voxels"])
     volume = bpy.data.volumes.new(name)
     volume.filepath = link_path(path)
     volume.piv.grid_name = "density"
     volume.piv.value_min, volume.piv.value_max = 0.0, 1.0
+    volume.piv.effect_generator = json.dumps(spec, sort_keys=True)
     ensure_ramp_node(volume)
     obj = bpy.data.objects.new(name, volume)
     bpy.context.collection.objects.link(obj)
     obj.location = scene.cursor.location
     bpy.context.view_layer.update()
     presets.apply(volume, obj, preset)
+    if volume.piv.emission_grid:              # generated grids are already 0 … 1
+        volume.piv.emission_value_min, volume.piv.emission_value_max = 0.0, 1.0
     return obj
+
+
+def bake_effect(obj, frame_start=None, frame_end=None):
+    """Write the effect volume ``obj`` (made by ``add_effect``) for every frame of the range
+    (default: the scene's) as a VDB sequence next to the .blend, and make it play that
+    sequence, looping: F12 animation and ``blender -b file.blend -a`` render the motion.
+    Returns the first file's path."""
+    from .blender import presets
+    owner = _volume_of(obj)
+    if not isinstance(owner, bpy.types.Volume):
+        raise ValueError(f"{owner.name} is a simulation domain, not a generated effect")
+    scene = bpy.context.scene
+    start = scene.frame_start if frame_start is None else int(frame_start)
+    end = scene.frame_end if frame_end is None else int(frame_end)
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", owner.name).strip("_") or "effect"
+    first = presets.bake_effect(owner, cache_directory(), f"{stem}_{uuid.uuid4().hex[:6]}",
+                                start, end, scene)
+    owner.filepath = link_path(first)
+    owner.is_sequence = True
+    owner.frame_start, owner.frame_duration = start, end - start + 1
+    owner.frame_offset, owner.sequence_mode = 0, "REPEAT"
+    bpy.context.view_layer.update()
+    return first
+
+
+def render_flipbook(obj=None, frames=None, columns=None, filepath=None, file_format="PNG"):
+    """Render ``frames`` (default: the scene's range) from the scene camera with PIV_RENDER
+    into one sprite sheet (``columns`` per row, rows as needed; premultiplied alpha, PNG or
+    OPEN_EXR) at ``filepath``, plus ``<filepath>.json`` (frames, layout, frame rate, tile
+    resolution). ``obj``: the effect to show alone (None: every visible volume). Returns the
+    sidecar's data."""
+    import json
+    from .renderer.flipbook import render_sheet
+    scene = bpy.context.scene
+    frames = list(range(scene.frame_start, scene.frame_end + 1) if frames is None else frames)
+    if not frames:
+        raise ValueError("a flipbook needs at least one frame")
+    if file_format not in ("PNG", "OPEN_EXR"):
+        raise ValueError(f"file_format must be PNG or OPEN_EXR, got {file_format!r}")
+    if filepath is None:
+        raise ValueError("render_flipbook needs a filepath")
+    columns = columns or int(np.ceil(np.sqrt(len(frames))))
+    hidden = []
+    if obj is not None:
+        for other in scene.objects:
+            if other.type == "VOLUME" and other is not obj and not other.hide_render:
+                other.hide_render = True
+                hidden.append(other)
+    try:
+        sidecar = render_sheet(scene, frames, columns, bpy.path.abspath(filepath), file_format)
+    finally:
+        for other in hidden:
+            other.hide_render = False
+    with open(bpy.path.abspath(filepath) + ".json", "w", encoding="utf-8") as stream:
+        json.dump(sidecar, stream, indent=2)
+    return sidecar
 
 
 def save_preset(obj, name, category="Smoke"):

@@ -266,6 +266,10 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     preset_id: StringProperty(
         name="Preset", default="",
         description="The effect preset this volume's look came from (empty: none)")
+    effect_generator: StringProperty(
+        name="Effect Generator", default="", options={"HIDDEN"},
+        description="The procedural effect this volume was generated from (JSON: generator, "
+                    "parameters, seed, voxels), so it can be baked over the timeline")
     preset_version: IntProperty(name="Preset Schema", default=0, min=0,
                                 description="Schema version of that preset")
     preset_digest: StringProperty(

@@ -109,8 +109,7 @@ def apply(owner, obj, preset):
     if emission is None:
         piv.emission_grid = ""
     else:
-        piv.emission_grid = emission["grid"]         # reads its range, adds its ramp tree
-        piv.emission_value_min, piv.emission_value_max = 0.0, 1.0
+        piv.emission_grid = emission["grid"]    # reads its range (fitted to the data), ramp
         if "blackbody" in emission:
             stops = blackbody_stops(emission["blackbody"]["kelvin"],
                                     emission["blackbody"]["normalise"])
@@ -218,8 +217,9 @@ def write_effect_file(path, grids, voxel_size):
     return path
 
 
-def effect_grids(preset, resolution=None, seed=None, time=0.0):
-    """The preset generator's grids (``resolution``: a tier name or voxels per edge)."""
+def effect_spec(preset, resolution=None, seed=None):
+    """The generator of ``preset`` resolved to voxels and a seed: what an effect volume
+    records (``piv.effect_generator``) to regenerate any frame."""
     generator = preset["generator"]
     if generator is None:
         raise ValueError(f"preset {preset['id']!r} has no generator: apply it to a volume "
@@ -230,5 +230,33 @@ def effect_grids(preset, resolution=None, seed=None, time=0.0):
             raise ValueError(f"resolution {tier!r} is not one of {sorted(RESOLUTIONS)} or a "
                              "number of voxels")
         tier = RESOLUTIONS[tier]
-    return generate(generator["name"], int(tier), time,
-                    generator["seed"] if seed is None else int(seed), generator["parameters"])
+    return {"name": generator["name"], "parameters": dict(generator["parameters"]),
+            "seed": generator["seed"] if seed is None else int(seed), "voxels": int(tier)}
+
+
+def effect_grids(spec, time=0.0):
+    """The grids of an effect ``spec`` (``effect_spec``) at ``time`` seconds."""
+    return generate(spec["name"], spec["voxels"], time, spec["seed"], spec["parameters"])
+
+
+def frame_time(scene, frame):
+    return frame / (scene.render.fps / scene.render.fps_base)
+
+
+def bake_effect(owner, directory, name, frame_start, frame_end, scene):
+    """Write the effect of ``owner`` (its ``piv.effect_generator``) for every frame from
+    ``frame_start`` to ``frame_end`` as a numbered VDB sequence ``<name>_0001.vdb …`` in
+    ``directory`` and make the volume play it from ``frame_start`` (F12 animation and
+    ``blender -b -a`` then render the motion). Returns the first file."""
+    if not owner.piv.effect_generator:
+        raise ValueError(f"{owner.name} is not a generated effect (api.add_effect makes one)")
+    if frame_end < frame_start:
+        raise ValueError(f"frame_end {frame_end} is before frame_start {frame_start}")
+    spec = json.loads(owner.piv.effect_generator)
+    first = None
+    for number, frame in enumerate(range(frame_start, frame_end + 1), start=1):
+        path = os.path.join(directory, f"{name}_{number:04d}.vdb")
+        write_effect_file(path, effect_grids(spec, frame_time(scene, frame)),
+                          2.0 / spec["voxels"])
+        first = first or path
+    return first

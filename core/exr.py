@@ -138,3 +138,16 @@ def read_table_exr(path):
         "header": header,
     }
     return table, meta
+
+
+def write_rgba_exr(path, rgba):
+    """An RGBA float32 image ``(H, W, 4)``, top row first, as a plain EXR (ZIP)."""
+    openexr = _openexr()
+    pixels = np.ascontiguousarray(rgba, dtype=np.float32)
+    if pixels.ndim != 3 or pixels.shape[2] != 4:
+        raise ValueError(f"rgba must have shape (H, W, 4), got {pixels.shape}")
+    header = {"compression": openexr.ZIP_COMPRESSION, "type": openexr.scanlineimage}
+    with openexr.File(header, {"RGBA": pixels}) as exr_file:
+        exr_file.write(os.fspath(path))
+    return path
+

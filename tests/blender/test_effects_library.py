@@ -113,3 +113,50 @@ def test_user_presets_save_reload_and_remember_where_a_look_came_from(addon, use
     bpy.context.view_layer.update()
     first, _camera = rh.render(24, 24)
     np.testing.assert_allclose(first, second, atol=1e-6)
+
+
+def test_a_baked_effect_plays_on_the_timeline_and_its_flipbook_tiles_are_its_frames(
+        addon, user_presets, tmp_path):
+    """bake_effect writes the effect over the frame range as a VDB sequence the volume plays
+    (frames differ; the same frame twice is the same); render_flipbook tiles the frames into
+    one EXR sheet whose tiles equal the single-frame renders (bound 1e-6) with a JSON
+    sidecar."""
+    import json
+    from preintegrated_volumes import api
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 4
+    scene.render.fps = 24
+    obj = api.add_effect("magic.energy_orb", resolution="low")
+    first = api.bake_effect(obj)
+    assert first.endswith("_0001.vdb") and obj.data.is_sequence
+    rh.place_camera((0.0, -4.0, 0.0), target=(0.0, 0.0, 0.0), lens=50.0)
+    frames = {}
+    for frame in (1, 2, 4, 1):
+        scene.frame_set(frame)
+        frames.setdefault(frame, []).append(rh.render(24, 24)[0])
+    assert np.array_equal(frames[1][0], frames[1][1])
+    assert np.abs(frames[1][0] - frames[4][0]).max() > 1e-3      # it moves
+    path = tmp_path / "orb_sheet.exr"
+    sidecar = api.render_flipbook(obj, frames=[1, 2, 3, 4], columns=2, filepath=str(path),
+                                  file_format="OPEN_EXR")
+    assert json.loads((tmp_path / "orb_sheet.exr.json").read_text()) == sidecar
+    assert (sidecar["rows"], sidecar["columns"], sidecar["tile_width"]) == (2, 2, 24)
+    import OpenEXR                      # the file as a game engine reads it: top row first
+    with OpenEXR.File(str(path)) as exr:
+        channels = exr.channels()
+        sheet = (np.array(channels["RGBA"].pixels) if "RGBA" in channels else
+                 np.stack([np.asarray(channels[c].pixels) for c in "RGBA"], axis=-1))
+    assert sheet.shape == (48, 48, 4)
+    np.testing.assert_allclose(sheet[:24, :24], frames[1][0][::-1], atol=1e-6)   # top left
+    np.testing.assert_allclose(sheet[24:, 24:], frames[4][0][::-1], atol=1e-6)   # last
+    png = tmp_path / "orb_sheet.png"
+    api.render_flipbook(obj, frames=[1, 2, 3, 4], columns=4, filepath=str(png))
+    bpy.utils.expose_bundled_modules()
+    import OpenImageIO
+    config = OpenImageIO.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)       # the stored bytes, unconverted
+    stored = OpenImageIO.ImageBuf(str(png), 0, 0, config).get_pixels(OpenImageIO.UINT8)
+    assert stored.shape == (24, 96, 4)
+    from preintegrated_volumes.renderer.flipbook import srgb_encode
+    expected = np.round(srgb_encode(frames[4][0][::-1, :, :3]) * 255)
+    assert np.abs(stored[:, 72:, :3].astype(float) - expected).max() <= 1.0   # premultiplied
