@@ -44,6 +44,7 @@ class PIV_PT_volume(VolumePanel, bpy.types.Panel):
                 layout.operator("piv.import_volume", icon="IMPORT")
             return
         piv = volume.piv
+        _draw_preset_row(layout, volume)
         layout.use_property_split = True
         layout.use_property_decorate = False
         column = layout.column()
@@ -122,6 +123,26 @@ def table_summary(volume):
     text = (f"{choice.size}², {choice.count} layer{'s' if choice.count > 1 else ''}, "
             f"error {max(choice.size_error, choice.layer_error):.1e}")
     return text + (" (capped by bake time)" if choice.capped else "")
+
+
+def _draw_preset_row(layout, volume):
+    """Which preset the look came from (and whether it was edited since), the library menu,
+    saving, and for a generated effect its timeline bake and flipbook."""
+    from ..blender.presets import is_modified
+    piv = volume.piv
+    row = layout.row(align=True)
+    if piv.preset_id:
+        text = f"Preset: {piv.preset_id}" + (" (modified)" if is_modified(volume) else "")
+    else:
+        text = "No preset"
+    row.label(text=text, icon="PRESET")
+    row.operator_menu_enum("piv.preset_apply", "preset", text="", icon="DOWNARROW_HLT")
+    row.operator("piv.preset_save", text="", icon="ADD")
+    row.operator("piv.presets_folder_open", text="", icon="FILE_FOLDER")
+    if piv.effect_generator:
+        row = layout.row(align=True)
+        row.operator("piv.effect_bake", icon="RENDER_ANIMATION")
+        row.operator("piv.flipbook_render", icon="IMAGE_DATA")
 
 
 class PIV_PT_rendering(VolumePanel, bpy.types.Panel):

@@ -157,6 +157,29 @@ def test_a_baked_effect_plays_on_the_timeline_and_its_flipbook_tiles_are_its_fra
     config.attribute("oiio:UnassociatedAlpha", 1)       # the stored bytes, unconverted
     stored = OpenImageIO.ImageBuf(str(png), 0, 0, config).get_pixels(OpenImageIO.UINT8)
     assert stored.shape == (24, 96, 4)
-    from preintegrated_volumes.renderer.flipbook import srgb_encode
+    from preintegrated_volumes.operators.flipbook import srgb_encode
     expected = np.round(srgb_encode(frames[4][0][::-1, :, :3]) * 255)
     assert np.abs(stored[:, 72:, :3].astype(float) - expected).max() <= 1.0   # premultiplied
+
+
+def test_the_menus_and_the_panel_reach_the_library(addon, user_presets):
+    """Add > Volume has the library (every preset, thumbnails as icons); the Volumes panel
+    shows the preset a look came from, 'modified' after an edit, and an effect's bake and
+    flipbook buttons; the operators run without the UI."""
+    from test_ui import draw_all_panels
+    from preintegrated_volumes.operators import effects
+    items = effects.preset_items()
+    assert len(items) >= 15
+    assert {pid for pid, *_rest in items} <= set(effects._previews)   # thumbnails loaded
+    # (icon ids are assigned by the UI; background mode has none to show)
+    assert bpy.ops.piv.effect_add(preset="magic.portal", resolution="low") == {"FINISHED"}
+    obj = bpy.context.view_layer.objects.active
+    assert obj.data.piv.preset_id == "magic.portal"
+    log = draw_all_panels(bpy.context)
+    assert ("label", "Preset: magic.portal") in log
+    assert {"piv.effect_bake", "piv.flipbook_render", "piv.preset_save"} <= {n for _k, n in log}
+    obj.data.piv.emission_strength *= 2
+    assert ("label", "Preset: magic.portal (modified)") in draw_all_panels(bpy.context)
+    assert bpy.ops.piv.preset_apply(preset="magic.nebula") == {"FINISHED"}
+    assert obj.data.piv.preset_id == "magic.nebula"
+    assert effects.add_menu in bpy.types.VIEW3D_MT_volume_add._dyn_ui_initialize()

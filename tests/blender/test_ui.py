@@ -40,6 +40,12 @@ class RecordingLayout:
         self.log.append(("operator", idname))
         return type("OperatorProperties", (), {})()
 
+    def operator_menu_enum(self, idname, prop, **_kwargs):
+        category, name = idname.split(".")
+        operator = getattr(getattr(bpy.ops, category), name)
+        assert prop in operator.get_rna_type().properties, (idname, prop)
+        self.log.append(("operator", idname))
+
     def template_list(self, list_type, _id, data, name, active_data, active_name, **_kwargs):
         assert hasattr(bpy.types, list_type), list_type
         self._check_prop(data, name)

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import bpy
 
-from .engine import LastRender
+from ..renderer.engine import LastRender
 
 
 def tile_layout(count, columns):

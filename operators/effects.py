@@ -1,0 +1,215 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Effects-library operators: add an effect, apply / save a preset, bake an effect over the
+timeline, render a flipbook, open the user presets folder; and the Add > Volume menu of the
+library with thumbnails (docs/design.md §11)."""
+
+import os
+
+import bpy
+import bpy.utils.previews
+from bpy.props import EnumProperty, IntProperty, StringProperty
+
+from ..blender import presets
+from .volume_ops import VolumeOperator, active_volume
+
+_previews = None
+
+
+def _package():
+    return __package__.rsplit(".", 1)[0]
+
+
+def preset_items(_self=None, _context=None):
+    """(id, name, description, icon id, index) of every preset, thumbnails as icons."""
+    global _items
+    found, _errors = presets.library(_package())
+    rows = sorted(found.items(), key=lambda item: (item[1][0]["category"], item[1][0]["name"]))
+    _items = []
+    for index, (pid, (preset, path, source)) in enumerate(rows):
+        icon = 0
+        thumbnail = path.with_suffix(".png")
+        if _previews is not None and thumbnail.exists():
+            if pid not in _previews:
+                _previews.load(pid, str(thumbnail), "IMAGE")
+            icon = _previews[pid].icon_id
+        label = preset["name"] + (" (user)" if source == "user" else "")
+        _items.append((pid, label, f"{preset['category']}: {preset['description']}", icon,
+                       index))
+    return _items
+
+
+_items = []
+
+
+class PIV_OT_effect_add(bpy.types.Operator):
+    """Add a procedural volumetric effect from the library at the 3D cursor"""
+    bl_idname = "piv.effect_add"
+    bl_label = "Pre-Integrated Effect"
+    bl_options = {"REGISTER", "UNDO"}
+    bl_property = "preset"
+
+    preset: EnumProperty(name="Effect", items=preset_items)
+    resolution: EnumProperty(name="Resolution", default="medium",
+                             items=(("low", "Low (32³)", ""), ("medium", "Medium (64³)", ""),
+                                    ("high", "High (128³)", "")))
+    seed: IntProperty(name="Seed", default=0, min=0)
+
+    def execute(self, context):
+        from .. import api
+        try:
+            obj = api.add_effect(self.preset, resolution=self.resolution, seed=self.seed)
+        except (ValueError, OSError, RuntimeError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        for other in context.selected_objects:
+            other.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        return {"FINISHED"}
+
+    def invoke(self, context, _event):
+        context.window_manager.invoke_search_popup(self)
+        return {"RUNNING_MODAL"}
+
+
+class PIV_OT_preset_apply(VolumeOperator, bpy.types.Operator):
+    """Give the active volume the look of a preset (its grids stay; the emission range is
+    read from its data)"""
+    bl_idname = "piv.preset_apply"
+    bl_label = "Apply Preset"
+    bl_options = {"REGISTER", "UNDO"}
+
+    preset: EnumProperty(name="Preset", items=preset_items)
+
+    def execute(self, context):
+        from .. import api
+        obj, _volume = active_volume(context)
+        try:
+            api.apply_preset(obj, self.preset)
+        except ValueError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+class PIV_OT_preset_save(VolumeOperator, bpy.types.Operator):
+    """Save the active volume's look as a user preset (kept across extension updates)"""
+    bl_idname = "piv.preset_save"
+    bl_label = "Save Preset"
+
+    name: StringProperty(name="Name", default="My Effect")
+    category: EnumProperty(name="Category", default="Smoke",
+                           items=[(c, c, "") for c in ("Fire", "Smoke", "Atmosphere", "Magic")])
+
+    def invoke(self, context, _event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        from .. import api
+        obj, _volume = active_volume(context)
+        try:
+            path = api.save_preset(obj, self.name, self.category)
+        except (ValueError, OSError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Saved {path}")
+        return {"FINISHED"}
+
+
+class PIV_OT_effect_bake(VolumeOperator, bpy.types.Operator):
+    """Write the active effect for every frame of the scene as a VDB sequence next to the
+    .blend, so it plays on the timeline and renders as an animation"""
+    bl_idname = "piv.effect_bake"
+    bl_label = "Bake Effect Animation"
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return (obj is not None and obj.type == "VOLUME"
+                and bool(obj.data.piv.effect_generator))
+
+    def execute(self, context):
+        from .. import api
+        obj, _volume = active_volume(context)
+        scene = context.scene
+        window_manager = context.window_manager
+        window_manager.progress_begin(0, 1)
+        try:
+            first = api.bake_effect(obj)
+        except (ValueError, OSError, RuntimeError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        finally:
+            window_manager.progress_end()
+        self.report({"INFO"}, f"Baked frames {scene.frame_start}–{scene.frame_end} from "
+                              f"{os.path.basename(first)}")
+        return {"FINISHED"}
+
+
+class PIV_OT_flipbook_render(bpy.types.Operator):
+    """Render the scene's frames with the Pre-Integrated Volumes engine into one sprite sheet
+    (premultiplied alpha) with a JSON sidecar, for game engines"""
+    bl_idname = "piv.flipbook_render"
+    bl_label = "Render Flipbook"
+
+    filepath: StringProperty(name="File", subtype="FILE_PATH", default="//flipbook.png")
+    columns: IntProperty(name="Columns", default=0, min=0,
+                         description="Tiles per row (0: a square-ish sheet)")
+    file_format: EnumProperty(name="Format", default="PNG",
+                              items=(("PNG", "PNG", "8-bit sRGB"),
+                                     ("OPEN_EXR", "OpenEXR", "32-bit float, linear")))
+
+    def invoke(self, context, _event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        from .. import api
+        obj = context.active_object if context.active_object is not None and \
+            context.active_object.type == "VOLUME" else None
+        try:
+            sidecar = api.render_flipbook(obj, columns=self.columns or None,
+                                          filepath=self.filepath, file_format=self.file_format)
+        except (ValueError, OSError, RuntimeError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Wrote {sidecar['rows']}×{sidecar['columns']} sheet "
+                              f"{bpy.path.abspath(self.filepath)}")
+        return {"FINISHED"}
+
+
+class PIV_OT_presets_folder_open(bpy.types.Operator):
+    """Open the folder of user presets (kept across extension updates)"""
+    bl_idname = "piv.presets_folder_open"
+    bl_label = "Open Presets Folder"
+
+    def execute(self, _context):
+        path = presets.user_directory(_package(), create=True)
+        bpy.ops.wm.path_open(filepath=str(path))
+        return {"FINISHED"}
+
+
+def add_menu(self, _context):
+    self.layout.operator_menu_enum(PIV_OT_effect_add.bl_idname, "preset",
+                                   text="Pre-Integrated Effect", icon="OUTLINER_OB_VOLUME")
+
+
+classes = (PIV_OT_effect_add, PIV_OT_preset_apply, PIV_OT_preset_save, PIV_OT_effect_bake,
+           PIV_OT_flipbook_render, PIV_OT_presets_folder_open)
+
+
+def register():
+    global _previews
+    _previews = bpy.utils.previews.new()
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.VIEW3D_MT_volume_add.append(add_menu)
+
+
+def unregister():
+    global _previews
+    bpy.types.VIEW3D_MT_volume_add.remove(add_menu)
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
+    if _previews is not None:
+        bpy.utils.previews.remove(_previews)
+        _previews = None
