@@ -257,3 +257,88 @@ def save_preset(obj, name, category="Smoke"):
     owner.piv.preset_id, owner.piv.preset_version = preset["id"], preset["schema_version"]
     owner.piv.preset_digest = presets.look_digest(owner)
     return str(path)
+
+
+def _user_preset(preset_id):
+    from .blender import presets
+    found, _errors = presets.library(_root_package())
+    if preset_id not in found:
+        raise ValueError(f"no preset {preset_id!r}")
+    preset, path, source = found[preset_id]
+    if source != "user":
+        raise ValueError(f"{preset_id!r} is a factory preset: only user presets change")
+    return preset, path
+
+
+def remove_preset(preset_id):
+    """Delete user preset ``preset_id`` (its file and thumbnail); factory presets stay."""
+    _preset, path = _user_preset(preset_id)
+    path.unlink()
+    path.with_suffix(".png").unlink(missing_ok=True)
+
+
+def rename_preset(preset_id, name):
+    """Give user preset ``preset_id`` a new display name (its id, and so the volumes that
+    came from it, stay)."""
+    import json
+    from .core.presets import to_json, validate
+    preset, path = _user_preset(preset_id)
+    renamed = validate(dict(json.loads(to_json(preset)), name=str(name)), str(path))
+    path.write_text(to_json(renamed), encoding="utf-8")
+    return renamed
+
+
+def export_presets(filepath, preset_ids=None):
+    """Write a preset pack: a .zip of the given presets (default: every user preset) as
+    ``<id>.json`` with their thumbnails. Returns the ids written."""
+    import zipfile
+    from .blender import presets
+    found, _errors = presets.library(_root_package())
+    ids = ([pid for pid, (_p, _path, source) in found.items() if source == "user"]
+           if preset_ids is None else list(preset_ids))
+    unknown = [pid for pid in ids if pid not in found]
+    if unknown:
+        raise ValueError(f"no preset {unknown[0]!r}")
+    with zipfile.ZipFile(bpy.path.abspath(filepath), "w", zipfile.ZIP_DEFLATED) as pack:
+        for pid in ids:
+            _preset, path, _source = found[pid]
+            pack.write(path, f"{pid}.json")
+            if path.with_suffix(".png").exists():
+                pack.write(path.with_suffix(".png"), f"{pid}.png")
+    return ids
+
+
+def import_presets(filepath):
+    """Add the presets of a pack (.zip of ``<id>.json``, thumbnails optional) to the user
+    presets. Every preset is validated before any is written: one bad file refuses the pack,
+    naming the file and the key. Returns the ids added."""
+    import zipfile
+    from .blender import presets
+    from .core.presets import PresetError, to_json, validate
+    import json
+    path = bpy.path.abspath(filepath)
+    try:
+        pack = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path}: not a preset pack: {error}") from None
+    with pack:
+        checked, thumbnails = [], {}
+        for member in pack.namelist():
+            if member.endswith(".png"):
+                thumbnails[member[:-4]] = pack.read(member)
+                continue
+            if not member.endswith(".json"):
+                raise ValueError(f"{path}: {member}: a pack holds only .json presets and .png "
+                                 "thumbnails")
+            source = f"{path}:{member}"
+            try:
+                data = json.loads(pack.read(member).decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError) as error:
+                raise PresetError(f"{source}: not JSON: {error}") from None
+            checked.append(validate(data, source))
+    directory = presets.user_directory(_root_package(), create=True)
+    for preset in checked:
+        (directory / f"{preset['id']}.json").write_text(to_json(preset), encoding="utf-8")
+        if preset["id"] in thumbnails:
+            (directory / f"{preset['id']}.png").write_bytes(thumbnails[preset["id"]])
+    return [preset["id"] for preset in checked]

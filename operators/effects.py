@@ -8,6 +8,7 @@ import os
 import bpy
 import bpy.utils.previews
 from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..blender import presets
 from .volume_ops import VolumeOperator, active_volume
@@ -188,13 +189,117 @@ class PIV_OT_presets_folder_open(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def user_preset_items(_self=None, _context=None):
+    """The user presets only (what remove and rename change)."""
+    global _user_items
+    _user_items = [item for item in preset_items() if item[1].endswith(" (user)")] or [
+        ("", "No user presets", "Save a look as a preset first", 0, 0)]
+    return _user_items
+
+
+_user_items = []
+
+
+class PIV_OT_preset_remove(bpy.types.Operator):
+    """Delete a user preset (factory presets stay)"""
+    bl_idname = "piv.preset_remove"
+    bl_label = "Remove Preset"
+
+    preset: EnumProperty(name="Preset", items=user_preset_items)
+
+    def invoke(self, context, _event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, _context):
+        from .. import api
+        try:
+            api.remove_preset(self.preset)
+        except (ValueError, OSError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+class PIV_OT_preset_rename(bpy.types.Operator):
+    """Give a user preset a new name"""
+    bl_idname = "piv.preset_rename"
+    bl_label = "Rename Preset"
+
+    preset: EnumProperty(name="Preset", items=user_preset_items)
+    name: StringProperty(name="New Name", default="")
+
+    def invoke(self, context, _event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, _context):
+        from .. import api
+        try:
+            api.rename_preset(self.preset, self.name)
+        except (ValueError, OSError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+class PIV_OT_presets_export(bpy.types.Operator, ExportHelper):
+    """Write the user presets as a preset pack (.zip) to share"""
+    bl_idname = "piv.presets_export"
+    bl_label = "Export Preset Pack"
+    filename_ext = ".zip"
+    filter_glob: StringProperty(default="*.zip", options={"HIDDEN"})
+
+    def execute(self, _context):
+        from .. import api
+        try:
+            ids = api.export_presets(self.filepath)
+        except (ValueError, OSError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Wrote {len(ids)} preset(s) to {self.filepath}")
+        return {"FINISHED"}
+
+
+class PIV_OT_presets_import(bpy.types.Operator, ImportHelper):
+    """Add the presets of a preset pack (.zip) to the user presets: all of them or, when one
+    does not validate, none"""
+    bl_idname = "piv.presets_import"
+    bl_label = "Import Preset Pack"
+    filename_ext = ".zip"
+    filter_glob: StringProperty(default="*.zip", options={"HIDDEN"})
+
+    def execute(self, _context):
+        from .. import api
+        try:
+            ids = api.import_presets(self.filepath)
+        except (ValueError, OSError) as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Added {len(ids)} preset(s)")
+        return {"FINISHED"}
+
+
+class PIV_MT_presets(bpy.types.Menu):
+    """The library's housekeeping: packs, rename, remove, the folder."""
+    bl_idname = "PIV_MT_presets"
+    bl_label = "Presets"
+
+    def draw(self, _context):
+        layout = self.layout
+        layout.operator("piv.presets_import", icon="IMPORT")
+        layout.operator("piv.presets_export", icon="EXPORT")
+        layout.operator("piv.preset_rename", icon="GREASEPENCIL")
+        layout.operator("piv.preset_remove", icon="TRASH")
+        layout.operator("piv.presets_folder_open", icon="FILE_FOLDER")
+
+
 def add_menu(self, _context):
     self.layout.operator_menu_enum(PIV_OT_effect_add.bl_idname, "preset",
                                    text="Pre-Integrated Effect", icon="OUTLINER_OB_VOLUME")
 
 
 classes = (PIV_OT_effect_add, PIV_OT_preset_apply, PIV_OT_preset_save, PIV_OT_effect_bake,
-           PIV_OT_flipbook_render, PIV_OT_presets_folder_open)
+           PIV_OT_flipbook_render, PIV_OT_presets_folder_open, PIV_OT_preset_remove,
+           PIV_OT_preset_rename, PIV_OT_presets_export, PIV_OT_presets_import, PIV_MT_presets)
 
 
 def register():

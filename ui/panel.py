@@ -138,7 +138,7 @@ def _draw_preset_row(layout, volume):
     row.label(text=text, icon="PRESET")
     row.operator_menu_enum("piv.preset_apply", "preset", text="", icon="DOWNARROW_HLT")
     row.operator("piv.preset_save", text="", icon="ADD")
-    row.operator("piv.presets_folder_open", text="", icon="FILE_FOLDER")
+    row.menu("PIV_MT_presets", text="", icon="COLLAPSEMENU")
     if piv.effect_generator:
         row = layout.row(align=True)
         row.operator("piv.effect_bake", icon="RENDER_ANIMATION")

@@ -183,3 +183,38 @@ def test_the_menus_and_the_panel_reach_the_library(addon, user_presets):
     assert bpy.ops.piv.preset_apply(preset="magic.nebula") == {"FINISHED"}
     assert obj.data.piv.preset_id == "magic.nebula"
     assert effects.add_menu in bpy.types.VIEW3D_MT_volume_add._dyn_ui_initialize()
+
+
+def test_preset_packs_export_import_whole_or_not_at_all(addon, user_presets, tmp_path):
+    """Save two user presets, export them as a pack, remove them, import the pack back; a
+    pack with one bad file is refused naming the file and the key and adds nothing; rename
+    changes the name only; factory presets cannot be removed."""
+    import json
+    import zipfile
+    from preintegrated_volumes import api
+    obj = api.add_effect("smoke.steam", resolution="low")
+    api.save_preset(obj, "Steam A")
+    obj.data.piv.anisotropy = 0.4
+    api.save_preset(obj, "Steam B")
+    pack = tmp_path / "pack.zip"
+    assert sorted(api.export_presets(str(pack))) == ["user.steam_a", "user.steam_b"]
+    api.remove_preset("user.steam_a")
+    api.remove_preset("user.steam_b")
+    assert not any(row["source"] == "user" for row in api.list_presets())
+    assert sorted(api.import_presets(str(pack))) == ["user.steam_a", "user.steam_b"]
+    rows = {row["id"]: row for row in api.list_presets()}
+    assert rows["user.steam_b"]["source"] == "user"
+    api.rename_preset("user.steam_b", "Thick Steam")
+    assert {r["id"]: r for r in api.list_presets()}["user.steam_b"]["name"] == "Thick Steam"
+    with pytest.raises(ValueError, match="factory preset"):
+        api.remove_preset("fire.candle")
+    bad = tmp_path / "bad.zip"
+    good = json.loads((user_presets / "user.steam_a.json").read_text())
+    broken = dict(good, id="user.broken")
+    broken["look"] = dict(good["look"], blend="GLOWING")
+    with zipfile.ZipFile(bad, "w") as stream:
+        stream.writestr("user.fine.json", json.dumps(dict(good, id="user.fine")))
+        stream.writestr("user.broken.json", json.dumps(broken))
+    with pytest.raises(ValueError, match=r"bad.zip:user.broken.json: look.blend"):
+        api.import_presets(str(bad))
+    assert not (user_presets / "user.fine.json").exists()

@@ -40,6 +40,10 @@ class RecordingLayout:
         self.log.append(("operator", idname))
         return type("OperatorProperties", (), {})()
 
+    def menu(self, menu_id, **_kwargs):
+        assert hasattr(bpy.types, menu_id), menu_id
+        self.log.append(("menu", menu_id))
+
     def operator_menu_enum(self, idname, prop, **_kwargs):
         category, name = idname.split(".")
         operator = getattr(getattr(bpy.ops, category), name)
