@@ -226,9 +226,10 @@ class PIV_OT_table_export(VolumeOperator, ExportHelper, bpy.types.Operator):
 
 
 class PIV_OT_material_create(VolumeOperator, bpy.types.Operator):
-    """Create a Cycles/EEVEE material (emission + absorption) driven by this volume's ramp,
-    data range and extinction, and make its ColorRamp the volume's transfer function so the
-    viewport and the material share one ramp"""
+    """Create a Cycles/EEVEE material driven by this volume's ramp, data range and
+    extinction (emission + absorption, or scattering when the volume scatters, plus its
+    emission field), and make its ColorRamp the volume's transfer function so the viewport
+    and the material share one ramp"""
     bl_idname = "piv.material_create"
     bl_label = "Create Matching Material"
 
@@ -292,7 +293,58 @@ def build_matching_material(volume):
     for index, node in enumerate((attribute, mapping, ramp_node, extinction, emission,
                                   absorption, add, output)):
         node.location = (index * 220 - 800, 0)
+    if piv.scattering:
+        _scattering_nodes(tree, piv, ramp_node, extinction, emission, absorption, add)
+    if piv.emission_grid:
+        _emission_field_nodes(tree, volume, add, output)
     return material
+
+
+def _scattering_nodes(tree, piv, ramp_node, extinction, emission, absorption, add):
+    """A scattering volume: Volume Scatter with the albedo as its colour and a Volume
+    Absorption of the rest (colour = albedo: absorption density x (1 - albedo)), so the
+    extinction stays extinction x alpha and the ramp no longer emits."""
+    links = tree.links
+    scatter = tree.nodes.new("ShaderNodeVolumeScatter")
+    scatter.inputs["Anisotropy"].default_value = piv.anisotropy
+    links.new(extinction.outputs["Value"], scatter.inputs["Density"])
+    if piv.albedo_source == "RAMP":
+        links.new(ramp_node.outputs["Color"], scatter.inputs["Color"])
+        links.new(ramp_node.outputs["Color"], absorption.inputs["Color"])
+    else:
+        scatter.inputs["Color"].default_value = (*piv.albedo, 1.0)
+        absorption.inputs["Color"].default_value = (*piv.albedo, 1.0)
+    tree.nodes.remove(emission)
+    links.new(scatter.outputs["Volume"], add.inputs[0])
+    scatter.location = (80, 200)
+
+
+def _emission_field_nodes(tree, volume, add, output):
+    """The emission field: its grid mapped by its range through a copy of its ramp, emitted
+    with its strength (per unit, as the extension draws it), added to the main field."""
+    from ..blender.ramp import ensure_emission_ramp_node
+    piv, links = volume.piv, tree.links
+    attribute = tree.nodes.new("ShaderNodeAttribute")
+    attribute.attribute_name = piv.emission_grid
+    attribute.attribute_type = "GEOMETRY"
+    mapping = tree.nodes.new("ShaderNodeMapRange")
+    mapping.clamp = True
+    mapping.inputs["From Min"].default_value = piv.emission_value_min
+    mapping.inputs["From Max"].default_value = piv.emission_value_max
+    ramp = tree.nodes.new("ShaderNodeValToRGB")
+    ramp.label = "PIV Emission Ramp"
+    copy_ramp(ensure_emission_ramp_node(volume).color_ramp, ramp.color_ramp)
+    glow = tree.nodes.new("ShaderNodeEmission")
+    glow.inputs["Strength"].default_value = piv.emission_strength
+    total = tree.nodes.new("ShaderNodeAddShader")
+    links.new(attribute.outputs["Fac"], mapping.inputs["Value"])
+    links.new(mapping.outputs["Result"], ramp.inputs["Fac"])
+    links.new(ramp.outputs["Color"], glow.inputs["Color"])
+    links.new(add.outputs["Shader"], total.inputs[0])
+    links.new(glow.outputs["Emission"], total.inputs[1])
+    links.new(total.outputs["Shader"], output.inputs["Volume"])
+    for index, node in enumerate((attribute, mapping, ramp, glow, total)):
+        node.location = (index * 220 - 800, -300)
 
 
 def copy_ramp(source, target):

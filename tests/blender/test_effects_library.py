@@ -218,3 +218,42 @@ def test_preset_packs_export_import_whole_or_not_at_all(addon, user_presets, tmp
     with pytest.raises(ValueError, match=r"bad.zip:user.broken.json: look.blend"):
         api.import_presets(str(bad))
     assert not (user_presets / "user.fine.json").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset_id", ("fire.campfire", "smoke.steam"))
+def test_create_matching_material_renders_a_preset_the_same_in_cycles(addon, user_presets,
+                                                                      tmp_path, preset_id):
+    """Create Matching Material on an effect: an emission field becomes an Attribute ->
+    Map Range -> its ramp -> Emission added to the main field, scattering a Volume Scatter
+    with the albedo plus the absorption of the rest. Cycles (64 samples, direct light only)
+    then renders what PIV_RENDER does: RMSE below 2e-2 and mean brightness within 10 %
+    (measured: campfire 1.95e-3 and 0.997, steam 2.0e-3 and 1.067)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import bench_peers as peers
+    from preintegrated_volumes import api
+    from preintegrated_volumes.core import metrics
+    _lights()
+    obj = api.add_effect(preset_id, resolution="low")
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.piv.material_create() == {"FINISHED"}
+    tree = obj.data.materials[0].node_tree
+    kinds = {node.type for node in tree.nodes}
+    if obj.data.piv.emission_grid:
+        assert any(n.type == "ATTRIBUTE" and n.attribute_name == "flame" for n in tree.nodes)
+    if obj.data.piv.scattering:
+        assert {"SCATTER", "VOLUME_SCATTER"} & kinds
+    obj.data.render.precision = "FULL"
+    rh.place_camera((0.0, -4.2, 0.5), target=(0.0, 0.0, 0.0), lens=50.0)
+    ours, _camera = rh.render(24, 24)
+    scene = bpy.context.scene
+    peers.apply_settings(scene, "CYCLES", peers.cycles_settings(64, biased=True,
+                                                                step_rate=0.25))
+    rh.set_world_colour(scene, (0.05, 0.06, 0.08))
+    cycles, _seconds = peers.render_frame(scene, 24, tmp_path)
+    error = metrics.rmse(ours, cycles)
+    ratio = float(ours[..., :3].mean() / max(cycles[..., :3].mean(), 1e-9))
+    print(f"{preset_id}: RMSE {error:.2e}, brightness ours/Cycles {ratio:.3f}")
+    assert error < 2e-2 and abs(ratio - 1.0) < 0.1
