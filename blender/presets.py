@@ -16,7 +16,7 @@ from ..core import presets as core_presets
 from ..core.blackbody import blackbody_rgb
 from ..core.effects import RESOLUTIONS, generate
 from .ramp import (BLACKBODY_SIGMA, ensure_emission_ramp_node, ensure_ramp_node,
-                   set_ramp_stops, volume_ramp)
+                   set_ramp_stops, volume_ramp, working_space)
 
 FACTORY_DIRECTORY = Path(__file__).resolve().parent.parent / "presets"
 USER_FALLBACK = "piv_presets"      # outside the extension system (a checkout, the tests)
@@ -71,10 +71,11 @@ def blackbody_stops(kelvin, normalise):
     """(positions, rgba) of a blackbody emission ramp from ``kelvin[0]`` at position 0 to
     ``kelvin[1]`` at 1 (black below the low end's glow: position 0 is black). ``peak``: the
     hottest stop's brightest channel is 1 (strength sets the light); ``physical``: light per
-    Blender unit (Stefan–Boltzmann x the Blackbody colour, as Principled Volume emits)."""
+    Blender unit (Stefan–Boltzmann x the Blackbody colour, as Principled Volume emits).
+    The colours are in the file's working space (``working_space``)."""
     positions = np.linspace(0.0, 1.0, BLACKBODY_STOPS)
     temperatures = kelvin[0] + positions * (kelvin[1] - kelvin[0])
-    colours = np.array([blackbody_rgb(t, clip_negative=True) for t in temperatures])
+    colours = blackbody_rgb(temperatures, clip_negative=True, working_space=working_space())
     if normalise == "physical":
         colours *= (BLACKBODY_SIGMA * temperatures ** 4)[:, None]
     else:

@@ -74,6 +74,14 @@ def flame_kelvin(flame, ignition=FLAME_IGNITION, max_temp=FLAME_MAX_TEMP):
     return np.where(flame > FLAME_THRESHOLD, kelvin, 0.0)
 
 
+def working_space():
+    """The file's scene-linear working space (Blender 5: Rec.709, Rec.2020 or ACEScg), in
+    which blackbody colours are written."""
+    from ..core.blackbody import WORKING_SPACES
+    space = getattr(getattr(bpy.data, "colorspace", None), "working_space", "Linear Rec.709")
+    return space if space in WORKING_SPACES else "Linear Rec.709"
+
+
 def blackbody_emission(kelvin):
     """Principled Volume's blackbody emission per Blender unit at ``kelvin`` (Blackbody
     Intensity 1, white tint): Stefan–Boltzmann × the Blackbody node's colour of luminance 1
@@ -83,7 +91,7 @@ def blackbody_emission(kelvin):
     hot = t > 0.0
     if np.any(hot):
         out[hot] = (BLACKBODY_SIGMA * t[hot] ** 4)[:, None] * \
-            blackbody_rgb(t[hot], clip_negative=True)
+            blackbody_rgb(t[hot], clip_negative=True, working_space=working_space())
     return out
 
 

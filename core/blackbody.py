@@ -26,6 +26,9 @@ import numpy as np
 C2 = 1.4388e-2
 WORKING_SPACE = "ITU-R BT.709"
 CMFS_NAME = "CIE 1931 2 Degree Standard Observer"
+# Blender's file working spaces (``bpy.data.colorspace.working_space``) -> colour-science
+WORKING_SPACES = {"Linear Rec.709": "ITU-R BT.709", "Linear Rec.2020": "ITU-R BT.2020",
+                  "ACEScg": "ACEScg"}
 
 
 @functools.cache
@@ -44,6 +47,19 @@ def _tables():
     matrix = colour.XYZ_to_RGB(np.eye(3), WORKING_SPACE, illuminant=None,
                                chromatic_adaptation_transform=None)
     return wavelengths, np.asarray(cmfs.values, dtype=np.float64), np.asarray(matrix)
+
+
+@functools.cache
+def xyz_to_rgb_matrix(working_space="Linear Rec.709"):
+    """XYZ -> linear RGB of one of Blender's working spaces (WORKING_SPACES), no chromatic
+    adaptation (a blackbody is a light source): rgb = xyz @ this."""
+    if working_space not in WORKING_SPACES:
+        raise ValueError(f"unknown working space {working_space!r}; expected one of "
+                         f"{sorted(WORKING_SPACES)}")
+    _tables()                          # imports colour-science quietly
+    import colour
+    return np.asarray(colour.XYZ_to_RGB(np.eye(3), WORKING_SPACES[working_space],
+                                        illuminant=None, chromatic_adaptation_transform=None))
 
 
 def planck_relative(wavelengths, kelvin):
@@ -78,11 +94,14 @@ def blackbody_xyz(kelvin):
     return xyz.reshape(t.shape + (3,))
 
 
-def blackbody_rgb(kelvin, clip_negative=False):
-    """Linear Rec.709 RGB of a blackbody at ``kelvin`` (scalar or array), luminance 1:
-    float64 (..., 3). ValueError names the first non-finite or non-positive temperature.
-    ``clip_negative`` clamps out-of-gamut channels to 0, as Blender's Blackbody node."""
-    rgb = blackbody_xyz(kelvin) @ _tables()[2]
+def blackbody_rgb(kelvin, clip_negative=False, working_space="Linear Rec.709"):
+    """Linear RGB of a blackbody at ``kelvin`` (scalar or array), luminance 1, in one of
+    Blender's working spaces (default Rec.709, Blender's own): float64 (..., 3). ValueError
+    names the first non-finite or non-positive temperature. ``clip_negative`` clamps
+    out-of-gamut channels to 0, as Blender's Blackbody node."""
+    matrix = _tables()[2] if working_space == "Linear Rec.709" else xyz_to_rgb_matrix(
+        working_space)
+    rgb = blackbody_xyz(kelvin) @ matrix
     return np.maximum(rgb, 0.0) if clip_negative else rgb
 
 

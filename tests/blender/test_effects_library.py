@@ -257,3 +257,19 @@ def test_create_matching_material_renders_a_preset_the_same_in_cycles(addon, use
     ratio = float(ours[..., :3].mean() / max(cycles[..., :3].mean(), 1e-9))
     print(f"{preset_id}: RMSE {error:.2e}, brightness ours/Cycles {ratio:.3f}")
     assert error < 2e-2 and abs(ratio - 1.0) < 0.1
+
+
+def test_blackbody_ramps_are_written_in_the_files_working_space(addon, monkeypatch):
+    """A file whose working space is ACEScg gets ACEScg blackbody colours in preset ramps and
+    in a fire's default emission ramp (core.blackbody's conversion, to 1e-9)."""
+    import numpy as np
+    from preintegrated_volumes.blender import presets, ramp
+    from preintegrated_volumes.core.blackbody import blackbody_rgb
+    monkeypatch.setattr(ramp, "working_space", lambda: "ACEScg")
+    monkeypatch.setattr(presets, "working_space", lambda: "ACEScg")
+    _positions, rgba = presets.blackbody_stops([1500.0, 3000.0], "physical")
+    expected = blackbody_rgb(3000.0, clip_negative=True, working_space="ACEScg")
+    expected = expected * ramp.BLACKBODY_SIGMA * 3000.0 ** 4
+    np.testing.assert_allclose(rgba[-1][:3], expected, rtol=1e-9)
+    np.testing.assert_allclose(ramp.blackbody_emission(3000.0), expected, rtol=1e-9)
+    assert ramp.working_space() == "ACEScg"

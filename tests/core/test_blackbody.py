@@ -100,3 +100,23 @@ def test_a_1024_entry_ramp_is_fast():
     start = time.perf_counter()
     blackbody_ramp(800.0, 12000.0, 1024)
     assert time.perf_counter() - start < 0.1
+
+
+def test_blackbody_colours_in_another_working_space_are_the_same_light():
+    """Rec.2020 and ACEScg blackbody colours are the Rec.709 ones converted by the spaces'
+    own matrices (no chromatic adaptation: the same XYZ, so the same luminance), to 1e-9."""
+    import numpy as np
+    from preintegrated_volumes.core.blackbody import (blackbody_rgb, blackbody_xyz,
+                                                      xyz_to_rgb_matrix)
+    kelvin = np.array([1200.0, 2500.0, 6500.0, 11000.0])
+    rec709 = blackbody_rgb(kelvin)
+    back_to_xyz = rec709 @ np.linalg.inv(xyz_to_rgb_matrix("Linear Rec.709"))
+    np.testing.assert_allclose(back_to_xyz, blackbody_xyz(kelvin), atol=1e-9)
+    for space in ("Linear Rec.2020", "ACEScg"):
+        other = blackbody_rgb(kelvin, working_space=space)
+        np.testing.assert_allclose(other, blackbody_xyz(kelvin) @ xyz_to_rgb_matrix(space),
+                                   atol=1e-12)
+        assert not np.allclose(other, rec709, atol=1e-3)
+    import pytest
+    with pytest.raises(ValueError, match="working space"):
+        blackbody_rgb(2000.0, working_space="sRGB")
