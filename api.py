@@ -146,6 +146,16 @@ def apply_preset(obj, preset_id, overrides=None):
     preset = presets.with_overrides(preset, overrides, f"{path} with overrides")
     target = obj if isinstance(obj, bpy.types.Object) else next(
         o for o in bpy.data.objects if o.data == owner)
+    emission = preset["look"]["emission"]
+    if emission is not None and isinstance(owner, bpy.types.Volume) and owner.filepath:
+        from .blender import vdb
+        from .blender.volume_source import frame_file
+        path = frame_file(target)
+        names = ([name for name, _type in vdb.list_grids(path)]
+                 if path and os.path.exists(path) else None)
+        if names is not None and emission["grid"] not in names:
+            raise ValueError(f"{owner.name} has no {emission['grid']!r} grid for preset "
+                             f"{preset_id!r}'s emission field (its grids: {names})")
     presets.apply(owner, target, preset)
     return owner
 

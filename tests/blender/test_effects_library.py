@@ -273,3 +273,30 @@ def test_blackbody_ramps_are_written_in_the_files_working_space(addon, monkeypat
     np.testing.assert_allclose(rgba[-1][:3], expected, rtol=1e-9)
     np.testing.assert_allclose(ramp.blackbody_emission(3000.0), expected, rtol=1e-9)
     assert ramp.working_space() == "ACEScg"
+
+
+def test_a_preset_gives_an_imported_fire_its_look_with_ranges_fitted_to_its_grids(addon,
+                                                                                  user_presets):
+    """The real Mantaflow cache imported as a Volume, then the campfire preset: its density
+    keeps the imported range, the flame grid becomes the emission field with the range read
+    from the data (not the generator's 0-1), and it glows where the flame is; a preset whose
+    emission grid the file lacks is refused and changes nothing."""
+    from pathlib import Path
+    from preintegrated_volumes import api
+    cache = Path(__file__).parents[1] / "data" / "mantaflow_fire_r40"
+    frame = sorted((cache / "data").glob("fluid_data_*.vdb"))[-1]
+    assert bpy.ops.piv.import_volume(filepath=str(frame)) == {"FINISHED"}
+    obj = bpy.context.view_layer.objects.active
+    piv = obj.data.piv
+    density_range = (piv.value_min, piv.value_max)
+    api.apply_preset(obj, "fire.campfire")
+    assert (piv.value_min, piv.value_max) == density_range
+    assert piv.emission_grid == "flame" and piv.preset_id == "fire.campfire"
+    assert 0.0 <= piv.emission_value_min < piv.emission_value_max
+    assert piv.emission_value_max != pytest.approx(1.0)       # fitted to the flame grid
+    rh.place_camera((0.0, -12.0, 1.0), target=(0.0, 0.0, 1.0), ortho_scale=6.0)
+    pixels, _camera = rh.render(32, 32)
+    assert pixels[..., 0].max() > 0.05                       # it glows
+    with pytest.raises(ValueError, match="no 'glow' grid"):
+        api.apply_preset(obj, "fire.candle", overrides={"look": {"emission": {"grid": "glow"}}})
+    assert piv.preset_id == "fire.campfire" and piv.emission_grid == "flame"
