@@ -209,6 +209,7 @@ def bake_effect(obj, frame_start=None, frame_end=None):
     first = presets.bake_effect(owner, cache_directory(), f"{stem}_{uuid.uuid4().hex[:6]}",
                                 start, end, scene)
     owner.filepath = link_path(first)
+    owner.piv.effect_live = False              # the baked frames play
     owner.is_sequence = True
     owner.frame_start, owner.frame_duration = start, end - start + 1
     owner.frame_offset, owner.sequence_mode = 0, "REPEAT"

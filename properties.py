@@ -266,6 +266,11 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     preset_id: StringProperty(
         name="Preset", default="",
         description="The effect preset this volume's look came from (empty: none)")
+    effect_live: BoolProperty(
+        name="Regenerate Each Frame", default=False, update=_tag_redraw,
+        description="Play the procedural effect by regenerating it for every frame (no "
+                    "files; the extension's renders only). Off: the VDB files play (Bake "
+                    "Effect Animation writes a sequence Cycles and EEVEE render too)")
     effect_generator: StringProperty(
         name="Effect Generator", default="", options={"HIDDEN"},
         description="The procedural effect this volume was generated from (JSON: generator, "

@@ -304,6 +304,9 @@ def load_object_data(obj, depsgraph=None):
     """:class:`VolumeData` of a drawable object for the current frame, or None when it has
     nothing to draw this frame."""
     original = getattr(obj, "original", obj)
+    if (original.type == "VOLUME" and original.data.piv.effect_live
+            and original.data.piv.effect_generator):
+        return live_effect_data(original.data, depsgraph)
     path = frame_file(original, depsgraph)
     if path is None:
         return None
@@ -311,6 +314,40 @@ def load_object_data(obj, depsgraph=None):
         return load_volume_data(original.data, path)
     return load_volume_data(original.data, path, domain_bounds(original),
                             " (bake the domain, or check its cache folder)")
+
+
+def live_effect_data(owner, depsgraph=None):
+    """A generated effect regenerated for the current frame (``piv.effect_live``): its
+    generator (``piv.effect_generator``) at time frame / fps, in the same centred 2-unit box
+    its VDB files have, with no file read or written."""
+    import json
+    from ..core.effects import generate
+    settings = owner.piv
+    scene = depsgraph.scene if depsgraph is not None else bpy.context.scene
+    frame = scene.frame_current
+    time = frame / (scene.render.fps / scene.render.fps_base)
+    emission = _emission_settings(settings)
+    limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
+    key = ("live effect", settings.effect_generator, time, float(settings.value_min),
+           float(settings.value_max), limit, emission)
+    data = _cache.get(owner.name_full)
+    if data is not None and data.key == key:
+        return data
+    spec = json.loads(settings.effect_generator)
+    grids = generate(spec["name"], spec["voxels"], time, spec["seed"], spec["parameters"])
+    n = spec["voxels"]
+    matrix = np.eye(4)
+    matrix[:3, :3] *= 2.0 / n
+    matrix[:3, 3] = 1.0 / n - 1.0              # voxel centres as the effect's VDB places them
+    flame = None
+    if emission is not None:
+        if emission[0] not in grids:
+            raise MissingVolumeData(f"{owner.name}: the effect has no {emission[0]!r} grid")
+        flame = grids[emission[0]].copy()
+    data = _volume_data(grids["density"].copy(), (0, 0, 0), matrix, settings, key, limit,
+                        owner.name, flame)
+    _cache[owner.name_full] = data
+    return data
 
 
 def reduce_edge_limit(owner, shape):

@@ -140,6 +140,7 @@ def _draw_preset_row(layout, volume):
     row.operator("piv.preset_save", text="", icon="ADD")
     row.menu("PIV_MT_presets", text="", icon="COLLAPSEMENU")
     if piv.effect_generator:
+        layout.prop(piv, "effect_live")
         row = layout.row(align=True)
         row.operator("piv.effect_bake", icon="RENDER_ANIMATION")
         row.operator("piv.flipbook_render", icon="IMAGE_DATA")

@@ -300,3 +300,26 @@ def test_a_preset_gives_an_imported_fire_its_look_with_ranges_fitted_to_its_grid
     with pytest.raises(ValueError, match="no 'glow' grid"):
         api.apply_preset(obj, "fire.candle", overrides={"look": {"emission": {"grid": "glow"}}})
     assert piv.preset_id == "fire.campfire" and piv.emission_grid == "flame"
+
+
+def test_an_effect_regenerated_each_frame_plays_what_its_baked_sequence_plays(addon,
+                                                                             user_presets):
+    """Regenerate Each Frame draws the generator at the frame's time with no file: frames
+    differ, and each equals the baked sequence's frame (bound 1e-4: the files hold only the
+    active voxels' box, the same voxels)."""
+    from preintegrated_volumes import api
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 3
+    obj = api.add_effect("fire.torch", resolution="low")
+    rh.place_camera((0.0, -4.2, 0.5), target=(0.0, 0.0, 0.0), lens=50.0)
+    api.bake_effect(obj)
+    baked = {}
+    for frame in (1, 3):
+        scene.frame_set(frame)
+        baked[frame] = rh.render(24, 24)[0]
+    obj.data.piv.effect_live = True
+    for frame in (1, 3):
+        scene.frame_set(frame)
+        live = rh.render(24, 24)[0]
+        assert np.abs(live - baked[frame]).max() < 1e-4, frame
+    assert np.abs(baked[1] - baked[3]).max() > 1e-3

@@ -18,6 +18,7 @@ def test_snapshot_reads_every_drawing_setting(addon):
     not_drawing = {"enabled", "grid_name", "value_min", "value_max", "ramp_tree", "ramp_source",
                    "ramp_material", "table_image", "iso_table_image", "emission_table_image",
                    "preset_id", "preset_version", "preset_digest", "effect_generator",
+                   "effect_live",
                    "last_bake_ms",
                    "extinction", "colour_model",      # in the transfer function's digest
                    # the emission field's data and transfer function (its table's digest)
