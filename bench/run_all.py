@@ -68,6 +68,8 @@ BENCHMARKS = (
      "overlapping volumes and two-field fire: frame time against each alone"),
     ("lit", "bench_lit.py", ("lit.json", "lit.md", "lit_vs_cycles.png"),
      "lit smoke beside Cycles (single scattering, one sun), and what lighting costs"),
+    ("effects", "bench_effects.py", ("effects.json", "effects.md"),
+     "procedural effects: a frame of each generator at 64^3 and 128^3"),
     ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),
      "frame time against the number of isosurfaces"),
     ("memory", "bench_memory.py", ("memory.json",),

@@ -179,3 +179,41 @@ def test_asset_tracer_lists_what_the_render_needs(tmp_path, addon):
     assert packed.returncode == 0, packed.stderr[-2000:]
     assert (tmp_path / "pack" / "piv_volumes" / os.path.basename(fog.data.filepath)).exists()
     assert not (tmp_path / "pack" / "cache" / "fluid_data_0002.vdb").exists()
+
+
+EFFECT_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
+    from bl_ext.user_default.preintegrated_volumes import api
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    scene = bpy.context.scene
+    bpy.ops.wm.save_as_mainfile(filepath=BLEND)
+    scene.frame_start, scene.frame_end = 1, 3
+    fire = api.add_effect("fire.torch", resolution="low")
+    api.bake_effect(fire)
+    rh.place_camera((0.0, -4.2, 0.5), target=(0.0, 0.0, 0.0), lens=50.0)
+    rh.png_output(scene, 32, "//frames/frame_####")
+    bpy.ops.wm.save_mainfile()
+    print("FILE", fire.data.filepath)
+""")
+
+
+def test_a_baked_effect_renders_its_motion_on_a_farm(built_extension, tmp_path):
+    """The artist adds a torch effect, bakes it over frames 1-3 and saves; the project folder
+    is copied to a farm with a fresh user directory, where `blender -b scene.blend -a` (its
+    Python equivalent) renders three frames that differ: the motion travelled with the
+    baked sequence beside the .blend."""
+    project = tmp_path / "project"
+    project.mkdir()
+    made = run_blender_python(EFFECT_SCENE.replace("BLEND", repr(str(project / "scene.blend"))),
+                              _fresh_user(tmp_path, "artist", built_extension))
+    assert re.search(r"FILE //piv_volumes/\S+_0001\.vdb", made.stdout), made.stdout[-1500:]
+    farm = tmp_path / "farm" / "shot"
+    shutil.copytree(project, farm)
+    shutil.rmtree(project)
+    run_blender_python(_render_script(farm / "scene.blend", (1, 3)).replace(
+        'table = bpy.data.images["PIV Table fluid_data"]\n', "").replace(
+        'print("TABLE", float(np.array(table.pixels[:]).sum()))\n', ""),
+        _fresh_user(tmp_path, "worker", built_extension))
+    frames = [_png(farm / "frames" / f"frame_{n:04d}.png") for n in (1, 2, 3)]
+    assert all(frame[..., :3].max() > 0.05 for frame in frames)
+    assert np.abs(frames[0] - frames[2]).max() > 2 / 255
