@@ -22,7 +22,6 @@ leaf keep their value.
 
 from __future__ import annotations
 
-import math
 import os
 import struct
 import uuid
