@@ -116,7 +116,8 @@ def cone_flame(n, time=0.0, seed=0, height=1.6, width=0.35, flicker=0.3, speed=1
     flame = flame * (1.0 - 0.5 * h)
     density = 0.4 * flame
     if smoke > 0.0:
-        plume = _smoothstep(width * (0.8 + 1.2 * h), 0.0, radial) * _smoothstep(0.6, 1.0, h)
+        plume = _smoothstep(width * (0.8 + 1.2 * h) * (1.0 + 0.35 * noise), 0.0, radial)
+        plume *= _smoothstep(0.6, 1.0, h) * _smoothstep(1.0, 0.45, Z)   # thins out on top
         density = np.maximum(density, smoke * plume * (0.6 + 0.4 * noise))
     return {"density": _unit(density), "flame": _unit(flame)}
 
