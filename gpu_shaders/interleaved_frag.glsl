@@ -116,8 +116,23 @@ void solo_runs()
 /* One cut of the ray where volumes overlap: from the earliest point not yet integrated
  * to the nearest end of a segment that holds it or the nearest entry of a volume not yet
  * entered; every volume inside integrates its part, and the parts are combined. */
+void refill_all()
+{
+  march_refill_s0();
+#if SLOTS > 1
+  march_refill_s1();
+#endif
+#if SLOTS > 2
+  march_refill_s2();
+#endif
+#if SLOTS > 3
+  march_refill_s3();
+#endif
+}
+
 void shared_cut()
 {
+  /* every march was refilled at the top of the loop turn (solo runs refill their own) */
   float f0 = march_front_s0();
   float t = f0;
 #if SLOTS > 1
@@ -200,6 +215,7 @@ void main()
   }
   result = vec4(0.0);
   while (marching()) {
+    refill_all();
     solo_runs();
     if (marching()) {
       shared_cut();

@@ -49,6 +49,7 @@ struct RayMarch {
   bool on_planes;
   int segments_left; /* segments not yet begun */
   bool done;
+  bool refill;        /* the next segment's samples are still to be fetched */
   float t_front;
   vec3 p_front;
   float s_front;
@@ -96,7 +97,7 @@ void begin_segment(float t_back)
 }
 
 /* The piece is integrated: its back becomes the front of the next one. */
-void next_piece()
+void next_piece_deferred()
 {
   march.t_front = march.t_back;
   march.p_front = march.p_back;
@@ -116,10 +117,30 @@ void next_piece()
     march.done = true;
     return;
   }
-  begin_segment(march.t_front + (march.on_planes ? next_plane_distance(march_ray, march.t_front,
-                                                                        march.q_origin,
-                                                                        march.q_rate)
-                                                  : params.segment_length));
+  march.refill = true; /* the next segment's samples are fetched by march_refill */
+}
+
+/* Fetch the next segment's samples where a piece ended on a segment's end. The interleaved
+ * pass calls this once per volume per loop turn rather than inside every part: a SIMD
+ * rasteriser runs an `if`'s body wherever any lane takes it, so fetches inside the parts
+ * would be paid twice a turn. */
+void march_refill()
+{
+  if (march.refill) {
+    march.refill = false;
+    begin_segment(march.t_front + (march.on_planes ? next_plane_distance(march_ray,
+                                                                          march.t_front,
+                                                                          march.q_origin,
+                                                                          march.q_rate)
+                                                    : params.segment_length));
+  }
+}
+
+/* The piece is integrated: its back becomes the front of the next one (samples fetched). */
+void next_piece()
+{
+  next_piece_deferred();
+  march_refill();
 }
 
 /* Start at the box entry (jittered or on the first voxel plane); false when the pixel's ray
@@ -131,6 +152,7 @@ bool march_begin()
   vec2 interval = box_interval(ray);
   march.t_end = min(interval.y, scene_distance(ray));
   march.done = true;
+  march.refill = false;
   if (interval.x >= march.t_end) {
     return false;
   }
@@ -180,7 +202,7 @@ vec4 piece_part(float t)
                                 t_to - march.t_front, march.g_front, g);
   if (whole) {
     march.g_back = g;
-    next_piece();
+    next_piece_deferred();
   }
   else {
     march.t_front = t;
@@ -214,7 +236,9 @@ vec4 march_segment()
   next_piece();
   return front + (1.0 - front.a) * back;
 #else
-  return piece_part(march.t_back);
+  vec4 piece = piece_part(march.t_back);
+  march_refill();
+  return piece;
 #endif
 }
 
