@@ -312,3 +312,33 @@ def test_a_mesh_inside_overlapping_volumes_stops_every_ray_there(addon, techniqu
     assert error < 4e-3 and error < 1.2 * error_alone + 5e-4
     assert metrics.rmse(pixels[..., :3], uncut[..., :3]) > 20 * error
     np.testing.assert_allclose(pixels[..., 3], 1.0, atol=1e-5)   # the plane is opaque
+
+
+def test_the_viewport_interleaves_overlapping_volumes_as_the_final_render_does(addon,
+                                                                              gpu_run):
+    """The 3D viewport's draw handler goes through the same grouping: once the exact tables
+    are baked, its picture of a ball inside fog equals the final render (1e-5)."""
+    from mathutils import Matrix
+    from preintegrated_volumes.core.table_cache import baker
+    from preintegrated_volumes.renderer import viewport
+    from preintegrated_volumes.renderer.offscreen import render_to_array
+    from preintegrated_volumes.renderer.scene_draw import FrameStats
+    ball, fog = _ball_in_fog((0.0, 0.0, 0.1), (0.0, 0.0, 0.0))
+    rh.place_camera((2.2, -2.6, 1.6), lens=40.0)
+    rendered, camera = rh.render(24, 24)
+
+    def draw_interactive():
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+
+        def draw(targets):
+            with targets.opaque.bind():
+                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
+                                   Matrix(camera.projection_matrix.tolist()), 24, 24)
+        return render_to_array(24, 24, draw)
+
+    gpu_run(draw_interactive)
+    assert baker.wait_idle(30.0)
+    image = gpu_run(draw_interactive)
+    assert FrameStats.whole_object == ()
+    np.testing.assert_allclose(image, rendered, atol=1e-5)
+    viewport.stop_watching_baker()
