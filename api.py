@@ -224,7 +224,7 @@ def render_flipbook(obj=None, frames=None, columns=None, filepath=None, file_for
     resolution). ``obj``: the effect to show alone (None: every visible volume). Returns the
     sidecar's data."""
     import json
-    from .operators.flipbook import render_sheet
+    from .blender.flipbook import render_sheet
     scene = bpy.context.scene
     frames = list(range(scene.frame_start, scene.frame_end + 1) if frames is None else frames)
     if not frames:

@@ -151,3 +151,22 @@ def write_rgba_exr(path, rgba):
         exr_file.write(os.fspath(path))
     return path
 
+
+def read_rgba_exr(path):
+    """An EXR's RGBA channels as float32 (H, W, 4), top row first (A = 1 where absent)."""
+    openexr = _openexr()
+    with openexr.File(os.fspath(path)) as exr_file:
+        channels = exr_file.channels()
+        if "RGBA" in channels:
+            return np.array(channels["RGBA"].pixels, dtype=np.float32)
+        if "RGB" in channels:
+            rgb = np.array(channels["RGB"].pixels, dtype=np.float32)
+            return np.concatenate([rgb, np.ones(rgb.shape[:2] + (1,), np.float32)], axis=-1)
+        planes = [np.asarray(channels[c].pixels, dtype=np.float32) if c in channels else None
+                  for c in "RGBA"]
+        if any(p is None for p in planes[:3]):
+            raise ValueError(f"{path}: no RGB(A) channels (found {sorted(channels)})")
+        if planes[3] is None:
+            planes[3] = np.ones_like(planes[0])
+        return np.stack(planes, axis=-1)
+

@@ -1,13 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Flipbooks for game engines: frames of the scene rendered by PIV_RENDER tiled into one
-sprite sheet (docs/design.md §11)."""
+sprite sheet (docs/design.md §11). Each frame is taken from Blender's Render Result (saved
+as a 32-bit EXR and read back), so this needs nothing of the renderer but the engine's
+name."""
 
 import os
+import tempfile
 
 import numpy as np
 import bpy
-
-from ..renderer.engine import LastRender
 
 
 def tile_layout(count, columns):
@@ -60,6 +61,23 @@ def write_sheet(filepath, rgba, file_format):
         raise OSError(f"{filepath}: {buffer.geterror()}")
 
 
+def render_result_pixels(scene, path):
+    """The last render (H, W, 4) float32, row 0 at the bottom, premultiplied linear: the
+    Render Result saved as a 32-bit float EXR and read back through OpenEXR."""
+    settings = scene.render.image_settings
+    saved = (settings.file_format, settings.color_depth, settings.color_mode)
+    settings.file_format, settings.color_depth, settings.color_mode = "OPEN_EXR", "32", "RGBA"
+    try:
+        result = bpy.data.images.get("Render Result")
+        if result is None:
+            raise RuntimeError("nothing was rendered")
+        result.save_render(path, scene=scene)
+    finally:
+        settings.file_format, settings.color_depth, settings.color_mode = saved
+    from ..core.exr import read_rgba_exr
+    return read_rgba_exr(path)[::-1].astype(np.float32)
+
+
 def render_sheet(scene, frames, columns, filepath, file_format="PNG"):
     """Render ``frames`` with PIV_RENDER at the scene's resolution into a sheet at
     ``filepath`` (premultiplied RGBA, see :func:`write_sheet`); returns the sidecar's data
@@ -68,13 +86,11 @@ def render_sheet(scene, frames, columns, filepath, file_format="PNG"):
     scene.render.engine = "PIV_RENDER"
     tiles = []
     try:
-        for frame in frames:
-            scene.frame_set(frame)
-            LastRender.pixels = None
-            bpy.ops.render.render()
-            if LastRender.pixels is None:
-                raise RuntimeError(f"frame {frame} did not render")
-            tiles.append(np.array(LastRender.pixels, dtype=np.float32))
+        with tempfile.TemporaryDirectory() as folder:
+            for frame in frames:
+                scene.frame_set(frame)
+                bpy.ops.render.render()
+                tiles.append(render_result_pixels(scene, os.path.join(folder, "frame.exr")))
     finally:
         scene.render.engine = engine
         scene.frame_set(current)
