@@ -319,14 +319,29 @@ classes = (PIV_Isosurface, PIV_VolumeSettings, PIV_Preferences)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 
+OVERLAP_ITEMS = (
+    ("EXACT", "Exact", "Cut the ray where any overlapping volume's segment begins or ends and "
+                       "add their optical depths (exact for homogeneous media; about 2.4x "
+                       "the volumes' cost where they overlap under a software rasteriser)"),
+    ("FAST", "Fast", "Composite whole segments in the order of their midpoints (exact "
+                     "opacity, a small colour error where dense volumes overlap; about "
+                     "the sum of the volumes' costs)"),
+)
+
+
 def register():
     _register_classes()
     # Volumes, and the meshes of fluid gas domains (drawn from their cache).
     bpy.types.Volume.piv = PointerProperty(type=PIV_VolumeSettings)
     bpy.types.Mesh.piv = PointerProperty(type=PIV_VolumeSettings)
+    bpy.types.Scene.piv_overlap = EnumProperty(
+        name="Overlapping Volumes", items=OVERLAP_ITEMS, default="EXACT",
+        update=_tag_redraw,
+        description="How the ray caster integrates volumes that overlap along a ray")
 
 
 def unregister():
+    del bpy.types.Scene.piv_overlap
     del bpy.types.Mesh.piv
     del bpy.types.Volume.piv
     _unregister_classes()

@@ -97,9 +97,11 @@ def build_scene(n):
 
 CASES = {
     "ball": ("ball",), "fog": ("fog",), "ball + fog": ("ball", "fog"),
+    "ball + fog, Fast overlap": ("ball", "fog"),
     "fire, one volume with an emission field": ("fire",),
     "smoke + flame, two volumes": ("smoke", "flame"),
 }
+FAST = "ball + fog, Fast overlap"    # the scene's Overlapping Volumes: Fast
 
 
 def measure(objects, technique, args, log):
@@ -110,27 +112,29 @@ def measure(objects, technique, args, log):
     from preintegrated_volumes.renderer.scene_draw import FrameStats
     cases = {name: members for name, members in CASES.items()
              if technique == "RAYCAST" or name in ("ball", "fog", "ball + fog")}
+    scene = bpy.context.scene
     for obj in objects.values():
         obj.data.piv.technique = technique
 
-    def show(members):
+    def show(case):
+        scene.piv_overlap = "FAST" if case == FAST else "EXACT"
         for name, obj in objects.items():
-            obj.hide_render = name not in members
+            obj.hide_render = name not in cases[case]
         bpy.context.view_layer.update()
 
     times = {name: [] for name in cases}
     size = args.resolution
-    for members in cases.values():
-        show(members)
+    for name in cases:
+        show(name)
         rh.render(size, size)
     for _ in range(args.rounds):
-        for name, members in cases.items():
-            show(members)
+        for name in cases:
+            show(name)
             rh.render(size, size)
             times[name].append(LastRender.frame_ms)
     rows, images = [], {}
     for name, members in cases.items():
-        show(members)
+        show(name)
         images[name], camera = rh.render(args.error_resolution, args.error_resolution)
         assert FrameStats.whole_object == (), FrameStats.warnings
         reference = rh.reference_scene([objects[m] for m in members], camera)
@@ -140,8 +144,10 @@ def measure(objects, technique, args, log):
         log(f"  {technique:<10} {name:<42} {rows[-1]['frame_ms']:7.1f} ms  "
             f"RMSE {rows[-1]['rmse']:.2e}")
     by_case = {row["case"]: row for row in rows}
-    ratios = {"overlap / sum of each alone": by_case["ball + fog"]["frame_ms"]
-              / (by_case["ball"]["frame_ms"] + by_case["fog"]["frame_ms"])}
+    alone = by_case["ball"]["frame_ms"] + by_case["fog"]["frame_ms"]
+    ratios = {"overlap / sum of each alone": by_case["ball + fog"]["frame_ms"] / alone}
+    if FAST in by_case:
+        ratios["Fast overlap / sum of each alone"] = by_case[FAST]["frame_ms"] / alone
     if technique == "RAYCAST":
         one, two = ("fire, one volume with an emission field", "smoke + flame, two volumes")
         ratios["two-field volume / two volumes"] = (by_case[one]["frame_ms"]

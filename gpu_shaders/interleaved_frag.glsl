@@ -11,6 +11,31 @@
 
 #define MARCH_DONE 1e29 /* march_front's INFINITE_DISTANCE (rays.glsl) is 1e30 */
 
+/* ORDERED (the scene's Overlapping Volumes: Fast): no cuts; the volume whose next segment
+ * has the nearest midpoint is integrated, its whole segment composited over the others'
+ * (exact opacity, a colour error second order in the segments' opacities, docs/design.md
+ * §5), at about the sum of the volumes' costs. Otherwise a volume runs alone only while its
+ * next segment ends before any other volume begins, and overlaps are cut (shared_cut). */
+#if ORDERED
+#  define OWN_KEY_s0 march_mid_s0()
+#  define OTHER_KEY_s0 march_mid_s0()
+#  define OWN_KEY_s1 march_mid_s1()
+#  define OTHER_KEY_s1 march_mid_s1()
+#  define OWN_KEY_s2 march_mid_s2()
+#  define OTHER_KEY_s2 march_mid_s2()
+#  define OWN_KEY_s3 march_mid_s3()
+#  define OTHER_KEY_s3 march_mid_s3()
+#else
+#  define OWN_KEY_s0 march_back_s0()
+#  define OTHER_KEY_s0 march_front_s0()
+#  define OWN_KEY_s1 march_back_s1()
+#  define OTHER_KEY_s1 march_front_s1()
+#  define OWN_KEY_s2 march_back_s2()
+#  define OTHER_KEY_s2 march_front_s2()
+#  define OWN_KEY_s3 march_back_s3()
+#  define OTHER_KEY_s3 march_front_s3()
+#endif
+
 /* Each slot is written out: no dispatch on a slot index (a switch in a loop made llvmpipe
  * run every slot's integration under a mask, 9x the sum of the volumes alone). Where volumes
  * do not overlap along the ray, each runs alone (solo_runs); only where their segments
@@ -44,15 +69,15 @@ void solo_runs()
   {
     float others = MARCH_DONE;
 #if SLOTS > 1
-    others = min(others, march_front_s1());
+    others = min(others, OTHER_KEY_s1);
 #endif
 #if SLOTS > 2
-    others = min(others, march_front_s2());
+    others = min(others, OTHER_KEY_s2);
 #endif
 #if SLOTS > 3
-    others = min(others, march_front_s3());
+    others = min(others, OTHER_KEY_s3);
 #endif
-    while (march_front_s0() < MARCH_DONE && march_back_s0() <= others &&
+    while (march_front_s0() < MARCH_DONE && OWN_KEY_s0 <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s0();
     }
@@ -61,15 +86,15 @@ void solo_runs()
   {
     float others = MARCH_DONE;
 #if SLOTS > 0
-    others = min(others, march_front_s0());
+    others = min(others, OTHER_KEY_s0);
 #endif
 #if SLOTS > 2
-    others = min(others, march_front_s2());
+    others = min(others, OTHER_KEY_s2);
 #endif
 #if SLOTS > 3
-    others = min(others, march_front_s3());
+    others = min(others, OTHER_KEY_s3);
 #endif
-    while (march_front_s1() < MARCH_DONE && march_back_s1() <= others &&
+    while (march_front_s1() < MARCH_DONE && OWN_KEY_s1 <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s1();
     }
@@ -79,15 +104,15 @@ void solo_runs()
   {
     float others = MARCH_DONE;
 #if SLOTS > 0
-    others = min(others, march_front_s0());
+    others = min(others, OTHER_KEY_s0);
 #endif
 #if SLOTS > 1
-    others = min(others, march_front_s1());
+    others = min(others, OTHER_KEY_s1);
 #endif
 #if SLOTS > 3
-    others = min(others, march_front_s3());
+    others = min(others, OTHER_KEY_s3);
 #endif
-    while (march_front_s2() < MARCH_DONE && march_back_s2() <= others &&
+    while (march_front_s2() < MARCH_DONE && OWN_KEY_s2 <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s2();
     }
@@ -97,15 +122,15 @@ void solo_runs()
   {
     float others = MARCH_DONE;
 #if SLOTS > 0
-    others = min(others, march_front_s0());
+    others = min(others, OTHER_KEY_s0);
 #endif
 #if SLOTS > 1
-    others = min(others, march_front_s1());
+    others = min(others, OTHER_KEY_s1);
 #endif
 #if SLOTS > 2
-    others = min(others, march_front_s2());
+    others = min(others, OTHER_KEY_s2);
 #endif
-    while (march_front_s3() < MARCH_DONE && march_back_s3() <= others &&
+    while (march_front_s3() < MARCH_DONE && OWN_KEY_s3 <= others &&
            result.a < params_s0.early_termination_alpha) {
       result += (1.0 - result.a) * march_segment_s3();
     }
@@ -217,9 +242,11 @@ void main()
   while (marching()) {
     refill_all();
     solo_runs();
+#if !ORDERED
     if (marching()) {
       shared_cut();
     }
+#endif
   }
   out_colour = result;
 }

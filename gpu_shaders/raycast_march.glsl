@@ -253,6 +253,13 @@ float march_back()
 #endif
 }
 
+/* The midpoint of the current segment (the ordered interleaving's key); INFINITE_DISTANCE
+ * once the march is done. */
+float march_mid()
+{
+  return march.done ? INFINITE_DISTANCE : 0.5 * (march.t_front + march_back());
+}
+
 /* The part of the current segment from its front to `t` (<= march_back()), premultiplied,
  * both halves where it crosses the midpoint; the march moves to `t`, or to the next segment
  * at its end. */

@@ -320,9 +320,11 @@ class InterleavedVariant:
     (:func:`slot_suffix`), so two volumes of different classifications, shading or fields
     march side by side."""
     slots: tuple
+    ordered: bool = False   # the fast mode: whole segments in midpoint order, no cuts
 
     def __post_init__(self):
         object.__setattr__(self, "slots", tuple(self.slots))
+        object.__setattr__(self, "ordered", bool(self.ordered))
         if not 2 <= len(self.slots) <= MAX_INTERLEAVED:
             raise ValueError(f"the interleaved pass takes 2 to {MAX_INTERLEAVED} volumes, "
                              f"got {len(self.slots)}")
@@ -343,7 +345,7 @@ class InterleavedVariant:
 
     @property
     def cache_key(self):
-        return ("interleaved",) + tuple(v.cache_key for v in self.slots)
+        return ("interleaved", self.ordered) + tuple(v.cache_key for v in self.slots)
 
     def samplers(self):
         """Every binding of the pass: the scene depth at 0, then each volume's textures."""
@@ -358,7 +360,8 @@ class InterleavedVariant:
         return tuple(bound)
 
     def defines(self):
-        defines = {**enum_defines(), "SLOTS": str(len(self.slots))}
+        defines = {**enum_defines(), "SLOTS": str(len(self.slots)),
+                   "ORDERED": str(int(self.ordered))}
         for index, variant in enumerate(self.slots):
             defines.update({name + slot_suffix(index): value
                             for name, value in variant.feature_defines().items()})

@@ -160,7 +160,7 @@ def interleaving(group):
     return "whole_object", "they use different techniques; give them one technique"
 
 
-def _draw_group(group, camera, scene_depth, warnings):
+def _draw_group(group, camera, scene_depth, warnings, ordered=False):
     """Draw one group of overlapping volumes (farthest first within the group when it
     cannot interleave); returns the names drawn whole-object."""
     how, reason = interleaving(group)
@@ -169,7 +169,7 @@ def _draw_group(group, camera, scene_depth, warnings):
                                 scene_depth)
     elif how == "raycast":
         volume_draw.draw_interleaved([(m.textures, m.settings, m.matrix) for m in group],
-                                     camera, scene_depth)
+                                     camera, scene_depth, ordered)
     elif how == "view_slabs":
         spacing = render_plan.shared_slab_spacing(
             [m.matrix for m in group], [m.data.voxel_size for m in group],
@@ -231,7 +231,8 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     whole_object = []
     for group in render_plan.overlap_groups([member.bounds() for member in prepared]):
         whole_object += _draw_group([prepared[i] for i in group], camera, scene_depth,
-                                    warnings)
+                                    warnings, getattr(depsgraph.scene, "piv_overlap",
+                                                      "EXACT") == "FAST")
     FrameStats.whole_object = tuple(whole_object)
     FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
     FrameStats.warnings = tuple(missing + warnings)

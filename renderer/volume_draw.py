@@ -150,18 +150,19 @@ def draw_volume(textures, settings, camera, object_matrix, scene_depth, plan=Non
             batch.draw(shader)
 
 
-def interleaved_variant(members):
-    """The InterleavedVariant of ``members`` [(textures, settings, matrix)], all ray-cast."""
+def interleaved_variant(members, ordered=False):
+    """The InterleavedVariant of ``members`` [(textures, settings, matrix)], all ray-cast;
+    ``ordered``: the fast mode (whole segments in midpoint order)."""
     return variants.InterleavedVariant(tuple(
         variants.VolumeVariant.of(settings, textures.plan)
-        for textures, settings, _matrix in members))
+        for textures, settings, _matrix in members), ordered)
 
 
-def draw_interleaved(members, camera, scene_depth):
+def draw_interleaved(members, camera, scene_depth, ordered=False):
     """Draw overlapping ray-cast volumes in one pass, segment by segment in one depth order
     (``gpu_shaders/interleaved_frag.glsl``). ``members``: [(textures, settings, object
     matrix)], 2 to variants.MAX_INTERLEAVED of them (see :func:`interleaved_variant`)."""
-    variant = interleaved_variant(members)
+    variant = interleaved_variant(members, ordered)
     shader = gpu_shaders.interleaved_shader(variant)
     blocks = [_uniform_block(textures, settings, camera, matrix, textures.plan, slot)
               for (textures, settings, matrix), slot in zip(members, variant.slots)]

@@ -160,6 +160,8 @@ class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
         column = layout.column()
         column.prop(piv, "mode")
         column.prop(piv, "technique")
+        if piv.technique == "RAYCAST":
+            column.prop(context.scene, "piv_overlap")
         if volume.name in FrameStats.whole_object:
             column.label(text="Overlaps another volume but drawn whole: see Statistics",
                          icon="ERROR")

@@ -342,3 +342,27 @@ def test_the_viewport_interleaves_overlapping_volumes_as_the_final_render_does(a
     assert FrameStats.whole_object == ()
     np.testing.assert_allclose(image, rendered, atol=1e-5)
     viewport.stop_watching_baker()
+
+
+@pytest.mark.parametrize("mode", ("EXACT", "FAST"))
+def test_the_scenes_overlap_mode_trades_cost_for_accuracy(addon, mode):
+    """Overlapping Volumes: Fast composites whole segments in midpoint order (no cuts):
+    ball in fog within RMSE 2e-3 of the reference (measured 6.1e-4, Exact 1.4e-4), opacity
+    of overlapping homogeneous boxes still Beer–Lambert (exact in any order); the mode is a
+    scene setting saved with the file. Cost in bench/bench_media.py."""
+    from preintegrated_volumes.core import metrics
+    bpy.context.scene.piv_overlap = mode
+    ball, fog = _ball_in_fog((0.0, 0.0, 0.25), (0.0, 0.0, -0.1))
+    rh.place_camera((2.2, -2.6, 1.6), lens=40.0)
+    pixels, camera = rh.render(48, 48)
+    error = metrics.rmse(pixels, rh.reference_scene((ball, fog), camera))
+    print(f"{mode}: ball in fog RMSE {error:.2e}")
+    assert error < (2.5e-4 if mode == "EXACT" else 2e-3)
+    for obj in (ball, fog):
+        obj.hide_render = True
+    red = _box((1.0, 0.2, 0.1), 1.5, (-0.4, 0.0, 0.0), name="Red")
+    blue = _box((0.1, 0.3, 1.0), 0.8, (0.4, 0.1, 0.55), name="Blue")
+    rh.place_camera((0, 0, 6), ortho_scale=4.0)
+    boxes, camera = rh.render(24, 24)
+    expected = _closed_form((red, blue), camera)
+    assert np.abs(boxes[..., 3] - expected[..., 3]).max() < 2e-3
