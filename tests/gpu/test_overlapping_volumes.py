@@ -347,7 +347,7 @@ def test_the_viewport_interleaves_overlapping_volumes_as_the_final_render_does(a
 @pytest.mark.parametrize("mode", ("EXACT", "FAST"))
 def test_the_scenes_overlap_mode_trades_cost_for_accuracy(addon, mode):
     """Overlapping Volumes: Fast composites whole segments in midpoint order (no cuts):
-    ball in fog within RMSE 2e-3 of the reference (measured 6.1e-4, Exact 1.4e-4), opacity
+    ball in fog within RMSE 2e-3 of the reference (measured 5.9e-4, Exact 1.5e-4), opacity
     of overlapping homogeneous boxes still Beer–Lambert (exact in any order); the mode is a
     scene setting saved with the file. Cost in bench/bench_media.py."""
     from preintegrated_volumes.core import metrics
@@ -358,6 +358,21 @@ def test_the_scenes_overlap_mode_trades_cost_for_accuracy(addon, mode):
     error = metrics.rmse(pixels, rh.reference_scene((ball, fog), camera))
     print(f"{mode}: ball in fog RMSE {error:.2e}")
     assert error < (2.5e-4 if mode == "EXACT" else 2e-3)
+    # a fire ball with an emission field inside the fog (bound 3e-3; measured Fast 2.7e-3,
+    # Exact 4.0e-4)
+    n = 24
+    x = (np.arange(n) + 0.5) / n - 0.5
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    rh.add_flame_grid(ball, np.exp(-(X ** 2 + Y ** 2 + (Z + 0.1) ** 2) / (2 * 0.1 ** 2)))
+    from preintegrated_volumes.blender.ramp import ensure_emission_ramp_node, set_ramp_stops
+    piv = ball.data.piv
+    piv.emission_value_min, piv.emission_value_max, piv.emission_strength = 0.0, 1.0, 4.0
+    set_ramp_stops(ensure_emission_ramp_node(ball.data).color_ramp,
+                   *rh.linear_ramp((1.0, 0.5, 0.1), 0.0))
+    pixels, camera = rh.render(32, 32)
+    fire_error = metrics.rmse(pixels, rh.reference_scene((ball, fog), camera))
+    print(f"{mode}: fire in fog RMSE {fire_error:.2e}")
+    assert fire_error < 3e-3
     for obj in (ball, fog):
         obj.hide_render = True
     red = _box((1.0, 0.2, 0.1), 1.5, (-0.4, 0.0, 0.0), name="Red")
