@@ -118,16 +118,12 @@ def set_scattering(obj, enabled=True, albedo=None, anisotropy=0.0, world_light=T
 
 # ------------------------------------------------------------------ the effects library
 
-def _root_package():
-    return PACKAGE.rsplit(".", 1)[0] if PACKAGE.endswith(".api") else PACKAGE
-
-
 def list_presets():
     """Every factory and user preset: [{id, name, category, tags, description, source
     ("factory" | "user"), path, generator}] sorted by category and name. Preset files that do
     not validate are left out (``piv.presets_check`` / the panel name them)."""
     from .blender import presets
-    found, _errors = presets.library(_root_package())
+    found, _errors = presets.library(PACKAGE)
     rows = [{"id": pid, "name": p["name"], "category": p["category"], "tags": list(p["tags"]),
              "description": p["description"], "source": source, "path": str(path),
              "generator": p["generator"]["name"] if p["generator"] else None}
@@ -142,20 +138,10 @@ def apply_preset(obj, preset_id, overrides=None):
     changes: a bad id or override raises ValueError and changes nothing."""
     from .blender import presets
     owner = _volume_of(obj)
-    preset, path, _source = presets.find(_root_package(), preset_id)
+    preset, path, _source = presets.find(PACKAGE, preset_id)
     preset = presets.with_overrides(preset, overrides, f"{path} with overrides")
     target = obj if isinstance(obj, bpy.types.Object) else next(
         o for o in bpy.data.objects if o.data == owner)
-    emission = preset["look"]["emission"]
-    if emission is not None and isinstance(owner, bpy.types.Volume) and owner.filepath:
-        from .blender import vdb
-        from .blender.volume_source import frame_file
-        path = frame_file(target)
-        names = ([name for name, _type in vdb.list_grids(path)]
-                 if path and os.path.exists(path) else None)
-        if names is not None and emission["grid"] not in names:
-            raise ValueError(f"{owner.name} has no {emission['grid']!r} grid for preset "
-                             f"{preset_id!r}'s emission field (its grids: {names})")
     presets.apply(owner, target, preset)
     return owner
 
@@ -169,7 +155,7 @@ def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None):
     needed: ``blender --background --python`` scripts use it."""
     import json
     from .blender import presets
-    preset, _path, _source = presets.find(_root_package(), preset_id)
+    preset, _path, _source = presets.find(PACKAGE, preset_id)
     spec = presets.effect_spec(preset, resolution, seed)
     scene = bpy.context.scene
     frame = scene.frame_current if frame is None else frame
@@ -262,7 +248,7 @@ def save_preset(obj, name, category="Smoke"):
     if not slug:
         raise ValueError(f"a preset name needs letters or digits, got {name!r}")
     preset = presets.preset_of(owner, target, f"user.{slug}", str(name), category)
-    directory = presets.user_directory(_root_package(), create=True)
+    directory = presets.user_directory(PACKAGE, create=True)
     path = directory / f"{preset['id']}.json"
     path.write_text(to_json(preset), encoding="utf-8")
     owner.piv.preset_id, owner.piv.preset_version = preset["id"], preset["schema_version"]
@@ -272,7 +258,7 @@ def save_preset(obj, name, category="Smoke"):
 
 def _user_preset(preset_id):
     from .blender import presets
-    found, _errors = presets.library(_root_package())
+    found, _errors = presets.library(PACKAGE)
     if preset_id not in found:
         raise ValueError(f"no preset {preset_id!r}")
     preset, path, source = found[preset_id]
@@ -304,7 +290,7 @@ def export_presets(filepath, preset_ids=None):
     ``<id>.json`` with their thumbnails. Returns the ids written."""
     import zipfile
     from .blender import presets
-    found, _errors = presets.library(_root_package())
+    found, _errors = presets.library(PACKAGE)
     ids = ([pid for pid, (_p, _path, source) in found.items() if source == "user"]
            if preset_ids is None else list(preset_ids))
     unknown = [pid for pid in ids if pid not in found]
@@ -347,7 +333,7 @@ def import_presets(filepath):
             except (UnicodeDecodeError, json.JSONDecodeError) as error:
                 raise PresetError(f"{source}: not JSON: {error}") from None
             checked.append(validate(data, source))
-    directory = presets.user_directory(_root_package(), create=True)
+    directory = presets.user_directory(PACKAGE, create=True)
     for preset in checked:
         (directory / f"{preset['id']}.json").write_text(to_json(preset), encoding="utf-8")
         if preset["id"] in thumbnails:

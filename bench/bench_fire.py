@@ -114,36 +114,11 @@ REPEATS_BELOW_S = 5.0
 # --------------------------------------------------------------------------- the scene
 
 def fire_domain(cache_directory, **domain_settings):
-    """Quick Smoke (Smoke + Fire) on a 0.4-scaled cube, as the shared cache was made, its
-    cache pointed at ``cache_directory``; the emitter removed. The Fluid modifier's own
-    evaluation is off: this wheel's Mantaflow cannot evaluate it (it tries to bake), and
-    the add-on reads the cache files itself. ``domain_settings`` (FluidDomainSettings
-    names) are set before the cache is pointed at: changing a simulation setting frees the
-    domain's cache, which deletes its files."""
-    import bpy
-    bpy.ops.wm.read_factory_settings(use_empty=False)   # the add-on stays registered
-    for name in ("Light",):
-        if name in bpy.data.objects:
-            bpy.data.objects.remove(bpy.data.objects[name])
-    cube = bpy.data.objects["Cube"]
-    cube.scale = (0.4, 0.4, 0.4)
-    for obj in list(bpy.context.view_layer.objects.selected):
-        obj.select_set(False)
-    cube.select_set(True)
-    bpy.context.view_layer.objects.active = cube
-    bpy.ops.object.quick_smoke(style="BOTH")
-    domain = next(o for o in bpy.data.objects if o.name.startswith("Smoke Domain"))
-    modifier = next(m for m in domain.modifiers if m.type == "FLUID")
-    modifier.show_viewport = modifier.show_render = False
-    settings = modifier.domain_settings
-    settings.cache_type = "ALL"
-    settings.resolution_max = 40
-    settings.cache_frame_start, settings.cache_frame_end = CACHE_FRAMES
-    for name, value in domain_settings.items():
-        setattr(settings, name, value)
-    settings.cache_directory = str(cache_directory)
-    bpy.data.objects.remove(cube)
-    return domain
+    """The shared cache's fire domain without the factory light
+    (``render_helpers.fluid_domain``)."""
+    import render_helpers as rh
+    return rh.fluid_domain(cache_directory, CACHE_FRAMES, remove_lights=True,
+                           **domain_settings)
 
 
 def principled_node(material):

@@ -31,8 +31,6 @@ at 48³). Writes ``lit.json``, ``lit.md`` and ``lit_vs_cycles.png`` into ``--out
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import json
 import statistics
 import sys
 import tempfile
@@ -247,30 +245,17 @@ def write_markdown(report, path):
 
 
 def main(argv=None):
-    import bpy
-    from addon_loader import load_addon
-
     args = parse_args(argv)
     out = Path(args.out) if args.out else REPO_ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    addon = load_addon()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon.register()
-    report = {"created": _dt.datetime.now().isoformat(timespec="seconds"),
-              "command": " ".join([Path(sys.executable).name, *sys.argv]),
-              "size": args.size, "resolution": args.resolution,
-              "load_average_1min_start": br._load_average()}
-    try:
-        report["gpu"] = br.gpu_info()
+    log = lambda message: print(message, flush=True)   # noqa: E731
+
+    def measure(report):
         with tempfile.TemporaryDirectory() as folder:
-            report["peer"] = measure_peers(args, folder, out, lambda m: print(m, flush=True))
-        report["cost"] = measure_cost(args, lambda m: print(m, flush=True))
-    finally:
-        addon.unregister()
-    report["load_average_1min_end"] = br._load_average()
-    (out / "lit.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
-    write_markdown(report, out / "lit.md")
-    print(f"wrote {out / 'lit.json'}\nwrote {out / 'lit.md'}")
+            report["peer"] = measure_peers(args, folder, out, log)
+        report["cost"] = measure_cost(args, log)
+
+    br.side_by_side_run("lit", {"size": args.size, "resolution": args.resolution}, measure,
+                        write_markdown, out)
     return 0
 
 

@@ -22,8 +22,6 @@ Run ``.venv/bin/python bench/bench_media.py`` (``--quick``: 32³, 3 rounds). Wri
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import json
 import statistics
 import sys
 from pathlib import Path
@@ -179,35 +177,23 @@ def write_markdown(report, path):
 
 
 def main(argv=None):
-    import bpy
-    from addon_loader import load_addon
     import render_helpers as rh
-
     args = parse_args(argv)
     out = Path(args.out) if args.out else REPO_ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    addon = load_addon()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon.register()
-    report = {"created": _dt.datetime.now().isoformat(timespec="seconds"),
-              "command": " ".join([Path(sys.executable).name, *sys.argv]),
-              "size": args.size, "resolution": args.resolution, "rounds": args.rounds,
-              "error_resolution": args.error_resolution,
-              "load_average_1min_start": br._load_average(), "rows": [], "ratios": {}}
-    try:
-        report["gpu"] = br.gpu_info()
+
+    def run(report):
+        report["rows"], report["ratios"] = [], {}
         objects = build_scene(args.size)
         rh.place_camera(EYE, lens=LENS)
         for technique in ("RAYCAST", "VIEW_SLABS"):
             rows, ratios = measure(objects, technique, args, lambda m: print(m, flush=True))
             report["rows"] += rows
             report["ratios"][technique] = ratios
-    finally:
-        addon.unregister()
-    report["load_average_1min_end"] = br._load_average()
-    (out / "media.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
-    write_markdown(report, out / "media.md")
-    print(f"wrote {out / 'media.json'}\nwrote {out / 'media.md'}")
+
+    br.side_by_side_run("media", {"size": args.size, "resolution": args.resolution,
+                                  "rounds": args.rounds,
+                                  "error_resolution": args.error_resolution},
+                        run, write_markdown, out)
     return 0
 
 

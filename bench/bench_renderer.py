@@ -245,6 +245,32 @@ def _load_average():
         return None
 
 
+def side_by_side_run(name, argv_fields, measure, write_markdown, out):
+    """The frame of the side-by-side benchmarks (bench_split, bench_media, bench_lit): the
+    add-on registered in a factory-empty session, a report with when, the command, the GPU
+    and the load average around ``measure(report)`` (which fills it in), then
+    ``<out>/<name>.json`` and ``<name>.md`` (``write_markdown(report, path)``)."""
+    import bpy
+    from addon_loader import load_addon
+    out.mkdir(parents=True, exist_ok=True)
+    addon = load_addon()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon.register()
+    report = {"created": _dt.datetime.now().isoformat(timespec="seconds"),
+              "command": " ".join([Path(sys.executable).name, *sys.argv]), **argv_fields,
+              "load_average_1min_start": _load_average()}
+    try:
+        report["gpu"] = gpu_info()
+        measure(report)
+    finally:
+        addon.unregister()
+    report["load_average_1min_end"] = _load_average()
+    (out / f"{name}.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
+    write_markdown(report, out / f"{name}.md")
+    print(f"wrote {out / (name + '.json')}\nwrote {out / (name + '.md')}")
+    return report
+
+
 def reference_images(obj, camera, step, with_model=True):
     """(reference at step/2, convergence dict, pre-classified model reference or None)."""
     from preintegrated_volumes.core.reference import render_reference

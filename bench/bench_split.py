@@ -24,13 +24,11 @@ Run ``.venv/bin/python bench/bench_split.py`` (``--quick``: 16³ only, 5 rounds)
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parent
@@ -140,33 +138,18 @@ def write_markdown(report, path):
 
 
 def main(argv=None):
-    import datetime as _dt
-    import bpy
-    from addon_loader import load_addon
-
     args = parse_args(argv)
     out = Path(args.out) if args.out else REPO_ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    addon = load_addon()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon.register()
-    report = {"created": _dt.datetime.now().isoformat(timespec="seconds"),
-              "command": " ".join([Path(sys.executable).name, *sys.argv]),
-              "resolution": args.resolution, "rounds": args.rounds, "rate": args.rate,
-              "load_average_1min_start": br._load_average()}
-    try:
-        report["gpu"] = br.gpu_info()
+
+    def run(report):
         report["rows"], report["reference"] = [], {}
         for n in args.sizes:
             rows, convergence = measure_size(n, args, lambda m: print(m, flush=True))
             report["rows"] += rows
             report["reference"][str(n)] = convergence
-    finally:
-        addon.unregister()
-    report["load_average_1min_end"] = br._load_average()
-    (out / "split.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
-    write_markdown(report, out / "split.md")
-    print(f"wrote {out / 'split.json'}\nwrote {out / 'split.md'}")
+
+    br.side_by_side_run("split", {"resolution": args.resolution, "rounds": args.rounds,
+                                  "rate": args.rate}, run, write_markdown, out)
     return 0
 
 

@@ -36,10 +36,10 @@ def _light(obj, matrix):
                  volume_factor=max(float(getattr(data, "volume_factor", 1.0)), 0.0))
 
 
-def scene_lighting(depsgraph, ambient=True):
-    """(SceneLighting, names of the lights left out past MAX_LIGHTS): Sun, Point and Spot
-    lights of the evaluated scene in name order (Area lights are not modelled), and the world
-    colour as ambient light when ``ambient``."""
+def read_scene(depsgraph):
+    """(lights, names left out past MAX_LIGHTS, world colour) of the evaluated scene: Sun,
+    Point and Spot lights in name order (Area lights are not modelled). Read once per frame
+    and shared by every scattering volume (``scene_lighting``)."""
     found = []
     for instance in depsgraph.object_instances:
         obj = instance.object
@@ -47,7 +47,13 @@ def scene_lighting(depsgraph, ambient=True):
             continue
         found.append((obj.name, _light(obj, instance.matrix_world)))
     found.sort(key=lambda item: item[0])
-    kept = [light for _name, light in found[:MAX_LIGHTS]]
-    dropped = tuple(name for name, _light in found[MAX_LIGHTS:])
-    colour = world_colour(depsgraph.scene) if ambient else (0.0, 0.0, 0.0)
-    return SceneLighting(tuple(kept), colour), dropped
+    return (tuple(light for _name, light in found[:MAX_LIGHTS]),
+            tuple(name for name, _light in found[MAX_LIGHTS:]), world_colour(depsgraph.scene))
+
+
+def scene_lighting(depsgraph, ambient=True, scene=None):
+    """(SceneLighting, names of the lights left out past MAX_LIGHTS): the scene's lights
+    (``scene``: what ``read_scene`` gave this frame, read now when None) and the world
+    colour as ambient light when ``ambient``."""
+    lights, dropped, colour = scene if scene is not None else read_scene(depsgraph)
+    return SceneLighting(lights, colour if ambient else (0.0, 0.0, 0.0)), dropped

@@ -34,12 +34,33 @@ def user_directory(package, create=False):
         return path
 
 
+_library_cache = {}
+
+
+def _signature(directories):
+    """What the library's files are now (paths, sizes, modification times): a directory
+    listing, no file read."""
+    entries = []
+    for directory in directories:
+        if Path(directory).is_dir():
+            entries += [(str(p), p.stat().st_size, p.stat().st_mtime_ns)
+                        for p in sorted(Path(directory).rglob("*.json"))]
+    return tuple(entries)
+
+
 def library(package):
     """({id: (preset, path, "factory" | "user")}, [PresetError]) of the factory presets and
-    the user's (a user preset with a factory id replaces it)."""
-    found, errors = core_presets.scan_library([FACTORY_DIRECTORY, user_directory(package)])
-    return ({pid: (preset, path, "factory" if index == 0 else "user")
-             for pid, (preset, path, index) in found.items()}, errors)
+    the user's (a user preset with a factory id replaces it). Read and validated again only
+    when a file changed: menus and the panel ask for it on every redraw."""
+    directories = [FACTORY_DIRECTORY, user_directory(package)]
+    signature = _signature(directories)
+    cached = _library_cache.get(package)
+    if cached is None or cached[0] != signature:
+        found, errors = core_presets.scan_library(directories)
+        cached = (signature, ({pid: (preset, path, "factory" if index == 0 else "user")
+                               for pid, (preset, path, index) in found.items()}, errors))
+        _library_cache[package] = cached
+    return cached[1]
 
 
 def find(package, preset_id):
@@ -92,10 +113,28 @@ def largest_extent(obj):
     return extent if extent > 0 else 1.0
 
 
+def check_grids(owner, obj, preset):
+    """ValueError, before anything changes, when the volume's file lacks the grid the
+    preset's emission field names (an imported smoke given a fire preset)."""
+    emission = preset["look"]["emission"]
+    if emission is None or not isinstance(owner, bpy.types.Volume) or not owner.filepath:
+        return
+    from .vdb import list_grids
+    from .volume_source import frame_file
+    path = frame_file(obj)
+    if not path or not os.path.exists(path):
+        return                    # nothing to check yet (the frame has no file)
+    names = [name for name, _type in list_grids(path)]
+    if emission["grid"] not in names:
+        raise ValueError(f"{owner.name} has no {emission['grid']!r} grid for preset "
+                         f"{preset['id']!r}'s emission field (its grids: {names})")
+
+
 def apply(owner, obj, preset):
     """Give volume ``owner`` (on object ``obj``) the look of a validated ``preset``: every
     setting it names, in one go (it was validated whole before), and remember where it came
     from."""
+    check_grids(owner, obj, preset)
     look, piv = preset["look"], owner.piv
     extent = largest_extent(obj)
     ramp = look["ramp"]

@@ -27,23 +27,25 @@ def light_direction(piv, depsgraph, centre):
     return None if norm < 1e-12 else tuple(direction / norm)
 
 
-def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0)):
+def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0), scene=None):
     """The drawing settings of ``owner`` (a Volume or fluid-domain Mesh datablock) for this
     frame; ``centre`` (the volume's centre in world space) places a point light relative to
-    it (``blender.volume_source.VolumeData.world_centre``)."""
+    it (``blender.volume_source.VolumeData.world_centre``); ``scene``: the frame's lights
+    (``blender.lights.read_scene``), read here when a scattering volume needs them and none
+    is given."""
     piv = owner.piv
     lighting = Lighting(ambient=piv.ambient, diffuse=piv.diffuse, specular=piv.specular,
                         shininess=piv.shininess, two_sided=piv.two_sided,
                         light_direction=light_direction(piv, depsgraph, centre))
     surfaces = tuple(Isosurface(iso.value, tuple(iso.colour), iso.opacity)
                      for iso in piv.enabled_isosurfaces())
-    scattering = scene = None
+    scattering = scene_lights = None
     if piv.scattering:
         scattering = ScatteringMedium(
             None if piv.albedo_source == "RAMP" else tuple(piv.albedo), piv.anisotropy)
         if depsgraph is not None:
             from .lights import scene_lighting
-            scene, _dropped = scene_lighting(depsgraph, piv.world_ambient)
+            scene_lights, _dropped = scene_lighting(depsgraph, piv.world_ambient, scene)
     return VolumeSettings(
         technique=piv.technique, classification=piv.classification, mode=piv.mode,
         sampling_rate=piv.sampling_rate, ray_samples=piv.ray_samples, jitter=piv.jitter,
@@ -51,4 +53,4 @@ def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0)):
         table_method=piv.table_method, shading=piv.shading, lighting=lighting,
         isosurfaces=surfaces, split_segments=piv.split_segments,
         emission=bool(piv.emission_grid) and piv.classification == "PRE_INTEGRATED",
-        scattering=scattering, scene_lighting=scene)
+        scattering=scattering, scene_lighting=scene_lights)

@@ -40,7 +40,7 @@ import math
 import re
 from pathlib import Path
 
-from .effects import GENERATORS, RESOLUTIONS, check_parameters
+from .effects import RESOLUTIONS, check_parameters
 
 __all__ = ["CATEGORIES", "PresetError", "SCHEMA_VERSION", "load_preset", "migrate",
            "scan_library", "to_json", "validate"]
@@ -327,5 +327,3 @@ def scan_library(directories):
             found[preset["id"]] = (preset, path, index)
     return found, errors
 
-
-GENERATOR_NAMES = tuple(GENERATORS)

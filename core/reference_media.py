@@ -81,6 +81,7 @@ from .reference import (
     _segment_events,
     composite_over,
     default_step,
+    ray_box_interval,
 )
 from .volume import VolumeGrid
 
@@ -97,23 +98,6 @@ class Medium(NamedTuple):
     scattering: object = None
 
 
-def _box_interval_world(volume, origins, directions):
-    """[t0, t1] of rays (P, 3) inside ``volume``'s box (empty where t1 <= t0)."""
-    w2t = volume.world_to_texture
-    o = origins @ w2t[:3, :3].T + w2t[:3, 3]
-    d = directions @ w2t[:3, :3].T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inverse = 1.0 / d
-        a = (0.0 - o) * inverse
-        b = (1.0 - o) * inverse
-    lo = np.where(np.isnan(a), -np.inf, np.minimum(a, b))
-    hi = np.where(np.isnan(b), np.inf, np.maximum(a, b))
-    inside_slab = (d != 0.0) | ((o >= 0.0) & (o <= 1.0))
-    lo = np.where(inside_slab, lo, np.inf)
-    hi = np.where(inside_slab, hi, -np.inf)
-    return lo.max(axis=-1), hi.min(axis=-1)
-
-
 def optical_depth_toward(media, points, light, step, chunk=1 << 15):
     """Optical depth (P,) from world ``points`` (P, 3) toward ``light`` through every medium
     of ``media``, by the midpoint rule at ``step`` (world units) from each point to where the
@@ -125,7 +109,7 @@ def optical_depth_toward(media, points, light, step, chunk=1 << 15):
         p = points[start:start + chunk]
         to_light, distance = light.toward(p)
         for volume, sample in samplers:
-            t0, t1 = _box_interval_world(volume, p, to_light)
+            t0, t1 = ray_box_interval(volume, p, to_light)
             t0, t1 = np.maximum(t0, 0.0), np.minimum(t1, distance)
             length = np.maximum(t1 - t0, 0.0)
             count = np.ceil(length / step).astype(np.int64)

@@ -35,38 +35,40 @@ vec3 light_irradiance(vec4 light_vector, vec4 radiance, vec4 axis, vec3 p, out v
   return radiance.rgb * falloff;
 }
 
+/* One light's in-scattered radiance per unit scattering coefficient at world point p:
+ * irradiance x phase x ``shadow`` (the light's transmittance there). */
+vec3 light_term(vec4 light_vector, vec4 radiance, vec4 axis, vec3 p, Ray ray, float g,
+                float shadow)
+{
+  vec3 to_light;
+  vec3 irradiance = light_irradiance(light_vector, radiance, axis, p, to_light);
+  return irradiance * (henyey_greenstein(dot(to_light, ray.direction), g) * shadow);
+}
+
 /* In-scattered radiance per unit scattering coefficient at object point p seen along the
- * ray. The lights are written out, each with its own transmittance texture. */
+ * ray: the world's ambient and each light, written out (each samples its own transmittance
+ * texture). */
 vec3 in_scattered(Ray ray, vec3 p)
 {
   vec3 world = (params.object_to_world * vec4(p, 1.0)).xyz;
   vec3 uv = volume_axes(texture_coordinate(p));
   float g = params.ambient_radiance.w;
   vec3 total = params.ambient_radiance.rgb;
-  vec3 to_light;
 #if LIGHT_COUNT > 0
-  total += light_irradiance(params.light_0_vector, params.light_0_radiance, params.light_0_axis,
-                            world, to_light) *
-           (henyey_greenstein(dot(to_light, ray.direction), g) *
-            texture(light_transmittance_0, uv).r);
+  total += light_term(params.light_0_vector, params.light_0_radiance, params.light_0_axis,
+                      world, ray, g, texture(light_transmittance_0, uv).r);
 #endif
 #if LIGHT_COUNT > 1
-  total += light_irradiance(params.light_1_vector, params.light_1_radiance, params.light_1_axis,
-                            world, to_light) *
-           (henyey_greenstein(dot(to_light, ray.direction), g) *
-            texture(light_transmittance_1, uv).r);
+  total += light_term(params.light_1_vector, params.light_1_radiance, params.light_1_axis,
+                      world, ray, g, texture(light_transmittance_1, uv).r);
 #endif
 #if LIGHT_COUNT > 2
-  total += light_irradiance(params.light_2_vector, params.light_2_radiance, params.light_2_axis,
-                            world, to_light) *
-           (henyey_greenstein(dot(to_light, ray.direction), g) *
-            texture(light_transmittance_2, uv).r);
+  total += light_term(params.light_2_vector, params.light_2_radiance, params.light_2_axis,
+                      world, ray, g, texture(light_transmittance_2, uv).r);
 #endif
 #if LIGHT_COUNT > 3
-  total += light_irradiance(params.light_3_vector, params.light_3_radiance, params.light_3_axis,
-                            world, to_light) *
-           (henyey_greenstein(dot(to_light, ray.direction), g) *
-            texture(light_transmittance_3, uv).r);
+  total += light_term(params.light_3_vector, params.light_3_radiance, params.light_3_axis,
+                      world, ray, g, texture(light_transmittance_3, uv).r);
 #endif
   return total;
 }

@@ -14,7 +14,7 @@ from mathutils import Matrix
 from ..core import render_plan
 from ..core.camera import Camera
 from ..core.table_cache import baker
-from ..blender import ramp, volume_source
+from ..blender import lights, ramp, volume_source
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import snapshot
 from ..gpu_shaders import variants
@@ -66,7 +66,8 @@ class FrameStats:
     whole_object = ()     # overlapping volumes that could not be interleaved
 
 
-def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing):
+def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing,
+             scene=None):
     """The :class:`PreparedVolume` of one volume, or None: nothing due this
     frame, or the reason appended to ``missing`` (data that cannot be read) or ``warnings``.
     A texture the GPU refuses is retried at half resolution."""
@@ -75,7 +76,7 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
             data = volume_source.load_object_data(obj, depsgraph)
             if data is None:
                 return None
-            settings = snapshot(volume, depsgraph, data.world_centre(world))
+            settings = snapshot(volume, depsgraph, data.world_centre(world), scene)
             if settings.drawn_mode is None:
                 return None   # isosurface mode with no enabled surface: nothing to draw
             matrix = data.object_matrix(world)
@@ -204,9 +205,12 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     FrameStats.provisional = False
     progress = []
     prepared = []
+    # the scene's lights, read once for every scattering volume of the frame
+    scene = (lights.read_scene(depsgraph) if any(volume.piv.scattering
+                                                 for _obj, volume, _world in items) else None)
     for obj, volume, world in items:
         member = _prepare(obj, volume, camera, world, depsgraph, interactive, warnings,
-                          missing)
+                          missing, scene)
         if member is None:
             continue
         prepared.append(member)

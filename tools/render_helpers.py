@@ -6,7 +6,7 @@ as ``preintegrated_volumes`` (tools/addon_loader.py) and registered."""
 
 import numpy as np
 import bpy
-from mathutils import Vector
+from mathutils import Matrix, Vector
 
 
 
@@ -64,6 +64,40 @@ def add_flame_grid(obj, flame, name="flame"):
     return new_path
 
 
+def fluid_domain(cache_directory, frames=(1, 16), remove_lights=False, **domain_settings):
+    """Quick Smoke (Smoke + Fire) on a 0.4-scaled cube, as the shared Mantaflow cache was
+    made, its cache pointed at ``cache_directory`` (frames ``frames``); the emitter removed,
+    and the factory light too with ``remove_lights``. Blender cannot bake here (this wheel's
+    Mantaflow aborts the process when it evaluates a domain whose cache settings change, and
+    cannot bake in background mode), so the modifier's own evaluation is switched off: the
+    extension reads the cache files itself. ``domain_settings`` (FluidDomainSettings names)
+    are set before the cache is pointed at, since changing a simulation setting frees the
+    domain's cache, which deletes its files."""
+    bpy.ops.wm.read_factory_settings(use_empty=False)   # the add-on stays registered
+    if remove_lights:
+        for obj in [o for o in bpy.data.objects if o.type == "LIGHT"]:
+            bpy.data.objects.remove(obj)
+    cube = bpy.data.objects["Cube"]
+    cube.scale = (0.4, 0.4, 0.4)
+    for obj in list(bpy.context.view_layer.objects.selected):
+        obj.select_set(False)
+    cube.select_set(True)
+    bpy.context.view_layer.objects.active = cube
+    bpy.ops.object.quick_smoke(style="BOTH")
+    domain = next(o for o in bpy.data.objects if o.name.startswith("Smoke Domain"))
+    modifier = next(m for m in domain.modifiers if m.type == "FLUID")
+    modifier.show_viewport = modifier.show_render = False
+    settings = modifier.domain_settings
+    settings.cache_type = "ALL"
+    settings.resolution_max = 40
+    settings.cache_frame_start, settings.cache_frame_end = frames
+    for name, value in domain_settings.items():
+        setattr(settings, name, value)
+    settings.cache_directory = str(cache_directory)
+    bpy.data.objects.remove(cube)
+    return domain
+
+
 def place_camera(eye, target=(0.0, 0.0, 0.0), ortho_scale=None, lens=50.0,
                  clip=(0.01, 100.0)):
     scene = bpy.context.scene
@@ -119,6 +153,23 @@ def _media_of(obj):
     if settings.emission and data.emission is not None:
         media.append(Medium(co_located(grid, data.emission), emission_transfer_function(volume)))
     return grid, media, settings
+
+
+def viewport_image(camera, size, projection=None):
+    """What the 3D viewport's draw handler draws for ``camera`` (a core Camera) into a
+    ``size``² target, through its own path (``viewport.draw_view``, interactive tables);
+    ``projection`` replaces the camera's. Run it inside a GPU context (the ``gpu_run``
+    fixture)."""
+    from preintegrated_volumes.renderer import viewport
+    from preintegrated_volumes.renderer.offscreen import render_to_array
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    window = camera.projection_matrix if projection is None else projection
+
+    def draw(targets):
+        with targets.opaque.bind():
+            viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
+                               Matrix(np.asarray(window).tolist()), size, size)
+    return render_to_array(size, size, draw)
 
 
 def reference(obj, camera, step=None, depth=None):

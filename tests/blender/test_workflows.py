@@ -251,29 +251,7 @@ def test_clipped_sequence_frame_is_empty_not_an_error(addon):
 
 
 def _fluid_domain(cache_directory):
-    """Quick Smoke on a 0.4-scaled cube (as the shared cache was made), its cache pointed at
-    a copy of that cache. Blender cannot bake here; the files are the real ones."""
-    bpy.ops.wm.read_factory_settings(use_empty=False)   # the add-on stays registered
-    cube = bpy.data.objects["Cube"]
-    cube.scale = (0.4, 0.4, 0.4)
-    for obj in list(bpy.context.view_layer.objects.selected):
-        obj.select_set(False)
-    cube.select_set(True)
-    bpy.context.view_layer.objects.active = cube
-    bpy.ops.object.quick_smoke(style="BOTH")
-    domain = next(o for o in bpy.data.objects if o.name.startswith("Smoke Domain"))
-    modifier = next(m for m in domain.modifiers if m.type == "FLUID")
-    # This wheel's Mantaflow aborts the process when it evaluates a domain whose cache
-    # settings change ("can't clean grid cache"); the extension reads the cache files
-    # itself, so the modifier's own evaluation is switched off here.
-    modifier.show_viewport = modifier.show_render = False
-    settings = modifier.domain_settings
-    settings.cache_type = "ALL"
-    settings.resolution_max = 40
-    settings.cache_frame_start, settings.cache_frame_end = 1, 16
-    settings.cache_directory = str(cache_directory)
-    bpy.data.objects.remove(cube)   # the emitter; this test looks at the smoke only
-    return domain
+    return rh.fluid_domain(cache_directory)
 
 
 def test_fluid_domain_draws_its_cache(addon, tmp_path):
@@ -525,7 +503,7 @@ def test_a_fluid_domain_gets_principled_volumes_smoke(addon, tmp_path):
     assert tuple(piv.albedo) == pytest.approx((0.5, 0.5, 0.5))
     piv.emission_grid = ""                 # the smoke alone
     scene = bpy.context.scene
-    for obj in [o for o in scene.objects if o.type == "LIGHT"]:
+    for obj in [o for o in scene.objects if o.type == "LIGHT"]:   # the factory light
         bpy.data.objects.remove(obj)
     rh.set_world_colour(scene, (0.0, 0.0, 0.0))
     rh.place_camera((0.0, -12.0, 1.0), target=(0.0, 0.0, 1.0), ortho_scale=6.0)

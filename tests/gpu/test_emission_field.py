@@ -126,8 +126,6 @@ def test_viewport_draws_a_provisional_emission_table_until_the_stack_is_baked(ad
     from preintegrated_volumes.core.table_cache import baker
     from preintegrated_volumes.blender.ramp import ensure_emission_ramp_node
     from preintegrated_volumes.renderer import resources, viewport
-    from preintegrated_volumes.renderer.offscreen import render_to_array
-    from mathutils import Matrix
     density, flame = _smooth_fields(12)
     obj = _fire(density, flame, 2.0 / 12, SMOKE, 6.0, FLAME, 4.0)
     rh.place_camera((0.4, -3.2, 1.1), lens=50.0)
@@ -138,13 +136,7 @@ def test_viewport_draws_a_provisional_emission_table_until_the_stack_is_baked(ad
     ramp.elements[1].color = (0.9, 0.3, 0.05, 0.0)      # a new emission ramp: not baked
 
     def draw_interactive():
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-
-        def draw(targets):
-            with targets.opaque.bind():
-                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
-                                   Matrix(camera.projection_matrix.tolist()), 16, 16)
-        return render_to_array(16, 16, draw)
+        return rh.viewport_image(camera, 16)
 
     provisional = gpu_run(draw_interactive)
     assert textures.emission_provisional and textures.emission_table_lengths.count == 1

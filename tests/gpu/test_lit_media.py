@@ -218,9 +218,7 @@ def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gp
     """A 96³ smoke: the viewport's light-transmittance volume is at most 64 per edge (a
     light drag stays interactive), the final render's is full size; the two pictures agree
     to 5e-3 max abs (measured 2.8e-3 at peak ~0.3: the shadow is smooth at this scale)."""
-    from mathutils import Matrix
     from preintegrated_volumes.renderer import resources, viewport
-    from preintegrated_volumes.renderer.offscreen import render_to_array
     obj = _blob(96)
     _sun(rotation=(0.5, 0.3, 0.0), strength=6.0)
     rh.place_camera((1.8, -2.2, 1.2), lens=45.0)
@@ -229,13 +227,7 @@ def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gp
     assert textures.light_keys[0][-1] is None and textures.light_bytes[0] == 96 ** 3 * 2
 
     def draw_interactive():
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-
-        def draw(targets):
-            with targets.opaque.bind():
-                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
-                                   Matrix(camera.projection_matrix.tolist()), 24, 24)
-        return render_to_array(24, 24, draw)
+        return rh.viewport_image(camera, 24)
 
     image = gpu_run(draw_interactive)
     assert textures.light_keys[0][-1] == resources.INTERACTIVE_LIGHT_EDGE

@@ -318,23 +318,15 @@ def test_the_viewport_interleaves_overlapping_volumes_as_the_final_render_does(a
                                                                               gpu_run):
     """The 3D viewport's draw handler goes through the same grouping: once the exact tables
     are baked, its picture of a ball inside fog equals the final render (1e-5)."""
-    from mathutils import Matrix
     from preintegrated_volumes.core.table_cache import baker
     from preintegrated_volumes.renderer import viewport
-    from preintegrated_volumes.renderer.offscreen import render_to_array
     from preintegrated_volumes.renderer.scene_draw import FrameStats
     ball, fog = _ball_in_fog((0.0, 0.0, 0.1), (0.0, 0.0, 0.0))
     rh.place_camera((2.2, -2.6, 1.6), lens=40.0)
     rendered, camera = rh.render(24, 24)
 
     def draw_interactive():
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-
-        def draw(targets):
-            with targets.opaque.bind():
-                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
-                                   Matrix(camera.projection_matrix.tolist()), 24, 24)
-        return render_to_array(24, 24, draw)
+        return rh.viewport_image(camera, 24)
 
     gpu_run(draw_interactive)
     assert baker.wait_idle(30.0)

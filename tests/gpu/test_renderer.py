@@ -282,9 +282,9 @@ def test_ramp_edit_rebakes_without_user_action(addon):
 def test_viewport_path_matches_the_render_engine(addon, gpu_run):
     """The draw handler's path (depth read back from the bound framebuffer, then the shared
     drawing core) gives the render engine's image for the same camera, mesh included."""
+    from mathutils import Matrix
     from preintegrated_volumes.renderer import scene_draw, viewport
     from preintegrated_volumes.renderer.offscreen import render_to_array
-    from mathutils import Matrix
     obj = rh.add_volume(np.full((8, 8, 8), 0.5, np.float32), voxel_size=0.25,
                         ramp=rh.linear_ramp((1.0, 0.5, 0.25)), extinction=0.5)
     obj.rotation_euler = (0.3, 0.2, 0.1)
@@ -317,8 +317,6 @@ def test_viewport_never_waits_for_a_bake_and_a_camera_change_bakes_nothing(addon
     from preintegrated_volumes.core.table_cache import baker
     from preintegrated_volumes.blender.ramp import volume_transfer_function
     from preintegrated_volumes.renderer import resources, viewport
-    from preintegrated_volumes.renderer.offscreen import render_to_array
-    from mathutils import Matrix
     now = [100.0]
     monkeypatch.setattr(resources, "clock", lambda: now[0])
     # a settle delay no loaded machine outruns: the exact bake must still be pending after
@@ -331,13 +329,7 @@ def test_viewport_never_waits_for_a_bake_and_a_camera_change_bakes_nothing(addon
     ramp = obj.data.piv.ramp_tree.nodes["PIV Ramp"].color_ramp
 
     def draw_interactive(projection):
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-
-        def draw(targets):   # the draw handler's own path
-            with targets.opaque.bind():
-                viewport.draw_view(depsgraph, Matrix(camera.view_matrix.tolist()),
-                                   Matrix(projection.tolist()), 16, 16)
-        return render_to_array(16, 16, draw)
+        return rh.viewport_image(camera, 16, projection)   # the draw handler's own path
 
     textures = resources.cache.textures_for(obj.data.name_full)
     assert textures.table_method == "EXACT" and not textures.provisional
