@@ -189,8 +189,15 @@ EFFECT_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
     bpy.ops.wm.save_as_mainfile(filepath=BLEND)
     scene.frame_start, scene.frame_end = 1, 3
     fire = api.add_effect("fire.torch", resolution="low")
+    fire.location = (-1.2, 0.0, 0.0)
     api.bake_effect(fire)
-    rh.place_camera((0.0, -4.2, 0.5), target=(0.0, 0.0, 0.0), lens=50.0)
+    steam = api.add_effect("smoke.steam", resolution="low")      # lit: scattering
+    steam.location = (1.2, 0.0, 0.0)
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 6.0
+    scene.collection.objects.link(sun)
+    scene.piv_overlap = "FAST"
+    rh.place_camera((0.0, -6.0, 0.5), target=(0.0, 0.0, 0.0), lens=50.0)
     rh.png_output(scene, 32, "//frames/frame_####")
     bpy.ops.wm.save_mainfile()
     print("FILE", fire.data.filepath)
@@ -198,10 +205,11 @@ EFFECT_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
 
 
 def test_a_baked_effect_renders_its_motion_on_a_farm(built_extension, tmp_path):
-    """The artist adds a torch effect, bakes it over frames 1-3 and saves; the project folder
-    is copied to a farm with a fresh user directory, where `blender -b scene.blend -a` (its
-    Python equivalent) renders three frames that differ: the motion travelled with the
-    baked sequence beside the .blend."""
+    """The artist adds a torch effect, bakes it over frames 1-3, adds lit steam and a sun,
+    and saves; the project folder is copied to a farm with a fresh user directory, where
+    `blender -b scene.blend -a` (its Python equivalent) renders three frames: the torch moves
+    (its baked sequence travelled beside the .blend) and the steam is lit (its scattering
+    settings and the scene's overlap mode survived the file)."""
     project = tmp_path / "project"
     project.mkdir()
     made = run_blender_python(EFFECT_SCENE.replace("BLEND", repr(str(project / "scene.blend"))),
@@ -215,5 +223,8 @@ def test_a_baked_effect_renders_its_motion_on_a_farm(built_extension, tmp_path):
         'print("TABLE", float(np.array(table.pixels[:]).sum()))\n', ""),
         _fresh_user(tmp_path, "worker", built_extension))
     frames = [_png(farm / "frames" / f"frame_{n:04d}.png") for n in (1, 2, 3)]
-    assert all(frame[..., :3].max() > 0.05 for frame in frames)
-    assert np.abs(frames[0] - frames[2]).max() > 2 / 255
+    torch, steam = (slice(0, 16), slice(16, 32))            # left and right of the frame
+    assert all(frame[:, torch, :3].max() > 0.05 for frame in frames)
+    assert np.abs(frames[0][:, torch] - frames[2][:, torch]).max() > 2 / 255
+    # the steam kept its scattering and is lit by the saved sun on the farm
+    assert all(frame[:, steam, :3].max() > 0.05 for frame in frames)
