@@ -12,6 +12,11 @@ renderer outputs, row order irrelevant as long as both agree).
 - ``ciede2000_stats``: (mean, 95th percentile) of CIEDE2000 through colour-science:
   composite over ``background`` (default black), clip to [0, 1], treat as linear sRGB
   (no transfer function decoding), -> CIE XYZ -> CIE L*a*b* under D65 (2° observer).
+- ``like_figures``: how alike two renders of one scene by different renderers are (the
+  extension beside Cycles): coverage overlap (intersection over union of alpha > threshold),
+  alpha-centroid distance in pixels, total-opacity ratio and RMSE of the premultiplied RGB
+  relative to the reference's peak. These are shape and placement measures, robust to a
+  renderer's noise, for scenes whose pixels cannot agree exactly (a different model).
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ import warnings
 
 import numpy as np
 
-__all__ = ["rmse", "max_abs", "ciede2000", "ciede2000_stats", "composite_rgb"]
+__all__ = ["rmse", "max_abs", "ciede2000", "ciede2000_stats", "composite_rgb",
+           "coverage_overlap", "alpha_centroid", "like_figures"]
 
 
 def composite_rgb(image, background=None) -> np.ndarray:
@@ -109,3 +115,40 @@ def ciede2000_stats(a, b, background=(0.0, 0.0, 0.0)):
     """``(mean, p95)`` of per-pixel CIEDE2000 (see module docstring for the pipeline)."""
     delta = ciede2000(a, b, background=background).ravel()
     return float(np.mean(delta)), float(np.percentile(delta, 95.0))
+
+
+def coverage_overlap(a, b, threshold=0.05) -> float:
+    """Intersection over union of the pixels whose alpha exceeds ``threshold`` (1.0 when
+    neither image covers anything)."""
+    a, b = _check_pair(a, b)
+    covered_a = np.asarray(a)[..., 3] > threshold
+    covered_b = np.asarray(b)[..., 3] > threshold
+    union = np.count_nonzero(covered_a | covered_b)
+    return 1.0 if union == 0 else np.count_nonzero(covered_a & covered_b) / union
+
+
+def alpha_centroid(image) -> np.ndarray:
+    """Alpha-weighted centroid ``(row, column)`` in pixels; NaN for an empty image."""
+    alpha = np.asarray(image, dtype=np.float64)[..., 3]
+    total = alpha.sum()
+    if not total > 0.0:
+        return np.array([np.nan, np.nan])
+    rows, cols = np.indices(alpha.shape)
+    return np.array([(rows * alpha).sum() / total, (cols * alpha).sum() / total])
+
+
+def like_figures(image, reference, threshold=0.05) -> dict:
+    """Shape and placement of ``image`` against ``reference`` (see the module docstring):
+    ``overlap``, ``centroid_px``, ``opacity_ratio`` (total alpha over the reference's) and
+    ``relative_rmse`` (RGB RMSE over the reference's peak RGB)."""
+    image, reference = _check_pair(image, reference)
+    image = np.asarray(image, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    ref_alpha = reference[..., 3].sum()
+    peak = float(reference[..., :3].max()) if reference.size else 0.0
+    return {
+        "overlap": coverage_overlap(image, reference, threshold),
+        "centroid_px": float(np.linalg.norm(alpha_centroid(image) - alpha_centroid(reference))),
+        "opacity_ratio": float(image[..., 3].sum() / ref_alpha) if ref_alpha > 0 else float("nan"),
+        "relative_rmse": rmse(image, reference) / peak if peak > 0 else float("nan"),
+    }

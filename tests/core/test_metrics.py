@@ -92,3 +92,25 @@ def test_ciede2000_clips_and_uses_background():
     assert ciede2000_stats(hot, white)[0] == pytest.approx(0.0, abs=1e-4)
     # linear (not display-encoded) sRGB: 18% grey is L* ~ 49.5
     assert linear_srgb_to_lab([0.18, 0.18, 0.18])[0] == pytest.approx(49.5, abs=0.1)
+
+
+def _disc(size, centre, radius, alpha=0.8):
+    rows, cols = np.indices((size, size))
+    inside = (rows - centre[0]) ** 2 + (cols - centre[1]) ** 2 <= radius ** 2
+    image = np.zeros((size, size, 4))
+    image[inside] = (0.5 * alpha, 0.4 * alpha, 0.3 * alpha, alpha)
+    return image
+
+
+def test_like_figures_of_identical_and_shifted_discs():
+    from preintegrated_volumes.core.metrics import like_figures, coverage_overlap
+    disc = _disc(64, (30, 30), 10)
+    same = like_figures(disc, disc)
+    assert same["overlap"] == 1.0 and same["centroid_px"] == 0.0
+    assert same["opacity_ratio"] == 1.0 and same["relative_rmse"] == 0.0
+    shifted = like_figures(_disc(64, (30, 33), 10), disc)
+    assert abs(shifted["centroid_px"] - 3.0) < 1e-9          # a pure 3 px translation
+    assert 0.6 < shifted["overlap"] < 0.9
+    fainter = like_figures(_disc(64, (30, 30), 10, alpha=0.4), disc)
+    assert abs(fainter["opacity_ratio"] - 0.5) < 1e-9
+    assert coverage_overlap(np.zeros((4, 4, 4)), np.zeros((4, 4, 4))) == 1.0
