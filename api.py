@@ -17,7 +17,8 @@ import bpy
 from .blender.ramp import ensure_ramp_node, set_ramp_stops
 from .blender.vdb import all_finite, write_vdb
 from .blender.volume_files import link_path, output_directory
-from .blender.volume_source import settings_owner
+from .blender.volume_source import object_name, object_of, settings_owner
+from .core.ramp_stops import check_stops
 from .core.readers import data_range
 
 PACKAGE = __package__
@@ -79,22 +80,50 @@ def _volume_of(obj):
     return owner
 
 
+def _object_for(obj, owner):
+    """The object the user means by ``obj`` (an object, or a settings datablock)."""
+    if isinstance(obj, bpy.types.Object):
+        return obj
+    target = object_of(owner)
+    if target is None:
+        raise ValueError(f"{owner.name} is used by no object")
+    return target
+
+
 def set_ramp(obj, positions, rgba, extinction=None, colour_model="tau_c",
              interpolation="LINEAR"):
     """Set the volume's ColorRamp transfer function (stops at ``positions`` with scene-linear
-    ``rgba``), and its extinction and colour model."""
+    ``rgba``), and its extinction and colour model. A ColorRamp holds at most 32 stops
+    (``reduce_ramp`` fits a longer colour map within a stated error); bad input raises
+    ValueError naming the object and changes nothing."""
     volume = _volume_of(obj)
     from .core.transfer import TransferFunction
-    # Validate through the core before touching Blender data: bad input changes nothing.
-    TransferFunction.from_ramp(positions, rgba, interpolation=interpolation,
-                               extinction=1.0 if extinction is None else extinction,
-                               colour_model=colour_model)
+    name = object_name(volume) if not isinstance(obj, bpy.types.Object) else obj.name
+    # Validate before touching Blender data: what a ColorRamp holds, then what the core
+    # renders (colours and alpha >= 0, the extinction, the colour model).
+    positions, rgba, interpolation = check_stops(positions, rgba, interpolation,
+                                                 f"{name}: ramp")
+    try:
+        TransferFunction.from_ramp(positions, rgba, interpolation=interpolation,
+                                   extinction=1.0 if extinction is None else extinction,
+                                   colour_model=colour_model)
+    except ValueError as error:
+        raise ValueError(f"{name}: {error}") from None
     node = ensure_ramp_node(volume)
-    set_ramp_stops(node.color_ramp, positions, rgba, interpolation)
+    set_ramp_stops(node.color_ramp, positions, rgba, interpolation, f"{name}: ramp")
     if extinction is not None:
         volume.piv.extinction = extinction
     volume.piv.colour_model = colour_model
     return volume
+
+
+def reduce_ramp(positions, rgba, max_stops=32):
+    """(positions, rgba, error): at most ``max_stops`` (<= 32, what a ColorRamp holds) of the
+    stops of a LINEAR ramp such as a 256-entry colour map, chosen so the curve changes least;
+    ``error`` is the largest difference from the original curve anywhere, in any channel
+    (exact). ``set_ramp(obj, positions, rgba)`` then takes them."""
+    from .core.ramp_stops import reduce_stops
+    return reduce_stops(positions, rgba, max_stops)
 
 
 def set_scattering(obj, enabled=True, albedo=None, anisotropy=0.0, world_light=True):
@@ -120,8 +149,9 @@ def set_scattering(obj, enabled=True, albedo=None, anisotropy=0.0, world_light=T
 
 def list_presets():
     """Every factory and user preset: [{id, name, category, tags, description, source
-    ("factory" | "user"), path, generator}] sorted by category and name. Preset files that do
-    not validate are left out (``piv.presets_check`` / the panel name them)."""
+    ("factory" | "user"), path, generator}] sorted by category and name. Preset files that
+    cannot be read or do not validate are left out: ``preset_errors`` (and the panel's
+    Presets menu) name each with the reason."""
     from .blender import presets
     found, _errors = presets.library(PACKAGE)
     rows = [{"id": pid, "name": p["name"], "category": p["category"], "tags": list(p["tags"]),
@@ -129,6 +159,16 @@ def list_presets():
              "generator": p["generator"]["name"] if p["generator"] else None}
             for pid, (p, path, source) in found.items()]
     return sorted(rows, key=lambda row: (row["category"], row["name"]))
+
+
+def preset_errors():
+    """The preset files the library left out: [{path, message}], the message naming the
+    file and the reason (not JSON, a key out of range, too big, nested too deep, an id that
+    another preset already has ...)."""
+    from .blender import presets
+    _found, errors = presets.library(PACKAGE)
+    return [{"path": str(error.path) if getattr(error, "path", None) else "",
+             "message": str(error)} for error in errors]
 
 
 def apply_preset(obj, preset_id, overrides=None):
@@ -140,9 +180,7 @@ def apply_preset(obj, preset_id, overrides=None):
     owner = _volume_of(obj)
     preset, path, _source = presets.find(PACKAGE, preset_id)
     preset = presets.with_overrides(preset, overrides, f"{path} with overrides")
-    target = obj if isinstance(obj, bpy.types.Object) else next(
-        o for o in bpy.data.objects if o.data == owner)
-    presets.apply(owner, target, preset)
+    presets.apply(owner, _object_for(obj, owner), preset)
     return owner
 
 
@@ -236,21 +274,27 @@ def render_flipbook(obj=None, frames=None, columns=None, filepath=None, file_for
     return sidecar
 
 
-def save_preset(obj, name, category="Smoke"):
-    """Save the volume's current look as a user preset ``user.<name>`` in the extension's
-    user folder (kept across extension updates); returns its path."""
+def save_preset(obj, name, category="Smoke", overwrite=False):
+    """Save the volume's current look as a user preset named ``name`` in the extension's
+    user folder (kept across extension updates, removed by an uninstall: export a pack to
+    keep it); returns its path. Its id comes from the name (``user.my_smoke``) and is never
+    one something already has (``my-smoke!`` becomes ``user.my_smoke_2``). A user preset of
+    that name exists: ValueError, unless ``overwrite=True`` replaces it."""
     from .blender import presets
     from .core.presets import to_json
     owner = _volume_of(obj)
-    target = obj if isinstance(obj, bpy.types.Object) else next(
-        o for o in bpy.data.objects if o.data == owner)
-    slug = re.sub(r"[^a-z0-9_]+", "_", str(name).lower()).strip("_")
-    if not slug:
-        raise ValueError(f"a preset name needs letters or digits, got {name!r}")
-    preset = presets.preset_of(owner, target, f"user.{slug}", str(name), category)
+    target = _object_for(obj, owner)
+    name = str(name)
+    found, _errors = presets.library(PACKAGE)
+    existing = presets.user_preset_named(found, name)
+    if existing is not None and not overwrite:
+        raise ValueError(f"a user preset {name!r} exists ({existing[1]}): pass "
+                         "overwrite=True to replace it")
     directory = presets.user_directory(PACKAGE, create=True)
-    path = directory / f"{preset['id']}.json"
-    path.write_text(to_json(preset), encoding="utf-8")
+    preset_id = existing[0] if existing else presets.free_id(found, directory, name)
+    preset = presets.preset_of(owner, target, preset_id, name, category)
+    path = existing[1] if existing else directory / f"{preset_id}.json"
+    presets.write_files([(path, to_json(preset).encode("utf-8"), existing is not None)])
     owner.piv.preset_id, owner.piv.preset_version = preset["id"], preset["schema_version"]
     owner.piv.preset_digest = presets.look_digest(owner)
     return str(path)
@@ -276,12 +320,18 @@ def remove_preset(preset_id):
 
 def rename_preset(preset_id, name):
     """Give user preset ``preset_id`` a new display name (its id, and so the volumes that
-    came from it, stay)."""
+    came from it, stay); a name another user preset has is refused."""
     import json
+    from .blender import presets
     from .core.presets import to_json, validate
     preset, path = _user_preset(preset_id)
+    found, _errors = presets.library(PACKAGE)
+    other = presets.user_preset_named(found, name, other_than=preset_id)
+    if other is not None:
+        raise ValueError(f"a user preset {str(name)!r} exists ({other[1]}): choose another "
+                         "name")
     renamed = validate(dict(json.loads(to_json(preset)), name=str(name)), str(path))
-    path.write_text(to_json(renamed), encoding="utf-8")
+    presets.write_files([(path, to_json(renamed).encode("utf-8"), True)])
     return renamed
 
 
@@ -305,37 +355,48 @@ def export_presets(filepath, preset_ids=None):
     return ids
 
 
-def import_presets(filepath):
-    """Add the presets of a pack (.zip of ``<id>.json``, thumbnails optional) to the user
-    presets. Every preset is validated before any is written: one bad file refuses the pack,
-    naming the file and the key. Returns the ids added."""
-    import zipfile
+def import_presets(filepath, overwrite=False):
+    """Add the presets of a pack (.zip of ``<id>.json``, thumbnails ``<id>.png`` optional)
+    to the user presets; returns the ids added. The pack is checked whole before any file is
+    written (``core.presets.read_pack``: sizes and member names from its zip directory
+    before anything is inflated, every preset validated): one bad member refuses it, naming
+    the member and the key. Nothing is replaced silently: a preset the user has with another
+    look is a conflict (refused, unless ``overwrite=True``), one with a factory preset's id
+    and another look always is (it would change what the factory preset means); a copy of
+    what is already there adds nothing."""
     from .blender import presets
-    from .core.presets import PresetError, to_json, validate
-    import json
+    from .core.presets import read_pack, to_json
     path = bpy.path.abspath(filepath)
-    try:
-        pack = zipfile.ZipFile(path)
-    except (OSError, zipfile.BadZipFile) as error:
-        raise ValueError(f"{path}: not a preset pack: {error}") from None
-    with pack:
-        checked, thumbnails = [], {}
-        for member in pack.namelist():
-            if member.endswith(".png"):
-                thumbnails[member[:-4]] = pack.read(member)
-                continue
-            if not member.endswith(".json"):
-                raise ValueError(f"{path}: {member}: a pack holds only .json presets and .png "
-                                 "thumbnails")
-            source = f"{path}:{member}"
-            try:
-                data = json.loads(pack.read(member).decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError) as error:
-                raise PresetError(f"{source}: not JSON: {error}") from None
-            checked.append(validate(data, source))
+    checked, thumbnails = read_pack(path)
+    found, _errors = presets.library(PACKAGE)
     directory = presets.user_directory(PACKAGE, create=True)
+    writes, added, conflicts = [], [], []
     for preset in checked:
-        (directory / f"{preset['id']}.json").write_text(to_json(preset), encoding="utf-8")
-        if preset["id"] in thumbnails:
-            (directory / f"{preset['id']}.png").write_bytes(thumbnails[preset["id"]])
-    return [preset["id"] for preset in checked]
+        pid, text = preset["id"], to_json(preset)
+        have = found.get(pid)
+        target = directory / f"{pid}.json"
+        if have is not None and to_json(have[0]) == text:
+            continue                                    # already there, as it is
+        if have is not None and have[2] == "factory":
+            conflicts.append(f"{pid}: a factory preset has this id; a pack never replaces "
+                             "one (give the pack's preset its own id)")
+            continue
+        if have is not None and not overwrite:
+            conflicts.append(f"{pid}: you already have this preset ({have[1]}) with another "
+                             "look; import with overwrite=True (Replace) to replace it")
+            continue
+        if have is None and os.path.lexists(target):
+            conflicts.append(f"{pid}: {target} is there but is no preset of the library "
+                             "(see preset_errors); move it away first")
+            continue
+        replace = have is not None
+        target = have[1] if replace else target
+        writes.append((target, text.encode("utf-8"), replace))
+        thumbnail = target.with_suffix(".png")
+        if pid in thumbnails and (replace or not os.path.lexists(thumbnail)):
+            writes.append((thumbnail, thumbnails[pid], os.path.lexists(thumbnail)))
+        added.append(pid)
+    if conflicts:
+        raise ValueError(f"{path}: nothing imported: " + "; ".join(conflicts))
+    presets.write_files(writes)
+    return added

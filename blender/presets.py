@@ -6,6 +6,7 @@ effect volume from a preset's generator (docs/design.md §11)."""
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +16,8 @@ from mathutils import Vector
 from ..core import presets as core_presets
 from ..core.blackbody import blackbody_rgb
 from ..core.effects import RESOLUTIONS, generate
-from .ramp import (BLACKBODY_SIGMA, ensure_emission_ramp_node, ensure_ramp_node,
-                   set_ramp_stops, volume_ramp, working_space)
+from .ramp import (BLACKBODY_SIGMA, RAMP_NODE, ensure_emission_ramp_node, ensure_ramp_node,
+                   ramp_state, restore_ramp, set_ramp_stops, volume_ramp, working_space)
 
 FACTORY_DIRECTORY = Path(__file__).resolve().parent.parent / "presets"
 USER_FALLBACK = "piv_presets"      # outside the extension system (a checkout, the tests)
@@ -35,29 +36,38 @@ def user_directory(package, create=False):
 
 
 _library_cache = {}
+SOURCES = ("factory", "user")
 
 
 def _signature(directories):
     """What the library's files are now (paths, sizes, modification times): a directory
-    listing, no file read."""
+    listing, no file read; a file that cannot be looked at (a broken link) is listed as such."""
     entries = []
     for directory in directories:
-        if Path(directory).is_dir():
-            entries += [(str(p), p.stat().st_size, p.stat().st_mtime_ns)
-                        for p in sorted(Path(directory).rglob("*.json"))]
+        paths, errors = core_presets.preset_files(directory) if Path(directory).is_dir() \
+            else ([], [])
+        for path in paths:
+            try:
+                info = path.stat()
+                entries.append((str(path), info.st_size, info.st_mtime_ns, info.st_ino))
+            except OSError as error:
+                entries.append((str(path), type(error).__name__))
+        entries += [str(error) for error in errors]
     return tuple(entries)
 
 
 def library(package):
     """({id: (preset, path, "factory" | "user")}, [PresetError]) of the factory presets and
-    the user's (a user preset with a factory id replaces it). Read and validated again only
-    when a file changed: menus and the panel ask for it on every redraw."""
+    the user's. A file that cannot be read, does not validate, or has an id another file
+    already has (a factory preset's: a user file never changes what a factory preset means)
+    is left out and named in the errors; the rest works. Read and validated again only when
+    a file changed: menus and the panel ask for it on every redraw."""
     directories = [FACTORY_DIRECTORY, user_directory(package)]
     signature = _signature(directories)
     cached = _library_cache.get(package)
     if cached is None or cached[0] != signature:
-        found, errors = core_presets.scan_library(directories)
-        cached = (signature, ({pid: (preset, path, "factory" if index == 0 else "user")
+        found, errors = core_presets.scan_library(directories, labels=SOURCES)
+        cached = (signature, ({pid: (preset, path, SOURCES[index])
                                for pid, (preset, path, index) in found.items()}, errors))
         _library_cache[package] = cached
     return cached[1]
@@ -68,6 +78,63 @@ def find(package, preset_id):
     if preset_id not in presets:
         raise ValueError(f"no preset {preset_id!r}; known: {sorted(presets)}")
     return presets[preset_id]
+
+
+def user_preset_named(found, name, other_than=None):
+    """(id, path) of the user preset called ``name`` (case and surrounding blanks aside) in
+    the library ``found``, but ``other_than``; None when there is none."""
+    wanted = str(name).strip().casefold()
+    for pid, (preset, path, source) in sorted(found.items()):
+        if source == "user" and pid != other_than and \
+                preset["name"].strip().casefold() == wanted:
+            return pid, path
+    return None
+
+
+def free_id(found, directory, name):
+    """A user preset id for ``name`` that nothing has: not a preset of the library, and no
+    file of that name in the user folder, even one the library left out (``user.my_smoke``,
+    then ``user.my_smoke_2`` ...): two names that slug alike never share a file."""
+    slug = re.sub(r"[^a-z0-9_]+", "_", str(name).lower()).strip("_")[:40].strip("_")
+    slug = slug or "preset"
+    for number in range(1, 10000):
+        pid = f"user.{slug}" if number == 1 else f"user.{slug}_{number}"
+        if pid not in found and not os.path.lexists(Path(directory) / f"{pid}.json"):
+            return pid
+    raise ValueError(f"no free preset id for {name!r}")
+
+
+def write_files(entries):
+    """Write each (path, bytes, replace) whole or none of them: a new file is created only
+    where nothing is (not even a link: never written through), a replaced one through a
+    temporary file renamed over it (the entry, never a link's target). Should one fail, the
+    files written so far are removed and the replaced ones get their bytes back."""
+    done, temporary = [], None
+    try:
+        for path, data, replace in entries:
+            path = Path(path)
+            old = path.read_bytes() if replace and path.is_file() else None
+            target = path.with_name(f".{path.name}.{os.getpid()}.tmp") if replace else path
+            descriptor = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL |
+                                 getattr(os, "O_NOFOLLOW", 0), 0o644)
+            temporary = target if replace else None
+            if not replace:
+                done.append((path, None))
+            with os.fdopen(descriptor, "wb") as stream:
+                stream.write(data)
+            if replace:
+                os.replace(target, path)
+                temporary = None
+                done.append((path, old))
+    except OSError:
+        if temporary is not None:
+            temporary.unlink(missing_ok=True)
+        for path, old in reversed(done):
+            if old is None:
+                path.unlink(missing_ok=True)
+            else:
+                path.write_bytes(old)
+        raise
 
 
 def _merge(base, overrides):
@@ -84,6 +151,12 @@ def with_overrides(preset, overrides, source):
     """``preset`` with ``overrides`` (nested keys) merged in, validated again."""
     if not overrides:
         return preset
+    if not isinstance(overrides, dict):
+        raise core_presets.PresetError(f"{source}: overrides must be a dict of preset keys, "
+                                       f"got {type(overrides).__name__}")
+    problem = core_presets.nesting_problem(overrides)
+    if problem is not None:
+        raise core_presets.PresetError(f"{source}: overrides {problem}")
     return core_presets.validate(_merge(json.loads(core_presets.to_json(preset)), overrides),
                                  source)
 
@@ -126,20 +199,90 @@ def check_grids(owner, obj, preset):
         return                    # nothing to check yet (the frame has no file)
     names = [name for name, _type in list_grids(path)]
     if emission["grid"] not in names:
-        raise ValueError(f"{owner.name} has no {emission['grid']!r} grid for preset "
+        raise ValueError(f"{obj.name} has no {emission['grid']!r} grid for preset "
                          f"{preset['id']!r}'s emission field (its grids: {names})")
+
+
+_RAMP_TREES = ("ramp_tree", "emission_ramp_tree")
+# Set first when putting a look back: their update reads the grid's range, which the
+# saved range values then replace.
+_FIRST = ("grid_name", "emission_grid")
+
+
+def _look_state(owner):
+    """What ``apply`` may change on ``owner``, to put back should it fail midway: every
+    plain ``piv`` setting, the isosurfaces, and each ramp tree with its stops."""
+    piv = owner.piv
+    values = {}
+    for prop in piv.bl_rna.properties:
+        if prop.identifier in ("rna_type", "name") or prop.is_readonly or \
+                prop.type in ("POINTER", "COLLECTION"):
+            continue
+        value = getattr(piv, prop.identifier)
+        values[prop.identifier] = tuple(value) if getattr(prop, "is_array", False) else value
+    surfaces = [(s.enabled, s.value, tuple(s.colour), s.opacity) for s in piv.isosurfaces]
+    trees = {}
+    for attribute in _RAMP_TREES:
+        tree = getattr(piv, attribute)
+        node = tree.nodes.get(RAMP_NODE) if tree is not None else None
+        trees[attribute] = (tree, ramp_state(node.color_ramp) if node is not None else None)
+    return values, surfaces, trees
+
+
+def _restore_look(owner, state):
+    values, surfaces, trees = state
+    piv = owner.piv
+    order = [key for key in _FIRST if key in values] + \
+        [key for key in values if key not in _FIRST]
+    for key in order:          # only what differs: an update runs even for the same value
+        current = getattr(piv, key)
+        if (tuple(current) if isinstance(values[key], tuple) else current) != values[key]:
+            setattr(piv, key, values[key])
+    piv.isosurfaces.clear()
+    for enabled, value, colour, opacity in surfaces:
+        item = piv.isosurfaces.add()
+        item.enabled, item.value, item.colour, item.opacity = enabled, value, colour, opacity
+    for attribute, (tree, ramp) in trees.items():
+        current = getattr(piv, attribute)
+        if current is not None and current != tree:      # made by the failed attempt
+            setattr(piv, attribute, tree)
+            if current.users == 0:
+                bpy.data.node_groups.remove(current)
+        if tree is not None and ramp is not None:
+            restore_ramp(tree.nodes[RAMP_NODE].color_ramp, ramp)
 
 
 def apply(owner, obj, preset):
     """Give volume ``owner`` (on object ``obj``) the look of a validated ``preset``: every
-    setting it names, in one go (it was validated whole before), and remember where it came
-    from."""
+    setting it names, all or nothing (should Blender refuse something midway, the volume
+    gets its look back and ValueError names the object), and remember where it came from."""
     check_grids(owner, obj, preset)
+    emission = preset["look"]["emission"]
+    emission_stops = None
+    if emission is not None:          # computed before anything changes
+        if "blackbody" in emission:
+            emission_stops = (*blackbody_stops(emission["blackbody"]["kelvin"],
+                                               emission["blackbody"]["normalise"]), "LINEAR")
+        else:
+            emission_stops = (emission["ramp"]["positions"],
+                              [tuple(c) for c in emission["ramp"]["colours"]],
+                              emission["ramp"]["interpolation"])
+    state = _look_state(owner)
+    try:
+        _set_look(owner, obj, preset, emission_stops)
+    except (RuntimeError, TypeError, ValueError, AttributeError) as error:
+        _restore_look(owner, state)
+        raise ValueError(f"{obj.name}: preset {preset['id']!r} could not be applied "
+                         f"(nothing changed): {error}") from None
+
+
+def _set_look(owner, obj, preset, emission_stops):
     look, piv = preset["look"], owner.piv
     extent = largest_extent(obj)
     ramp = look["ramp"]
     set_ramp_stops(ensure_ramp_node(owner).color_ramp, ramp["positions"],
-                   [tuple(c) for c in ramp["colours"]], ramp["interpolation"])
+                   [tuple(c) for c in ramp["colours"]], ramp["interpolation"],
+                   f"{obj.name}: look.ramp")
     piv.ramp_source = "VOLUME"
     extinction = look["extinction"]
     piv.extinction = (extinction["optical_depth"] / extent if "optical_depth" in extinction
@@ -150,15 +293,8 @@ def apply(owner, obj, preset):
         piv.emission_grid = ""
     else:
         piv.emission_grid = emission["grid"]    # reads its range (fitted to the data), ramp
-        if "blackbody" in emission:
-            stops = blackbody_stops(emission["blackbody"]["kelvin"],
-                                    emission["blackbody"]["normalise"])
-            interpolation = "LINEAR"
-        else:
-            stops = (emission["ramp"]["positions"],
-                     [tuple(c) for c in emission["ramp"]["colours"]])
-            interpolation = emission["ramp"]["interpolation"]
-        set_ramp_stops(ensure_emission_ramp_node(owner).color_ramp, *stops, interpolation)
+        set_ramp_stops(ensure_emission_ramp_node(owner).color_ramp, *emission_stops,
+                       what=f"{obj.name}: look.emission.ramp")
         piv.emission_strength = emission["strength"] / extent
     scattering = look["scattering"]
     piv.scattering = scattering is not None
@@ -228,13 +364,13 @@ def preset_of(owner, obj, preset_id, name, category="Smoke"):
                               else list(piv.albedo), "anisotropy": piv.anisotropy,
                               "world_light": piv.world_ambient}
     data = {"schema_version": core_presets.SCHEMA_VERSION, "id": preset_id, "name": name,
-            "category": category, "tags": ["user"], "description": f"Saved from {owner.name}.",
+            "category": category, "tags": ["user"], "description": f"Saved from {obj.name}.",
             "look": look,
             "render": {"technique": piv.technique, "classification": piv.classification,
                        "sampling_rate": piv.sampling_rate},
             "isosurfaces": [{"value": i.value, "colour": list(i.colour), "opacity": i.opacity}
                             for i in piv.isosurfaces]}
-    return core_presets.validate(data, f"the look of {owner.name}")
+    return core_presets.validate(data, f"the look of {obj.name}")
 
 
 def write_effect_file(path, grids, voxel_size):

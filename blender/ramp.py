@@ -10,10 +10,11 @@ import numpy as np
 import bpy
 
 from ..core.blackbody import blackbody_rgb
+from ..core.ramp_stops import check_stops
 from ..core.transfer import TransferFunction
 
 RAMP_NODE = "PIV Ramp"
-# The hidden node tree owning a volume's ramp is named after the volume (kept on rename).
+# The hidden node tree owning a volume's ramp is named after its object (kept on rename).
 RAMP_TREE_PREFIX = ".PIV Ramp "
 # Fallback for a non-RGB ramp whose conversion disagrees with ColorRamp.evaluate: sample this
 # finely (slow to bake: the exact table's cost grows with the knots a segment crosses).
@@ -28,7 +29,8 @@ def _ensure_ramp(volume, attribute, prefix, stops):
     created on first use, the ramp set to ``stops`` = (positions, rgba))."""
     tree = getattr(volume.piv, attribute)
     if tree is None:
-        tree = bpy.data.node_groups.new(prefix + volume.name, "ShaderNodeTree")
+        from .volume_source import object_name
+        tree = bpy.data.node_groups.new(prefix + object_name(volume), "ShaderNodeTree")
         tree.use_fake_user = False
         setattr(volume.piv, attribute, tree)
     node = tree.nodes.get(RAMP_NODE)
@@ -148,9 +150,13 @@ def ensure_emission_ramp_node(volume):
                         lambda: emission_stops(volume))
 
 
-def set_ramp_stops(ramp, positions, rgba, interpolation="LINEAR"):
-    positions = list(positions)
-    rgba = [tuple(c) for c in rgba]
+def ramp_state(ramp):
+    """Everything of ``ramp`` that ``restore_ramp`` puts back."""
+    return ([(e.position, tuple(e.color)) for e in ramp.elements], ramp.color_mode,
+            ramp.interpolation, ramp.hue_interpolation)
+
+
+def _write_stops(ramp, positions, rgba, interpolation, color_mode="RGB"):
     elements = ramp.elements
     while len(elements) > len(positions):
         elements.remove(elements[-1])
@@ -162,8 +168,29 @@ def set_ramp_stops(ramp, positions, rgba, interpolation="LINEAR"):
         element.position = positions[index]
     for element, index in zip(sorted(elements, key=lambda e: e.position), order):
         element.color = rgba[index]
-    ramp.color_mode = "RGB"
+    ramp.color_mode = color_mode
     ramp.interpolation = interpolation
+
+
+def restore_ramp(ramp, state):
+    """Put ``ramp`` back as ``ramp_state`` found it (stops Blender held, so it holds them)."""
+    stops, color_mode, interpolation, hue_interpolation = state
+    _write_stops(ramp, [p for p, _c in stops], [c for _p, c in stops], interpolation,
+                 color_mode)
+    ramp.hue_interpolation = hue_interpolation
+
+
+def set_ramp_stops(ramp, positions, rgba, interpolation="LINEAR", what="ramp"):
+    """Make ``ramp`` (a ColorRamp) exactly these stops, RGB, or leave it as it was: the stops
+    are checked first (``core.ramp_stops.check_stops``: what Blender can hold; ValueError
+    naming ``what``), and should Blender refuse anyway the ramp gets its old stops back."""
+    positions, rgba, interpolation = check_stops(positions, rgba, interpolation, what)
+    before = ramp_state(ramp)
+    try:
+        _write_stops(ramp, positions, rgba, interpolation)
+    except (RuntimeError, TypeError, ValueError):
+        restore_ramp(ramp, before)
+        raise
 
 
 def transfer_function_from_ramp(ramp, extinction=1.0, colour_model="tau_c"):

@@ -133,12 +133,13 @@ def store_tables(obj, method=None, baked=None, emission=None):
     baked = baked or bake_tables(obj, method)
     emission = emission or bake_emission_table(obj, method)
     table, iso, _length, elapsed, _tf = baked
-    piv.table_image = store_image(TABLE_IMAGE_PREFIX + volume.name, table, piv.table_image)
+    name = volume_source.object_name(volume)
+    piv.table_image = store_image(TABLE_IMAGE_PREFIX + name, table, piv.table_image)
     if iso is not None:
-        piv.iso_table_image = store_image(ISO_IMAGE_PREFIX + volume.name,
+        piv.iso_table_image = store_image(ISO_IMAGE_PREFIX + name,
                                           iso.colour_opacity, piv.iso_table_image)
     if emission is not None:
-        piv.emission_table_image = store_image(EMISSION_IMAGE_PREFIX + volume.name,
+        piv.emission_table_image = store_image(EMISSION_IMAGE_PREFIX + name,
                                                emission[0], piv.emission_table_image)
     piv.last_bake_ms = elapsed
     return baked
@@ -148,19 +149,68 @@ def has_baked_image(volume):
     return volume.piv.table_image is not None
 
 
+_IMAGES = (("table_image", TABLE_IMAGE_PREFIX), ("iso_table_image", ISO_IMAGE_PREFIX),
+           ("emission_table_image", EMISSION_IMAGE_PREFIX))
+_TREES = (("ramp_tree", RAMP_TREE_PREFIX), ("emission_ramp_tree", EMISSION_RAMP_TREE_PREFIX))
+
+
 def sync_names(owners):
-    """Keep the ramp tree and table Images named after their volume after a rename (they
-    are found by pointer; the names are for the artist). Renames only what differs."""
+    """Keep the ramp trees and table Images named after the object the user knows (the
+    domain 'Smoke Domain', not its mesh) after a rename (they are found by pointer; the
+    names are for the artist). Renames only what differs."""
     for owner in owners:
         piv = owner.piv
-        for block, prefix in ((piv.ramp_tree, RAMP_TREE_PREFIX),
-                              (piv.emission_ramp_tree, EMISSION_RAMP_TREE_PREFIX),
-                              (piv.table_image, TABLE_IMAGE_PREFIX),
-                              (piv.iso_table_image, ISO_IMAGE_PREFIX),
-                              (piv.emission_table_image, EMISSION_IMAGE_PREFIX)):
+        name = volume_source.object_name(owner)
+        for attribute, prefix in (*_TREES, *_IMAGES):
+            block = getattr(piv, attribute)
             if (block is not None and block.name.startswith(prefix)
-                    and block.name != prefix + owner.name):
-                block.name = prefix + owner.name
+                    and block.name != prefix + name):
+                block.name = prefix + name
+
+
+_datablock_count = None
+
+
+def unshare_copies():
+    """Give each Volume (or domain mesh) copied with Duplicate Data (Shift-D) its own ramp
+    trees and table Images: Blender copies the datablock with its ``piv`` pointers, so the
+    copy would share the original's hidden ramp (editing one recolours both). Linked
+    duplicates (Alt-D) share the datablock itself, and so the look, as they share a
+    material. Of the datablocks sharing a block the original is the one it is named after
+    (else the first by name); the others get copies. Looks only when datablocks were added
+    or removed: cheap on every other depsgraph update."""
+    global _datablock_count
+    count = len(bpy.data.volumes) + len(bpy.data.meshes)
+    if count == _datablock_count:
+        return []
+    _datablock_count = count
+    owners = [o for o in (*bpy.data.volumes, *bpy.data.meshes) if o.piv.ramp_tree is not None
+              or o.piv.emission_ramp_tree is not None or o.piv.table_image is not None]
+    copied = []
+    for attribute, prefix in (*_TREES, *_IMAGES):
+        sharing = {}
+        for owner in owners:
+            block = getattr(owner.piv, attribute)
+            if block is not None:
+                sharing.setdefault(block, []).append(owner)
+        for block, users in sharing.items():
+            if len(users) < 2:
+                continue
+            users.sort(key=lambda o: (block.name != prefix + volume_source.object_name(o),
+                                      o.name))
+            for copy in users[1:]:
+                name = prefix + volume_source.object_name(copy)
+                if attribute.endswith("_tree"):
+                    own = block.copy()
+                    own.name = name
+                else:
+                    pixels = np.empty(len(block.pixels), dtype=np.float32)
+                    block.pixels.foreach_get(pixels)
+                    width, height = block.size
+                    own = store_image(name, pixels.reshape(height, width, 4))
+                setattr(copy.piv, attribute, own)
+                copied.append(copy)
+    return copied
 
 
 _pending = set()

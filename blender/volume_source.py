@@ -91,6 +91,21 @@ def settings_owner(obj):
     return None
 
 
+def object_of(owner):
+    """The object the user knows for settings owner ``owner`` (a Volume, or a fluid domain's
+    mesh): of the objects using it (linked duplicates share one) the first by name, so the
+    choice is stable; None when no object uses it."""
+    users = [obj for obj in bpy.data.objects if obj.data == owner]
+    return min(users, key=lambda obj: obj.name) if users else None
+
+
+def object_name(owner):
+    """The name messages and generated datablocks use for ``owner``: its object's name
+    ('Smoke Domain', not its mesh 'Cube.001'), the datablock's own without an object."""
+    obj = object_of(owner)
+    return obj.name if obj is not None else owner.name
+
+
 def _fluid_cache_file(obj, frame):
     settings = fluid_modifier(obj).domain_settings
     if settings.cache_data_format != "OPENVDB":

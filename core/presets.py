@@ -31,19 +31,37 @@ misspelled key, a missing one, a value out of range, a bad colour) and returns t
 normalised; nothing is applied from a preset that does not validate. Older schema versions
 are migrated (``MIGRATIONS``: version -> function to the next), never refused; a newer one
 than this extension knows is refused.
+
+Preset files and packs come from strangers, so every limit is stated and enforced before the
+data is trusted: a file of at most ``MAX_FILE_BYTES``, UTF-8 JSON nested at most
+``MAX_NESTING`` deep, numbers finite (no NaN/Infinity literals, integers of at most
+``MAX_INTEGER_DIGITS`` digits), ramps of at most 32 stops (``core.ramp_stops``), names,
+descriptions and tags of printable text of bounded length (no line breaks, control or
+bidirectional-override characters), at most ``MAX_ISOSURFACES`` isosurfaces. A pack
+(``read_pack``) is checked from its zip directory before anything is inflated: its size,
+member count, member names (``<id>.json`` / ``<id>.png`` at the top level: no paths) and
+declared sizes; members are read with a cap and refused when they inflate beyond what they
+declare. Any failure is a ``PresetError`` naming the file (and the key): ``scan_library``
+leaves that file out and reports it, and the rest of the library works.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import re
+import stat
+import struct
+import unicodedata
+import zipfile
 from pathlib import Path
 
 from .effects import RESOLUTIONS, check_parameters
+from .ramp_stops import check_stops, show
 
 __all__ = ["CATEGORIES", "PresetError", "SCHEMA_VERSION", "load_preset", "migrate",
-           "scan_library", "to_json", "validate"]
+           "parse_preset", "read_pack", "scan_library", "to_json", "validate"]
 
 SCHEMA_VERSION = 1
 CATEGORIES = ("Fire", "Smoke", "Atmosphere", "Magic")
@@ -53,16 +71,40 @@ CLASSIFICATIONS = ("PRE_INTEGRATED", "POST_CLASSIFIED", "PRE_CLASSIFIED")
 ID_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_]*(\.[a-z0-9][a-z0-9_]*)*$")
 MAX_COLOUR = 1000.0        # scene-linear emission colours above 1 are allowed, to a point
 
+# Limits on files and packs from strangers (the module docstring).
+MAX_FILE_BYTES = 256 * 1024          # a factory preset is about 1.5 KiB
+MAX_NESTING = 16                     # a preset nests 6 deep
+MAX_INTEGER_DIGITS = 20
+MAX_ID = 64
+MAX_NAME = 64
+MAX_DESCRIPTION = 240
+MAX_TAGS, MAX_TAG = 16, 32
+MAX_GRID_NAME = 64
+MAX_ISOSURFACES = 16
+MAX_LIBRARY_FILES = 1000             # preset files read from one folder
+MAX_FOLDER_DEPTH = 3                 # sub-folders below a library folder
+MAX_PACK_BYTES = 16 * 1024 * 1024
+MAX_PACK_MEMBERS = 256
+MAX_THUMBNAIL_BYTES = 1024 * 1024
+MAX_THUMBNAIL_EDGE = 512             # pixels: a small PNG may declare a huge image
+MAX_PACK_INFLATED = 64 * 1024 * 1024
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
 # version -> function turning a preset of that version into one of the next version
 MIGRATIONS = {}
 
 
 class PresetError(ValueError):
-    """A preset file that does not validate: the message names the file and the key."""
+    """A preset file that does not validate: the message names the file and the key.
+    ``path``: the file (or pack member) it is about."""
+
+    def __init__(self, message, path=None):
+        super().__init__(message)
+        self.path = path
 
 
 def _fail(source, key, problem):
-    raise PresetError(f"{source}: {key}: {problem}")
+    raise PresetError(f"{source}: {key}: {problem}", source)
 
 
 def _keys(source, where, value, required, optional=()):
@@ -95,23 +137,44 @@ def _similar(a, b):
 
 def _number(source, key, value, lo=-math.inf, hi=math.inf, integer=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail(source, key, f"must be a number, got {value!r}")
-    if integer and not float(value).is_integer():
-        _fail(source, key, f"must be an integer, got {value!r}")
-    if not math.isfinite(value) or not lo <= value <= hi:
-        _fail(source, key, f"{value!r} is outside [{lo}, {hi}]")
-    return int(value) if integer else float(value)
+        _fail(source, key, f"must be a number, got {show(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        _fail(source, key, f"{show(value)} is outside [{lo}, {hi}]")
+    if integer and not number.is_integer():
+        _fail(source, key, f"must be an integer, got {show(value)}")
+    if not math.isfinite(number) or not lo <= number <= hi:
+        _fail(source, key, f"{show(value)} is outside [{lo}, {hi}]")
+    return int(number) if integer else number
 
 
 def _choice(source, key, value, allowed):
-    if value not in allowed:
-        _fail(source, key, f"{value!r} is not one of {list(allowed)}")
+    if not isinstance(value, str) or value not in allowed:
+        _fail(source, key, f"{show(value)} is not one of {list(allowed)}")
     return value
 
 
-def _text(source, key, value, empty=False):
-    if not isinstance(value, str) or (not empty and not value.strip()):
-        _fail(source, key, f"must be {'a' if empty else 'a non-empty'} string, got {value!r}")
+def printable_problem(text, limit):
+    """Why ``text`` is not a name a menu can show (None when it is): empty, longer than
+    ``limit`` characters, or holding a line break, a control, format (bidirectional
+    overrides, zero-width) or unpaired surrogate character."""
+    if not isinstance(text, str) or not text.strip():
+        return f"must be a non-empty string, got {show(text)}"
+    if len(text) > limit:
+        return f"is {len(text)} characters long; at most {limit}"
+    for index, character in enumerate(text):
+        category = unicodedata.category(character)
+        if category[0] == "C" or category in ("Zl", "Zp"):
+            return (f"holds character U+{ord(character):04X} at {index} (a line break, "
+                    "control or formatting character): printable text only")
+    return None
+
+
+def _text(source, key, value, limit):
+    problem = printable_problem(value, limit)
+    if problem is not None:
+        _fail(source, key, problem)
     return value
 
 
@@ -130,23 +193,22 @@ def _ramp(source, where, ramp):
     positions, colours = ramp["positions"], ramp["colours"]
     if not isinstance(positions, list) or len(positions) < 1:
         _fail(source, f"{where}.positions", "must be a non-empty list")
-    if not isinstance(colours, list) or len(colours) != len(positions):
-        _fail(source, f"{where}.colours", f"must list one colour per position "
-                                         f"({len(positions)})")
-    checked = [_number(source, f"{where}.positions[{i}]", p, 0.0, 1.0)
-               for i, p in enumerate(positions)]
-    if any(b < a for a, b in zip(checked, checked[1:])):
-        _fail(source, f"{where}.positions", "must not decrease")
+    if not isinstance(colours, list):
+        _fail(source, f"{where}.colours", "must be a list")
+    try:       # what a ColorRamp holds: the one rule every path that sets a ramp asks
+        checked, _rgba, interpolation = check_stops(
+            positions, colours, ramp.get("interpolation", "LINEAR"), where)
+    except ValueError as error:
+        raise PresetError(f"{source}: {error}", source) from None
     return {"positions": checked,
             "colours": [_colour(source, f"{where}.colours[{i}]", c, 4, alpha_at=3)
                         for i, c in enumerate(colours)],
-            "interpolation": _choice(source, f"{where}.interpolation",
-                                     ramp.get("interpolation", "LINEAR"), INTERPOLATIONS)}
+            "interpolation": interpolation}
 
 
 def _emission(source, where, emission):
     _keys(source, where, emission, ("grid", "strength"), ("blackbody", "ramp"))
-    out = {"grid": _text(source, f"{where}.grid", emission["grid"]),
+    out = {"grid": _text(source, f"{where}.grid", emission["grid"], MAX_GRID_NAME),
            "strength": _number(source, f"{where}.strength", emission["strength"], 0.0, 1e4)}
     if ("blackbody" in emission) == ("ramp" in emission):
         _fail(source, where, "needs exactly one of 'blackbody' and 'ramp'")
@@ -184,21 +246,41 @@ def _scattering(source, where, scattering):
             "world_light": world}
 
 
+def nesting_problem(value, limit=MAX_NESTING):
+    """Why Python data ``value`` (an override, a preset being built) cannot be a preset (None
+    when it can): nested deeper than ``limit``. Iterative, so no depth overflows it."""
+    stack = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list, tuple)):
+            if depth > limit:
+                return f"nests deeper than {limit} levels"
+            children = item.values() if isinstance(item, dict) else item
+            stack.extend((child, depth + 1) for child in children)
+    return None
+
+
 def migrate(data, source="preset"):
     """``data`` brought to SCHEMA_VERSION through MIGRATIONS (a copy); a version this
     extension does not know is refused."""
     if not isinstance(data, dict):
         _fail(source, "(file)", "a preset is one JSON object")
+    problem = nesting_problem(data)
+    if problem is not None:
+        _fail(source, "(file)", problem)
     version = data.get("schema_version")
     if version is None:
         _fail(source, "schema_version", "missing")
     if (isinstance(version, bool) or not isinstance(version, int)
             or (version < 1 and version not in MIGRATIONS)):
-        _fail(source, "schema_version", f"{version!r} is not a schema version")
+        _fail(source, "schema_version", f"{show(version)} is not a schema version")
     if version > SCHEMA_VERSION:
         _fail(source, "schema_version", f"{version} is newer than this extension's "
                                         f"{SCHEMA_VERSION}: update the extension")
-    data = json.loads(json.dumps(data))
+    try:
+        data = json.loads(json.dumps(data))
+    except (TypeError, ValueError) as error:       # a set, an object, a 5000-digit int ...
+        _fail(source, "(file)", f"is not JSON data: {error}")
     while data["schema_version"] < SCHEMA_VERSION:
         step = MIGRATIONS.get(data["schema_version"])
         if step is None:
@@ -214,18 +296,17 @@ def validate(data, source="preset"):
     _keys(source, "", data, ("schema_version", "id", "name", "category", "tags",
                              "description", "look", "render"), ("isosurfaces", "generator"))
     preset = {"schema_version": SCHEMA_VERSION}
-    preset["id"] = _text(source, "id", data["id"])
+    preset["id"] = _text(source, "id", data["id"], MAX_ID)
     if not ID_PATTERN.match(preset["id"]):
         _fail(source, "id", f"{preset['id']!r}: lower-case words joined by '.' or '_'")
-    preset["name"] = _text(source, "name", data["name"])
+    preset["name"] = _text(source, "name", data["name"], MAX_NAME)
     preset["category"] = _choice(source, "category", data["category"], CATEGORIES)
     tags = data["tags"]
-    if not isinstance(tags, list) or not all(isinstance(t, str) and t for t in tags):
-        _fail(source, "tags", "must be a list of non-empty strings")
-    preset["tags"] = list(tags)
-    preset["description"] = _text(source, "description", data["description"])
-    if "\n" in preset["description"]:
-        _fail(source, "description", "must be one line")
+    if not isinstance(tags, list) or len(tags) > MAX_TAGS:
+        _fail(source, "tags", f"must be a list of at most {MAX_TAGS} names")
+    preset["tags"] = [_text(source, f"tags[{i}]", tag, MAX_TAG) for i, tag in enumerate(tags)]
+    preset["description"] = _text(source, "description", data["description"],
+                                  MAX_DESCRIPTION)
 
     look = data["look"]
     _keys(source, "look", look, ("ramp", "colour_model", "blend", "extinction"),
@@ -255,8 +336,8 @@ def validate(data, source="preset"):
         "sampling_rate": _number(source, "render.sampling_rate",
                                  render.get("sampling_rate", 1.0), 0.05, 16.0)}
     surfaces = data.get("isosurfaces", [])
-    if not isinstance(surfaces, list):
-        _fail(source, "isosurfaces", "must be a list")
+    if not isinstance(surfaces, list) or len(surfaces) > MAX_ISOSURFACES:
+        _fail(source, "isosurfaces", f"must be a list of at most {MAX_ISOSURFACES}")
     preset["isosurfaces"] = []
     for i, surface in enumerate(surfaces):
         where = f"isosurfaces[{i}]"
@@ -268,15 +349,16 @@ def validate(data, source="preset"):
     generator = data.get("generator")
     if generator is not None:
         _keys(source, "generator", generator, ("name",), ("parameters", "seed", "resolution"))
+        name = _text(source, "generator.name", generator["name"], MAX_ID)
         parameters = generator.get("parameters", {})
         if not isinstance(parameters, dict):
             _fail(source, "generator.parameters", "must be an object")
         try:
-            check_parameters(generator["name"], parameters)
+            check_parameters(name, parameters)
         except ValueError as error:
-            raise PresetError(f"{source}: {error}") from None
+            raise PresetError(f"{source}: {error}", source) from None
         preset["generator"] = {
-            "name": generator["name"], "parameters": dict(parameters),
+            "name": name, "parameters": dict(parameters),
             "seed": _number(source, "generator.seed", generator.get("seed", 0), 0, 2 ** 31,
                             integer=True),
             "resolution": _choice(source, "generator.resolution",
@@ -286,16 +368,98 @@ def validate(data, source="preset"):
     return preset
 
 
+# ------------------------------------------------------------------ files from strangers
+
+_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]')
+
+
+def _refuse_constant(name):
+    raise ValueError(f"{name} is not a finite number (JSON has no NaN or Infinity)")
+
+
+def _parse_float(text):
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text[:40]} is not a finite number")
+    return value
+
+
+def _parse_int(text):
+    digits = len(text.lstrip("-"))
+    if digits > MAX_INTEGER_DIGITS:
+        raise ValueError(f"an integer of {digits} digits (at most {MAX_INTEGER_DIGITS})")
+    return int(text)
+
+
+def parse_preset(data, source):
+    """The validated preset in the bytes ``data`` of file (or pack member) ``source``: at most
+    MAX_FILE_BYTES of UTF-8 JSON (a byte-order mark is allowed), nested at most MAX_NESTING
+    deep, every number finite. PresetError naming ``source`` otherwise; nothing else
+    escapes, whatever the bytes."""
+    if len(data) > MAX_FILE_BYTES:
+        raise PresetError(f"{source}: is {len(data)} bytes; a preset file holds at most "
+                          f"{MAX_FILE_BYTES}", source)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise PresetError(f"{source}: not UTF-8 text (byte {data[error.start]:#04x} at "
+                          f"{error.start}): save it as UTF-8", source) from None
+    depth = deepest = 0
+    for token in _TOKENS.finditer(text):
+        mark = token.group()
+        if mark in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+            if deepest > MAX_NESTING:
+                raise PresetError(f"{source}: nests deeper than {MAX_NESTING} levels", source)
+        elif mark in "]}":
+            depth -= 1
+    try:
+        parsed = json.loads(text, parse_float=_parse_float, parse_int=_parse_int,
+                            parse_constant=_refuse_constant)
+    except json.JSONDecodeError as error:
+        raise PresetError(f"{source}: not JSON: {error}", source) from None
+    except (ValueError, RecursionError) as error:
+        raise PresetError(f"{source}: not JSON: {error}", source) from None
+    try:
+        return validate(parsed, str(source))
+    except PresetError:
+        raise
+    except Exception as error:   # noqa: BLE001 - a bug here must not break the library
+        raise PresetError(f"{source}: cannot be read as a preset ({type(error).__name__}: "
+                          f"{error})", source) from None
+
+
+def _read_regular_file(path, limit, what):
+    """The bytes of the regular file ``path`` (links followed) if it holds at most ``limit``;
+    PresetError otherwise (a broken link, a folder, a device or pipe, too big)."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise PresetError(f"{path}: cannot be read: a link to nothing (or gone)", path) \
+            from None
+    except OSError as error:
+        raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
+    if not stat.S_ISREG(info.st_mode):
+        raise PresetError(f"{path}: not a plain file", path)
+    if info.st_size > limit:
+        raise PresetError(f"{path}: is {info.st_size} bytes; a {what} holds at most {limit}",
+                          path)
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(limit + 1)
+    except OSError as error:
+        raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
+    if len(data) > limit:
+        raise PresetError(f"{path}: is over {limit} bytes; a {what} holds at most {limit}",
+                          path)
+    return data
+
+
 def load_preset(path):
     """The validated preset in the JSON file ``path`` (PresetError naming it otherwise)."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise PresetError(f"{path}: cannot be read: {error}") from None
-    except json.JSONDecodeError as error:
-        raise PresetError(f"{path}: not JSON: {error}") from None
-    return validate(data, str(path))
+    return parse_preset(_read_regular_file(path, MAX_FILE_BYTES, "preset file"), path)
 
 
 def to_json(preset):
@@ -306,24 +470,187 @@ def to_json(preset):
     return json.dumps(data, indent=2) + "\n"
 
 
-def scan_library(directories):
-    """{id: (preset, path, directory index)} of every ``*.json`` but ``_*.json`` (the
-    library's own records) under ``directories`` (in
-    order; a later directory's preset of the same id replaces an earlier one, so user presets
-    override factory ones), and the [PresetError] of files that did not validate."""
+def preset_files(directory):
+    """(paths of the ``*.json`` files under ``directory`` but ``_*.json`` (the library's own
+    records, e.g. thumbnails) and hidden ones, sorted; [PresetError] of what could not be
+    listed). At most MAX_FOLDER_DEPTH folders deep and MAX_LIBRARY_FILES files; links to
+    folders are not followed (a link to / lists nothing)."""
+    directory = Path(directory)
+    found, errors = [], []
+    root_depth = len(directory.parts)
+
+    def unreadable(error):
+        errors.append(PresetError(f"{error.filename}: cannot be listed: "
+                                  f"{error.strerror or error}", error.filename))
+
+    for folder, subfolders, files in os.walk(directory, onerror=unreadable):
+        subfolders[:] = sorted(d for d in subfolders if not d.startswith("."))
+        if len(Path(folder).parts) - root_depth >= MAX_FOLDER_DEPTH:
+            subfolders[:] = []
+        for name in sorted(files):
+            if name.endswith(".json") and not name.startswith(("_", ".")):
+                if len(found) == MAX_LIBRARY_FILES:
+                    errors.append(PresetError(
+                        f"{directory}: holds more than {MAX_LIBRARY_FILES} preset files; the "
+                        "rest are left out", directory))
+                    return found, errors
+                found.append(Path(folder) / name)
+    return found, errors
+
+
+def scan_library(directories, labels=None):
+    """{id: (preset, path, directory index)} of every preset file under ``directories``
+    (``preset_files``), and the [PresetError] of the files left out: those that do not
+    validate, and those whose id an earlier file already has (a later directory never
+    replaces an earlier one's preset: a user file cannot change what a factory preset
+    means). ``labels`` name the directories in those messages ("factory" ...)."""
     found, errors = {}, []
     for index, directory in enumerate(directories):
         directory = Path(directory)
         if not directory.is_dir():
+            if directory.exists():
+                errors.append(PresetError(f"{directory}: is not a folder", directory))
             continue
-        for path in sorted(directory.rglob("*.json")):
-            if path.name.startswith("_"):
-                continue          # the library's own records (thumbnails), not presets
+        paths, listing_errors = preset_files(directory)
+        errors += listing_errors
+        for path in paths:
             try:
                 preset = load_preset(path)
             except PresetError as error:
                 errors.append(error)
                 continue
+            first = found.get(preset["id"])
+            if first is not None:
+                owner = f"the {labels[first[2]]} preset" if labels else "the preset"
+                errors.append(PresetError(
+                    f"{path}: id: {preset['id']!r} is already {owner} {first[1]}; a preset "
+                    "never replaces another: give this one its own id", path))
+                continue
             found[preset["id"]] = (preset, path, index)
     return found, errors
 
+
+# ------------------------------------------------------------------ preset packs
+
+# a member's name: a preset id (ID_PATTERN) and .json or .png, nothing else
+_MEMBER = re.compile(f"^(?P<id>{ID_PATTERN.pattern[1:-1]})\\.(?P<ext>json|png)$")
+
+
+def _directory_entries(stream):
+    """The member count the zip's end record declares (read before zipfile parses the
+    central directory, so a pack of a million members costs nothing), None when there is
+    no end record."""
+    stream.seek(0, os.SEEK_END)
+    size = stream.tell()
+    stream.seek(max(0, size - 65557))          # the record, after at most a 64 KiB comment
+    tail = stream.read()
+    at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or len(tail) - at < 22:
+        return None
+    _sig, _disk, _cd_disk, _on_disk, total, _cd_size, _cd_offset, _comment = \
+        struct.unpack("<4s4H2LH", tail[at:at + 22])
+    return total
+
+
+def _thumbnail_problem(data):
+    if not data.startswith(PNG_SIGNATURE) or data[12:16] != b"IHDR" or len(data) < 24:
+        return "not a PNG image"
+    width, height = struct.unpack(">2L", data[16:24])
+    if not (0 < width <= MAX_THUMBNAIL_EDGE and 0 < height <= MAX_THUMBNAIL_EDGE):
+        return f"{width}x{height} pixels; a thumbnail is at most {MAX_THUMBNAIL_EDGE} a side"
+    return None
+
+
+def read_pack(path):
+    """([preset], {id: thumbnail PNG bytes}) of the preset pack (a .zip) at ``path``, every
+    preset validated; PresetError naming the pack (and the member) otherwise. Checked from
+    the zip directory before anything is inflated: the pack's size (MAX_PACK_BYTES), its
+    member count (MAX_PACK_MEMBERS), member names (``<id>.json`` and ``<id>.png`` at the top
+    level, each once: no folders, no ``..``), methods (stored or deflated, unencrypted) and
+    declared sizes (MAX_FILE_BYTES a preset, MAX_THUMBNAIL_BYTES a thumbnail,
+    MAX_PACK_INFLATED in all). A member is read with a cap at its declared size: one that
+    inflates beyond it is cut off there, fails its checksum and refuses the pack."""
+    path = Path(path)
+    raw_limit = MAX_PACK_BYTES
+    try:
+        info = os.stat(path)
+    except OSError as error:
+        raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
+    if not stat.S_ISREG(info.st_mode):
+        raise PresetError(f"{path}: not a plain file", path)
+    if info.st_size > raw_limit:
+        raise PresetError(f"{path}: is {info.st_size} bytes; a preset pack holds at most "
+                          f"{raw_limit}", path)
+    presets, thumbnails = [], {}
+    try:
+        with open(path, "rb") as stream:
+            entries = _directory_entries(stream)
+            if entries is None:
+                raise PresetError(f"{path}: not a preset pack (not a zip file)", path)
+            if entries > MAX_PACK_MEMBERS:
+                raise PresetError(f"{path}: has {entries} members; a pack holds at most "
+                                  f"{MAX_PACK_MEMBERS}", path)
+            stream.seek(0)
+            with zipfile.ZipFile(stream) as pack:
+                members = pack.infolist()
+                if len(members) > MAX_PACK_MEMBERS:
+                    raise PresetError(f"{path}: has {len(members)} members; a pack holds at "
+                                      f"most {MAX_PACK_MEMBERS}", path)
+                names, total = set(), 0
+                for member in members:
+                    source = f"{path}:{show(member.filename, 80)}"
+                    match = _MEMBER.match(member.filename)
+                    if match is None:
+                        raise PresetError(f"{source}: a pack holds only <id>.json presets "
+                                          "and <id>.png thumbnails, at its top level", path)
+                    if member.filename in names:
+                        raise PresetError(f"{source}: two members of this name", path)
+                    names.add(member.filename)
+                    if member.flag_bits & 0x1:
+                        raise PresetError(f"{source}: encrypted", path)
+                    if member.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                        raise PresetError(f"{source}: compression method "
+                                          f"{member.compress_type} (stored or deflated only)",
+                                          path)
+                    limit = (MAX_FILE_BYTES if match["ext"] == "json"
+                             else MAX_THUMBNAIL_BYTES)
+                    if member.file_size > limit:
+                        raise PresetError(f"{source}: declares {member.file_size} bytes; at "
+                                          f"most {limit}", path)
+                    total += member.file_size
+                    if total > MAX_PACK_INFLATED:
+                        raise PresetError(f"{path}: inflates to over {MAX_PACK_INFLATED} "
+                                          "bytes", path)
+                for member in members:
+                    source = f"{path}:{member.filename}"
+                    with pack.open(member) as content:
+                        data = content.read(member.file_size + 1)
+                    if len(data) != member.file_size:
+                        raise PresetError(f"{source}: holds other than the {member.file_size} "
+                                          "bytes it declares", path)
+                    pid, ext = _MEMBER.match(member.filename).group("id", "ext")
+                    if ext == "png":
+                        problem = _thumbnail_problem(data)
+                        if problem is not None:
+                            raise PresetError(f"{source}: {problem}", path)
+                        thumbnails[pid] = data
+                        continue
+                    preset = parse_preset(data, source)
+                    if preset["id"] != pid:
+                        raise PresetError(f"{source}: id {preset['id']!r} does not match the "
+                                          f"member's name ({pid}.json)", path)
+                    presets.append(preset)
+    except PresetError:
+        raise
+    except (OSError, EOFError, RuntimeError, NotImplementedError, ValueError,
+            zipfile.BadZipFile, zipfile.LargeZipFile) as error:
+        # zlib.error is an Exception of its own
+        raise PresetError(f"{path}: not a readable preset pack: {error}", path) from None
+    except Exception as error:   # noqa: BLE001 - zlib.error and whatever a hostile zip raises
+        raise PresetError(f"{path}: not a readable preset pack: {type(error).__name__}: "
+                          f"{error}", path) from None
+    orphans = sorted(set(thumbnails) - {preset["id"] for preset in presets})
+    if orphans:
+        raise PresetError(f"{path}:{orphans[0]}.png: a thumbnail of no preset in the pack",
+                          path)
+    return presets, thumbnails

@@ -7,13 +7,16 @@ import os
 
 import bpy
 import bpy.utils.previews
-from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..blender import presets
 from .volume_ops import VolumeOperator, active_volume
 
 _previews = None
+# What a preset operator reports instead of a traceback: the api raises ValueError naming
+# the file, the key or the object; OSError and RuntimeError come from the disk and Blender.
+FAILURES = (ValueError, OSError, RuntimeError)
 
 
 def _package():
@@ -59,7 +62,7 @@ class PIV_OT_effect_add(bpy.types.Operator):
         from .. import api
         try:
             obj = api.add_effect(self.preset, resolution=self.resolution, seed=self.seed)
-        except (ValueError, OSError, RuntimeError) as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         for other in context.selected_objects:
@@ -87,31 +90,46 @@ class PIV_OT_preset_apply(VolumeOperator, bpy.types.Operator):
         obj, _volume = active_volume(context)
         try:
             api.apply_preset(obj, self.preset)
-        except ValueError as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         return {"FINISHED"}
 
 
 class PIV_OT_preset_save(VolumeOperator, bpy.types.Operator):
-    """Save the active volume's look as a user preset (kept across extension updates)"""
+    """Save the active volume's look as a user preset (kept across extension updates; an
+    uninstall removes it: export a pack to keep it)"""
     bl_idname = "piv.preset_save"
     bl_label = "Save Preset"
 
     name: StringProperty(name="Name", default="My Effect")
     category: EnumProperty(name="Category", default="Smoke",
                            items=[(c, c, "") for c in ("Fire", "Smoke", "Atmosphere", "Magic")])
+    overwrite: BoolProperty(name="Replace", default=False, options={"SKIP_SAVE"},
+                            description="Replace the user preset of this name (it is lost)")
 
     def invoke(self, context, _event):
         return context.window_manager.invoke_props_dialog(self)
+
+    def draw(self, _context):
+        layout = self.layout
+        layout.prop(self, "name")
+        layout.prop(self, "category")
+        found, _errors = presets.library(_package())
+        existing = presets.user_preset_named(found, self.name)
+        if existing is not None:
+            layout.label(text=f"A user preset {self.name!r} exists: Replace overwrites it",
+                         icon="ERROR")
+            layout.prop(self, "overwrite")
 
     def execute(self, context):
         from .. import api
         obj, _volume = active_volume(context)
         try:
-            path = api.save_preset(obj, self.name, self.category)
-        except (ValueError, OSError) as error:
-            self.report({"ERROR"}, str(error))
+            path = api.save_preset(obj, self.name, self.category, overwrite=self.overwrite)
+        except FAILURES as error:
+            message = str(error).replace("pass overwrite=True", "tick Replace")
+            self.report({"ERROR"}, message)
             return {"CANCELLED"}
         self.report({"INFO"}, f"Saved {path}")
         return {"FINISHED"}
@@ -137,7 +155,7 @@ class PIV_OT_effect_bake(VolumeOperator, bpy.types.Operator):
         window_manager.progress_begin(0, 1)
         try:
             first = api.bake_effect(obj)
-        except (ValueError, OSError, RuntimeError) as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         finally:
@@ -170,7 +188,7 @@ class PIV_OT_flipbook_render(bpy.types.Operator):
         try:
             sidecar = api.render_flipbook(obj, columns=self.columns or None,
                                           filepath=self.filepath, file_format=self.file_format)
-        except (ValueError, OSError, RuntimeError) as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         self.report({"INFO"}, f"Wrote {sidecar['rows']}×{sidecar['columns']} sheet "
@@ -214,7 +232,7 @@ class PIV_OT_preset_remove(bpy.types.Operator):
         from .. import api
         try:
             api.remove_preset(self.preset)
-        except (ValueError, OSError) as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         return {"FINISHED"}
@@ -235,14 +253,15 @@ class PIV_OT_preset_rename(bpy.types.Operator):
         from .. import api
         try:
             api.rename_preset(self.preset, self.name)
-        except (ValueError, OSError) as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         return {"FINISHED"}
 
 
 class PIV_OT_presets_export(bpy.types.Operator, ExportHelper):
-    """Write the user presets as a preset pack (.zip) to share"""
+    """Write the user presets as a preset pack (.zip) to share, or to keep before an
+    uninstall (which removes the extension's user folder)"""
     bl_idname = "piv.presets_export"
     bl_label = "Export Preset Pack"
     filename_ext = ".zip"
@@ -252,7 +271,7 @@ class PIV_OT_presets_export(bpy.types.Operator, ExportHelper):
         from .. import api
         try:
             ids = api.export_presets(self.filepath)
-        except (ValueError, OSError) as error:
+        except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         self.report({"INFO"}, f"Wrote {len(ids)} preset(s) to {self.filepath}")
@@ -261,25 +280,44 @@ class PIV_OT_presets_export(bpy.types.Operator, ExportHelper):
 
 class PIV_OT_presets_import(bpy.types.Operator, ImportHelper):
     """Add the presets of a preset pack (.zip) to the user presets: all of them or, when one
-    does not validate, none"""
+    does not validate or would replace one of yours, none"""
     bl_idname = "piv.presets_import"
     bl_label = "Import Preset Pack"
     filename_ext = ".zip"
     filter_glob: StringProperty(default="*.zip", options={"HIDDEN"})
+    overwrite: BoolProperty(name="Replace My Presets", default=False, options={"SKIP_SAVE"},
+                            description="Replace your user presets of the same id with the "
+                                        "pack's (factory presets are never replaced)")
 
     def execute(self, _context):
         from .. import api
         try:
-            ids = api.import_presets(self.filepath)
-        except (ValueError, OSError) as error:
-            self.report({"ERROR"}, str(error))
+            ids = api.import_presets(self.filepath, overwrite=self.overwrite)
+        except FAILURES as error:
+            self.report({"ERROR"}, str(error).replace("overwrite=True (Replace)",
+                                                      "Replace My Presets"))
             return {"CANCELLED"}
         self.report({"INFO"}, f"Added {len(ids)} preset(s)")
         return {"FINISHED"}
 
 
+MENU_ERRORS = 12          # left-out files the menu names (the rest: api.preset_errors())
+
+
+def error_line(error, limit=110):
+    """One line for a left-out preset file: its name and why."""
+    path = getattr(error, "path", None)
+    text = str(error)
+    if path:
+        text = f"{os.path.basename(str(path))}{text[len(str(path)):]}" \
+            if text.startswith(str(path)) else text
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
 class PIV_MT_presets(bpy.types.Menu):
-    """The library's housekeeping: packs, rename, remove, the folder."""
+    """The library's housekeeping: packs, rename, remove, the folder, and the preset files
+    that were left out (and why)."""
     bl_idname = "PIV_MT_presets"
     bl_label = "Presets"
 
@@ -290,6 +328,15 @@ class PIV_MT_presets(bpy.types.Menu):
         layout.operator("piv.preset_rename", icon="GREASEPENCIL")
         layout.operator("piv.preset_remove", icon="TRASH")
         layout.operator("piv.presets_folder_open", icon="FILE_FOLDER")
+        _found, errors = presets.library(_package())
+        if errors:
+            layout.separator()
+            layout.label(text=f"Left out ({len(errors)}):", icon="ERROR")
+            for error in errors[:MENU_ERRORS]:
+                layout.label(text=error_line(error))
+            if len(errors) > MENU_ERRORS:
+                layout.label(text=f"… and {len(errors) - MENU_ERRORS} more "
+                                  "(api.preset_errors())")
 
 
 def add_menu(self, _context):

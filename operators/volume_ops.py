@@ -250,8 +250,9 @@ def build_matching_material(volume):
     """Emission-absorption with the same ramp: emission density tau·c (or extinction·rgb for
     the associated model) and absorption tau = extinction·alpha, black absorption colour so
     Cycles' coefficient is exactly tau."""
+    from ..blender.volume_source import object_name
     piv = volume.piv
-    material = bpy.data.materials.new(f"PIV {volume.name}")
+    material = bpy.data.materials.new(f"PIV {object_name(volume)}")   # after the object
     tree = material.node_tree   # node-based since Blender 5.0 (use_nodes is deprecated)
     if tree is None:            # Blender 5.1 still creates the tree on request
         material.use_nodes = True

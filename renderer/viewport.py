@@ -96,9 +96,19 @@ def on_depsgraph_update(_scene, depsgraph):
             tag_viewports_redraw()
         for volume in changed:
             tables.ramp_changed(volume)
-    # A rename shows up as an update of the renamed datablock.
-    tables.sync_names({update.id.original for update in depsgraph.updates
-                       if isinstance(update.id, (bpy.types.Volume, bpy.types.Mesh))})
+    # A copied Volume (Shift-D) gets its own ramps before names follow the objects.
+    copied = tables.unshare_copies()
+    # A rename shows up as an update of the renamed datablock (or object).
+    owners = set(copied)
+    for update in depsgraph.updates:
+        block = update.id.original
+        if isinstance(block, (bpy.types.Volume, bpy.types.Mesh)):
+            owners.add(block)
+        elif isinstance(block, bpy.types.Object):
+            owner = volume_source.settings_owner(block)
+            if owner is not None:
+                owners.add(owner)
+    tables.sync_names(owners)
     cached = resources.cache.keys()
     if cached:
         live = {block.name_full for block in (*bpy.data.volumes, *bpy.data.meshes)}

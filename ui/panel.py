@@ -127,8 +127,9 @@ def table_summary(volume):
 
 def _draw_preset_row(layout, volume):
     """Which preset the look came from (and whether it was edited since), the library menu,
-    saving, and for a generated effect its timeline bake and flipbook."""
-    from ..blender.presets import is_modified
+    saving, preset files left out of the library, and for a generated effect its timeline
+    bake and flipbook."""
+    from ..blender.presets import is_modified, library
     piv = volume.piv
     row = layout.row(align=True)
     if piv.preset_id:
@@ -139,6 +140,11 @@ def _draw_preset_row(layout, volume):
     row.operator_menu_enum("piv.preset_apply", "preset", text="", icon="DOWNARROW_HLT")
     row.operator("piv.preset_save", text="", icon="ADD")
     row.menu("PIV_MT_presets", text="", icon="COLLAPSEMENU")
+    _found, errors = library(__package__.rsplit(".", 1)[0])
+    if errors:
+        count = len(errors)
+        layout.label(text=f"{count} preset file{'s' if count > 1 else ''} left out "
+                          "(Presets menu)", icon="ERROR")
     if piv.effect_generator:
         layout.prop(piv, "effect_live")
         row = layout.row(align=True)

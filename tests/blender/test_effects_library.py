@@ -12,16 +12,6 @@ import render_helpers as rh
 pytestmark = pytest.mark.gpu
 
 
-@pytest.fixture
-def user_presets(tmp_path, monkeypatch):
-    """User presets in a folder of this test (never the machine's own)."""
-    from preintegrated_volumes.blender import presets
-    folder = tmp_path / "user_presets"
-    folder.mkdir()
-    monkeypatch.setattr(presets, "user_directory", lambda _package, create=False: folder)
-    return folder
-
-
 def _lights():
     rh.set_world_colour(bpy.context.scene, (0.05, 0.06, 0.08))
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
