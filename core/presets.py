@@ -55,6 +55,7 @@ import stat
 import struct
 import unicodedata
 import zipfile
+import zlib
 from pathlib import Path
 
 from .effects import RESOLUTIONS, check_parameters
@@ -88,6 +89,7 @@ MAX_PACK_MEMBERS = 256
 MAX_THUMBNAIL_BYTES = 1024 * 1024
 MAX_THUMBNAIL_EDGE = 512             # pixels: a small PNG may declare a huge image
 MAX_PACK_INFLATED = 64 * 1024 * 1024
+MAX_DIRECTORY_ENTRY = 1024           # bytes of one member's zip directory record, generously
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 # version -> function turning a preset of that version into one of the next version
@@ -537,9 +539,9 @@ _MEMBER = re.compile(f"^(?P<id>{ID_PATTERN.pattern[1:-1]})\\.(?P<ext>json|png)$"
 
 
 def _directory_entries(stream):
-    """The member count the zip's end record declares (read before zipfile parses the
-    central directory, so a pack of a million members costs nothing), None when there is
-    no end record."""
+    """(member count, directory bytes) the zip's end record declares (read before zipfile
+    parses the central directory, so a pack of a million members costs nothing), None when
+    there is no end record."""
     stream.seek(0, os.SEEK_END)
     size = stream.tell()
     stream.seek(max(0, size - 65557))          # the record, after at most a 64 KiB comment
@@ -547,9 +549,9 @@ def _directory_entries(stream):
     at = tail.rfind(b"PK\x05\x06")
     if at < 0 or len(tail) - at < 22:
         return None
-    _sig, _disk, _cd_disk, _on_disk, total, _cd_size, _cd_offset, _comment = \
+    _sig, _disk, _cd_disk, _on_disk, total, cd_size, _cd_offset, _comment = \
         struct.unpack("<4s4H2LH", tail[at:at + 22])
-    return total
+    return total, cd_size
 
 
 def _thumbnail_problem(data):
@@ -561,6 +563,35 @@ def _thumbnail_problem(data):
     return None
 
 
+def _member_bytes(stream, member, source, pack_path):
+    """The bytes of ``member`` inflated here with a cap at its declared size (zipfile only
+    parses the directory): one that inflates beyond the size it declares, or to less, or
+    fails its checksum, is refused; at most the declared size plus one byte is inflated."""
+    stream.seek(member.header_offset)
+    header = stream.read(30)
+    if len(header) != 30 or header[:4] != b"PK\x03\x04":
+        raise PresetError(f"{source}: its local header is missing", pack_path)
+    name_length, extra_length = struct.unpack("<2H", header[26:30])
+    stream.seek(member.header_offset + 30 + name_length + extra_length)
+    raw = stream.read(member.compress_size)          # at most the pack's size
+    if len(raw) != member.compress_size:
+        raise PresetError(f"{source}: the pack is cut short", pack_path)
+    if member.compress_type == zipfile.ZIP_STORED:
+        data = raw
+    else:
+        inflater = zlib.decompressobj(-15)
+        data = inflater.decompress(raw, member.file_size + 1)
+        if len(data) > member.file_size or inflater.unconsumed_tail or not inflater.eof:
+            raise PresetError(f"{source}: inflates beyond the {member.file_size} bytes it "
+                              "declares", pack_path)
+    if len(data) != member.file_size:
+        raise PresetError(f"{source}: holds {len(data)} bytes, not the {member.file_size} it "
+                          "declares", pack_path)
+    if zlib.crc32(data) != member.CRC:
+        raise PresetError(f"{source}: fails its checksum (a damaged pack)", pack_path)
+    return data
+
+
 def read_pack(path):
     """([preset], {id: thumbnail PNG bytes}) of the preset pack (a .zip) at ``path``, every
     preset validated; PresetError naming the pack (and the member) otherwise. Checked from
@@ -568,28 +599,31 @@ def read_pack(path):
     member count (MAX_PACK_MEMBERS), member names (``<id>.json`` and ``<id>.png`` at the top
     level, each once: no folders, no ``..``), methods (stored or deflated, unencrypted) and
     declared sizes (MAX_FILE_BYTES a preset, MAX_THUMBNAIL_BYTES a thumbnail,
-    MAX_PACK_INFLATED in all). A member is read with a cap at its declared size: one that
-    inflates beyond it is cut off there, fails its checksum and refuses the pack."""
+    MAX_PACK_INFLATED in all). A member is inflated with a cap at its declared size
+    (``_member_bytes``): one that inflates beyond it is cut off there and refuses the pack."""
     path = Path(path)
-    raw_limit = MAX_PACK_BYTES
     try:
         info = os.stat(path)
     except OSError as error:
         raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
     if not stat.S_ISREG(info.st_mode):
         raise PresetError(f"{path}: not a plain file", path)
-    if info.st_size > raw_limit:
+    if info.st_size > MAX_PACK_BYTES:
         raise PresetError(f"{path}: is {info.st_size} bytes; a preset pack holds at most "
-                          f"{raw_limit}", path)
+                          f"{MAX_PACK_BYTES}", path)
     presets, thumbnails = [], {}
     try:
         with open(path, "rb") as stream:
-            entries = _directory_entries(stream)
-            if entries is None:
+            declared = _directory_entries(stream)
+            if declared is None:
                 raise PresetError(f"{path}: not a preset pack (not a zip file)", path)
+            entries, directory_bytes = declared
             if entries > MAX_PACK_MEMBERS:
                 raise PresetError(f"{path}: has {entries} members; a pack holds at most "
                                   f"{MAX_PACK_MEMBERS}", path)
+            if directory_bytes > MAX_PACK_MEMBERS * MAX_DIRECTORY_ENTRY:
+                raise PresetError(f"{path}: its zip directory is {directory_bytes} bytes, "
+                                  f"more than {MAX_PACK_MEMBERS} members need", path)
             stream.seek(0)
             with zipfile.ZipFile(stream) as pack:
                 members = pack.infolist()
@@ -623,11 +657,7 @@ def read_pack(path):
                                           "bytes", path)
                 for member in members:
                     source = f"{path}:{member.filename}"
-                    with pack.open(member) as content:
-                        data = content.read(member.file_size + 1)
-                    if len(data) != member.file_size:
-                        raise PresetError(f"{source}: holds other than the {member.file_size} "
-                                          "bytes it declares", path)
+                    data = _member_bytes(stream, member, source, path)
                     pid, ext = _MEMBER.match(member.filename).group("id", "ext")
                     if ext == "png":
                         problem = _thumbnail_problem(data)
@@ -644,7 +674,6 @@ def read_pack(path):
         raise
     except (OSError, EOFError, RuntimeError, NotImplementedError, ValueError,
             zipfile.BadZipFile, zipfile.LargeZipFile) as error:
-        # zlib.error is an Exception of its own
         raise PresetError(f"{path}: not a readable preset pack: {error}", path) from None
     except Exception as error:   # noqa: BLE001 - zlib.error and whatever a hostile zip raises
         raise PresetError(f"{path}: not a readable preset pack: {type(error).__name__}: "

@@ -146,3 +146,110 @@ def test_every_factory_preset_has_a_current_small_thumbnail():
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
         assert record.get(pid) == digest, f"{thumbnail} is stale: run `make thumbnails`"
     assert (FACTORY.parent / "docs" / "effects_contact_sheet.png").exists()
+
+
+# ------------------------------------------------------------------ files and packs from strangers
+
+
+def test_every_malformed_file_is_that_files_error_and_the_rest_still_reads(tmp_path):
+    """Each kind of malformed preset file (tests/hostile_files.py: huge numbers, deep
+    nesting, bad encodings, wrong types, links to nothing or to a device, a pipe, a 2 GiB
+    file ...) is left out with a PresetError naming it; nothing else escapes; one good file
+    beside them is read."""
+    import os
+    import time
+    from hostile_files import malformed_files, valid_preset
+    made = malformed_files(tmp_path)
+    assert len(made) >= 40
+    (tmp_path / "user.fine.json").write_text(json.dumps(valid_preset()))
+    start = time.perf_counter()
+    found, errors = presets.scan_library([FACTORY, tmp_path], labels=("factory", "user"))
+    elapsed = time.perf_counter() - start
+    assert "user.fine" in found and "user.aa_original" in found
+    assert {pid for pid, (_p, _path, index) in found.items() if index == 0} == \
+        set(_factory())
+    named = {str(error.path): str(error) for error in errors}
+    for kind, path in made:
+        assert str(path) in named, f"{kind}: {path.name} not reported"
+        assert named[str(path)].startswith(str(path)), (kind, named[str(path)])
+    assert len(errors) == len(made), sorted(named)
+    assert elapsed < 5.0, elapsed                   # a pipe or a 2 GiB file is never read
+    assert not os.path.exists(tmp_path / "gone.json")
+
+
+@pytest.mark.parametrize("kind, text", [
+    ("5000-digit number", "an integer of 5000 digits"),
+    ("100 000-deep lists", "nests deeper than 16"),
+    ("latin-1 bytes", "not UTF-8 text (byte 0xe9"),
+    ("UTF-16", "not UTF-8 text"),
+    ("generator name a list", "generator.name: must be a non-empty string"),
+    ("broken symlink", "a link to nothing"),
+    ("named pipe", "not a plain file"),
+    ("2 GiB sparse file", "is 2147483648 bytes; a preset file holds at most 262144"),
+    ("name with a bidi override", "name: holds character U+202E"),
+    ("33 ramp stops", "look.ramp: 33 stops; a ColorRamp holds at most 32"),
+    ("NaN literal", "NaN is not a finite number"),
+    ("1e400", "1e400 is not a finite number"),
+    ("a factory preset's id", "is already the factory preset"),
+])
+def test_a_malformed_file_says_why(tmp_path, kind, text):
+    from hostile_files import malformed_files
+    paths = dict(malformed_files(tmp_path))
+    _found, errors = presets.scan_library([FACTORY, tmp_path], labels=("factory", "user"))
+    message = next(str(e) for e in errors if str(e.path) == str(paths[kind]))
+    assert text in message, message
+
+
+def test_every_hostile_pack_is_refused_naming_it(tmp_path):
+    from hostile_files import hostile_packs
+    packs = hostile_packs(tmp_path)
+    assert len(packs) >= 10
+    for kind, path, expected in packs:
+        if "factory" in expected:
+            continue                          # a valid pack: the import refuses it
+        with pytest.raises(presets.PresetError) as caught:
+            presets.read_pack(path)
+        assert str(caught.value).startswith(str(path)), (kind, str(caught.value))
+        assert expected in str(caught.value), (kind, str(caught.value))
+
+
+def test_a_zip_bomb_is_refused_without_inflating_it(tmp_path):
+    """A 1 MiB pack whose member inflates to 1 GiB is refused from its zip directory: under
+    2 MiB of Python memory and 1 s; one that declares 2 KiB and inflates to 1 GiB is
+    inflated to 2 KiB + 1 byte and refused (it took 2.5 GiB before)."""
+    import time
+    import tracemalloc
+    from hostile_files import bomb_stream, raw_zip
+    stream = bomb_stream(1024)
+    assert len(stream) < 1.1 * 1024 ** 2
+    honest = raw_zip(tmp_path / "bomb.zip", [{"name": "user.bomb.json", "data": stream,
+                                              "size": 1024 ** 3}])
+    liar = raw_zip(tmp_path / "liar.zip", [{"name": "user.liar.json", "data": stream,
+                                            "size": 2048}])
+    for path, message in ((honest, "declares 1073741824 bytes"),
+                          (liar, "inflates beyond the 2048 bytes it declares")):
+        tracemalloc.start()
+        start = time.perf_counter()
+        with pytest.raises(presets.PresetError, match=message):
+            presets.read_pack(path)
+        elapsed = time.perf_counter() - start
+        _current, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        assert peak < 4 * 1024 ** 2 and elapsed < 1.0, (path.name, peak, elapsed)
+
+
+def test_a_good_pack_reads_back_with_its_thumbnail(tmp_path):
+    import struct
+    import zlib
+    from hostile_files import raw_zip, valid_preset
+    ihdr = struct.pack(">2L5B", 64, 64, 8, 6, 0, 0, 0)
+    png = (presets.PNG_SIGNATURE + struct.pack(">L", 13) + b"IHDR" + ihdr
+           + struct.pack(">L", zlib.crc32(b"IHDR" + ihdr)))
+    path = raw_zip(tmp_path / "good.zip", [
+        {"name": "user.fine.json", "plain": json.dumps(valid_preset()).encode()},
+        {"name": "user.fine.png", "plain": png},
+        {"name": "user.stored.json", "method": 0,
+         "plain": json.dumps(valid_preset("user.stored")).encode()}])
+    found, thumbnails = presets.read_pack(path)
+    assert [p["id"] for p in found] == ["user.fine", "user.stored"]
+    assert thumbnails == {"user.fine": png}
