@@ -301,7 +301,18 @@ class PIV_Preferences(bpy.types.AddonPreferences):
                     "without its volumes")
 
     def draw(self, _context):
-        self.layout.prop(self, "render_missing_volumes")
+        layout = self.layout
+        layout.prop(self, "render_missing_volumes")
+        from .blender.presets import library, user_directory
+        found, _errors = library(__package__)
+        mine = sum(1 for _preset, _path, source in found.values() if source == "user")
+        box = layout.box()
+        box.label(text=f"Your presets: {mine}, in {user_directory(__package__)}")
+        box.label(text="Updating the extension keeps them; uninstalling it deletes that "
+                       "folder. Export them first:", icon="INFO")
+        row = box.row()
+        row.operator("piv.presets_export", text="Export My Presets", icon="EXPORT")
+        row.operator("piv.presets_folder_open", icon="FILE_FOLDER")
 
 
 class _DefaultPreferences:

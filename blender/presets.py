@@ -25,9 +25,10 @@ BLACKBODY_STOPS = 9
 
 
 def user_directory(package, create=False):
-    """Where user presets live: the extension's user folder (kept across extension updates;
-    the extension's own folder is replaced by an update), or, when the add-on does not run as
-    an installed extension, Blender's config folder."""
+    """Where user presets live: the extension's user folder (Blender keeps it when the
+    extension is updated or disabled and deletes it when the extension is uninstalled; the
+    extension's own folder is replaced by an update), or, when the add-on does not run as an
+    installed extension, Blender's config folder."""
     try:
         return Path(bpy.utils.extension_path_user(package, path="presets", create=create))
     except ValueError:

@@ -197,7 +197,8 @@ class PIV_OT_flipbook_render(bpy.types.Operator):
 
 
 class PIV_OT_presets_folder_open(bpy.types.Operator):
-    """Open the folder of user presets (kept across extension updates)"""
+    """Open the folder of user presets (kept when the extension is updated, deleted when it
+    is uninstalled)"""
     bl_idname = "piv.presets_folder_open"
     bl_label = "Open Presets Folder"
 
