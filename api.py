@@ -335,23 +335,29 @@ def rename_preset(preset_id, name):
     return renamed
 
 
-def export_presets(filepath, preset_ids=None):
+def export_presets(filepath, preset_ids=None, overwrite=False):
     """Write a preset pack: a .zip of the given presets (default: every user preset) as
-    ``<id>.json`` with their thumbnails. Returns the ids written."""
+    ``<id>.json`` with their thumbnails (small PNGs only). An existing file at ``filepath``
+    is replaced only with ``overwrite=True``. Returns the ids written."""
     import zipfile
     from .blender import presets
+    from .core.presets import thumbnail_file_problem, to_json
     found, _errors = presets.library(PACKAGE)
     ids = ([pid for pid, (_p, _path, source) in found.items() if source == "user"]
            if preset_ids is None else list(preset_ids))
     unknown = [pid for pid in ids if pid not in found]
     if unknown:
         raise ValueError(f"no preset {unknown[0]!r}")
-    with zipfile.ZipFile(bpy.path.abspath(filepath), "w", zipfile.ZIP_DEFLATED) as pack:
+    target = bpy.path.abspath(filepath)
+    if os.path.lexists(target) and not overwrite:
+        raise ValueError(f"{target} exists: pass overwrite=True to replace it")
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as pack:
         for pid in ids:
-            _preset, path, _source = found[pid]
-            pack.write(path, f"{pid}.json")
-            if path.with_suffix(".png").exists():
-                pack.write(path.with_suffix(".png"), f"{pid}.png")
+            preset, _path, _source = found[pid]
+            pack.writestr(f"{pid}.json", to_json(preset))      # what was validated
+            thumbnail = _path.with_suffix(".png")
+            if thumbnail.exists() and thumbnail_file_problem(thumbnail) is None:
+                pack.write(thumbnail, f"{pid}.png")
     return ids
 
 

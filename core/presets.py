@@ -62,7 +62,8 @@ from .effects import RESOLUTIONS, check_parameters
 from .ramp_stops import check_stops, show
 
 __all__ = ["CATEGORIES", "PresetError", "SCHEMA_VERSION", "load_preset", "migrate",
-           "parse_preset", "read_pack", "scan_library", "to_json", "validate"]
+           "parse_preset", "read_pack", "scan_library", "thumbnail_file_problem",
+           "thumbnail_problem", "to_json", "validate"]
 
 SCHEMA_VERSION = 1
 CATEGORIES = ("Fire", "Smoke", "Atmosphere", "Magic")
@@ -458,6 +459,19 @@ def _read_regular_file(path, limit, what):
     return data
 
 
+def thumbnail_file_problem(path):
+    """``thumbnail_problem`` of the file at ``path`` (a link followed), also refusing one
+    that is not a plain file of at most MAX_THUMBNAIL_BYTES; reads 24 bytes."""
+    try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_THUMBNAIL_BYTES:
+            return f"not a plain file of at most {MAX_THUMBNAIL_BYTES} bytes"
+        with open(path, "rb") as stream:
+            return thumbnail_problem(stream.read(24))
+    except OSError as error:
+        return f"cannot be read: {error.strerror or error}"
+
+
 def load_preset(path):
     """The validated preset in the JSON file ``path`` (PresetError naming it otherwise)."""
     path = Path(path)
@@ -554,7 +568,10 @@ def _directory_entries(stream):
     return total, cd_size
 
 
-def _thumbnail_problem(data):
+def thumbnail_problem(data):
+    """Why the bytes ``data`` (all of a thumbnail, or its first 24 bytes) are not a
+    thumbnail to load (None when they are): a PNG of at most MAX_THUMBNAIL_EDGE pixels a
+    side, as its header declares (a 1 KiB PNG may declare 60000 x 60000)."""
     if not data.startswith(PNG_SIGNATURE) or data[12:16] != b"IHDR" or len(data) < 24:
         return "not a PNG image"
     width, height = struct.unpack(">2L", data[16:24])
@@ -660,7 +677,7 @@ def read_pack(path):
                     data = _member_bytes(stream, member, source, path)
                     pid, ext = _MEMBER.match(member.filename).group("id", "ext")
                     if ext == "png":
-                        problem = _thumbnail_problem(data)
+                        problem = thumbnail_problem(data)
                         if problem is not None:
                             raise PresetError(f"{source}: {problem}", path)
                         thumbnails[pid] = data

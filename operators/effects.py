@@ -11,6 +11,7 @@ from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..blender import presets
+from ..core.presets import thumbnail_file_problem
 from .volume_ops import VolumeOperator, active_volume
 
 _previews = None
@@ -32,7 +33,10 @@ def preset_items(_self=None, _context=None):
     for index, (pid, (preset, path, source)) in enumerate(rows):
         icon = 0
         thumbnail = path.with_suffix(".png")
-        if _previews is not None and thumbnail.exists():
+        if _previews is not None and pid not in _previews and thumbnail.exists() and \
+                thumbnail_file_problem(thumbnail) is not None:
+            thumbnail = None            # not a small PNG: no icon rather than a huge image
+        if _previews is not None and thumbnail is not None and thumbnail.exists():
             if pid not in _previews:
                 _previews.load(pid, str(thumbnail), "IMAGE")
             icon = _previews[pid].icon_id
@@ -270,8 +274,8 @@ class PIV_OT_presets_export(bpy.types.Operator, ExportHelper):
 
     def execute(self, _context):
         from .. import api
-        try:
-            ids = api.export_presets(self.filepath)
+        try:   # the file browser showed that the file exists (ExportHelper.check_existing)
+            ids = api.export_presets(self.filepath, overwrite=True)
         except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}

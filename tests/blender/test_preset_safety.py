@@ -372,3 +372,34 @@ def _apply_operator_with_override(obj):
         return bpy.ops.piv.preset_apply(preset="fire.candle")
     finally:
         presets.find = real
+
+
+def test_an_export_asks_before_replacing_and_carries_only_what_was_checked(addon,
+                                                                          user_presets,
+                                                                          tmp_path):
+    """export_presets refuses to replace a file unless told to; a pack carries the validated
+    presets and small PNG thumbnails only: a thumbnail that is a link to another file, or a
+    PNG declaring a huge image, stays out of the pack and out of the menu's icons."""
+    import struct
+    import zlib
+    from preintegrated_volumes import api
+    from preintegrated_volumes.operators import effects
+    obj = _smoke()
+    api.save_preset(obj, "Mine")
+    api.save_preset(obj, "Huge")
+    secret = tmp_path / "secret.txt"
+    secret.write_text("not for sharing")
+    (user_presets / "user.mine.png").symlink_to(secret)
+    ihdr = struct.pack(">2L5B", 60000, 60000, 8, 6, 0, 0, 0)
+    (user_presets / "user.huge.png").write_bytes(
+        b"\x89PNG\r\n\x1a\n" + struct.pack(">L", 13) + b"IHDR" + ihdr
+        + struct.pack(">L", zlib.crc32(b"IHDR" + ihdr)))
+    pack = tmp_path / "mine.zip"
+    pack.write_text("my notes")
+    with pytest.raises(ValueError, match="mine.zip exists: pass overwrite=True"):
+        api.export_presets(str(pack))
+    assert pack.read_text() == "my notes"
+    assert sorted(api.export_presets(str(pack), overwrite=True)) == ["user.huge", "user.mine"]
+    assert sorted(zipfile.ZipFile(pack).namelist()) == ["user.huge.json", "user.mine.json"]
+    effects.preset_items()
+    assert "user.mine" not in effects._previews and "user.huge" not in effects._previews
