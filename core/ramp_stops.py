@@ -97,6 +97,8 @@ def check_stops(positions, rgba, interpolation="LINEAR", what="ramp"):
                              f"{show(colour, 60)}")
         out_colours.append(tuple(_finite(c, f"{what}.colours[{i}][{k}]")
                                  for k, c in enumerate(channels)))
+    if isinstance(interpolation, str) and interpolation.upper() in INTERPOLATIONS:
+        interpolation = interpolation.upper()      # as TransferFunction.from_ramp takes it
     if not isinstance(interpolation, str) or interpolation not in INTERPOLATIONS:
         raise ValueError(f"{what}.interpolation: {show(interpolation)} is not one of "
                          f"{list(INTERPOLATIONS)}")

@@ -315,6 +315,8 @@ def test_volume_only_material_mesh_is_not_an_opaque_box(addon):
 
 
 def test_table_images_have_a_user_and_follow_renames(addon, tmp_path):
+    """The hidden ramp trees and table Images are named after the object the user knows
+    and follow its rename (issue 19, item 20); renaming the data alone changes nothing."""
     obj = rh.add_volume(np.full((4, 4, 4), 0.5, np.float32), ramp=rh.linear_ramp())
     bpy.context.view_layer.objects.active = obj
     iso = obj.data.piv.isosurfaces.add()
@@ -325,13 +327,17 @@ def test_table_images_have_a_user_and_follow_renames(addon, tmp_path):
     assert piv.table_image.use_fake_user and piv.table_image.packed_file is not None
     piv.emission_grid = "flame"                     # creates the emission ramp tree
     assert piv.emission_ramp_tree is not None
-    obj.data.name = "Renamed"
+    obj.name = "Renamed"
     bpy.context.view_layer.update()
     names = {piv.ramp_tree.name, piv.emission_ramp_tree.name, piv.table_image.name,
              piv.iso_table_image.name}
     assert names == {".PIV Ramp Renamed", ".PIV Emission Ramp Renamed", "PIV Table Renamed",
                      "PIV Iso Table Renamed"}
     assert not any("TestVolume" in b.name for b in [*bpy.data.images, *bpy.data.node_groups])
+    obj.data.name = "volume_data"
+    bpy.context.view_layer.update()
+    assert {piv.ramp_tree.name, piv.table_image.name} == {".PIV Ramp Renamed",
+                                                          "PIV Table Renamed"}
 
 
 def test_table_bake_needs_no_voxel_file(addon):
