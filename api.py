@@ -16,7 +16,7 @@ import bpy
 
 from .blender.ramp import ensure_ramp_node, set_ramp_stops
 from .blender.vdb import all_finite, write_vdb
-from .blender.volume_files import link_path, output_directory
+from .blender.volume_files import claim, link_path, output_directory
 from .blender.volume_source import settings_owner
 from .core.readers import data_range
 
@@ -57,6 +57,7 @@ def add_volume(array, name="Volume", voxel_size=1.0, value_range=None):
         raise ValueError(f"voxel_size must be positive, got {voxel_size}")
 
     path = write_vdb(array, os.path.join(cache_directory(), _file_name(name)), voxel_size)
+    claim([path])
     volume = bpy.data.volumes.new(name)
     volume.filepath = link_path(path)
     volume.piv.value_min, volume.piv.value_max = lo, hi
@@ -163,6 +164,7 @@ def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None):
     name = name or preset["name"]
     path = presets.write_effect_file(os.path.join(cache_directory(), _file_name(name)),
                                      grids, 2.0 / spec["voxels"])
+    claim([path])
     volume = bpy.data.volumes.new(name)
     volume.filepath = link_path(path)
     volume.piv.grid_name = "density"
@@ -201,6 +203,17 @@ def bake_effect(obj, frame_start=None, frame_end=None):
     owner.frame_offset, owner.sequence_mode = 0, "REPEAT"
     bpy.context.view_layer.update()
     return first
+
+
+def pack_for_farm(directory):
+    """Copy the open (saved) .blend and every file its volumes play — VDB sequences whole,
+    fluid domain caches — into ``directory`` (new or empty), with relative paths, so that
+    the folder renders on any machine as it is (``blender -b <directory>/scene.blend -a``).
+    Files inside the .blend's folder keep their place; others go under
+    ``_outside_project/``. Returns {"blend", "files" (relative to ``directory``),
+    "missing", "warnings"}; the open file is not changed."""
+    from .blender.farm_pack import pack
+    return pack(directory)
 
 
 def render_flipbook(obj=None, frames=None, columns=None, filepath=None, file_format="PNG"):

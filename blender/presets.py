@@ -292,11 +292,15 @@ def bake_effect(owner, directory, name, frame_start, frame_end, scene):
         raise ValueError(f"{owner.name} is not a generated effect (api.add_effect makes one)")
     if frame_end < frame_start:
         raise ValueError(f"frame_end {frame_end} is before frame_start {frame_start}")
+    from .volume_files import claim
     spec = json.loads(owner.piv.effect_generator)
-    first = None
-    for number, frame in enumerate(range(frame_start, frame_end + 1), start=1):
-        path = os.path.join(directory, f"{name}_{number:04d}.vdb")
-        write_effect_file(path, effect_grids(spec, frame_time(scene, frame)),
-                          2.0 / spec["voxels"])
-        first = first or path
-    return first
+    written = []
+    try:
+        for number, frame in enumerate(range(frame_start, frame_end + 1), start=1):
+            path = os.path.join(directory, f"{name}_{number:04d}.vdb")
+            write_effect_file(path, effect_grids(spec, frame_time(scene, frame)),
+                              2.0 / spec["voxels"])
+            written.append(path)
+    finally:
+        claim(written)                 # the extension's files, even of a bake cut short
+    return written[0]

@@ -18,6 +18,8 @@ FALLBACK_VOXELS = 64
 # How often a settled edit checks whether its stack is baked (seconds).
 IMAGE_POLL_SECONDS = 0.1
 
+# An ID property on the table Images the extension bakes (their names are the artist's).
+TABLE_MARK = "piv_table"
 TABLE_IMAGE_PREFIX = "PIV Table "
 ISO_IMAGE_PREFIX = "PIV Iso Table "
 EMISSION_IMAGE_PREFIX = "PIV Emission Table "
@@ -106,7 +108,8 @@ def _baked(obj, key, stack, tf):
 
 def store_image(name, rgba, image=None):
     """A packed float Image holding ``rgba[i_f, i_b]`` at pixel (x = i_b, y = i_f), reusing
-    ``image`` when given. It gets a fake user: packed data with no user is dropped on save."""
+    ``image`` when given. Its user is the volume's pointer to it (no fake user), so it is
+    saved with its volume and goes with it (:func:`release_images`)."""
     height, width = rgba.shape[:2]
     image = image if image is not None else bpy.data.images.get(name)
     if image is not None and (tuple(image.size) != (width, height) or not image.is_float):
@@ -118,7 +121,8 @@ def store_image(name, rgba, image=None):
         image.name = name
     image.colorspace_settings.name = "Non-Color"   # table values, not a picture
     image.alpha_mode = "PREMUL"
-    image.use_fake_user = True
+    image.use_fake_user = False
+    image[TABLE_MARK] = True
     image.pixels.foreach_set(np.ascontiguousarray(rgba, dtype=np.float32).ravel())
     image.pack()
     return image
@@ -219,3 +223,47 @@ def cancel_pending():
     _pending.clear()
     if bpy.app.timers.is_registered(_update_settled):
         bpy.app.timers.unregister(_update_settled)
+
+
+_IMAGE_POINTERS = ("table_image", "iso_table_image", "emission_table_image")
+
+
+def _is_table_image(image):
+    """Baked by the extension: marked, or (files saved before the mark) a packed float
+    Image under a table name."""
+    if image.get(TABLE_MARK):
+        return True
+    return (image.packed_file is not None and image.is_float
+            and image.name.startswith((TABLE_IMAGE_PREFIX, ISO_IMAGE_PREFIX,
+                                       EMISSION_IMAGE_PREFIX)))
+
+
+def release_images():
+    """Table Images go with their volume: a deleted volume (or fluid domain mesh) that a
+    save drops lets go of its Images, so they are not saved either; table Images carry no
+    fake user (files saved before kept them with one, and so for ever)."""
+    for owners in (bpy.data.volumes, bpy.data.meshes):
+        for owner in owners:
+            if owner.library is not None or owner.users > 0:
+                continue
+            piv = owner.piv
+            for attribute in _IMAGE_POINTERS:
+                if getattr(piv, attribute) is not None:
+                    setattr(piv, attribute, None)
+    for image in bpy.data.images:
+        if image.library is None and image.use_fake_user and _is_table_image(image):
+            image.use_fake_user = False
+
+
+@bpy.app.handlers.persistent
+def _before_save(*_args):
+    release_images()
+
+
+def register():
+    bpy.app.handlers.save_pre.append(_before_save)
+
+
+def unregister():
+    if _before_save in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.remove(_before_save)

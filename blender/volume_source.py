@@ -17,7 +17,7 @@ import os
 import numpy as np
 import bpy
 
-from ..core.file_sequence import numbered_path
+from ..core.file_sequence import numbered_path, played_paths
 from ..core.readers import VolumeReadError, downsample, downsample_factors
 from . import vdb
 
@@ -102,8 +102,45 @@ def _fluid_cache_file(obj, frame):
                                 "off Adaptive Domain and bake again")
     if not settings.cache_frame_start <= frame <= settings.cache_frame_end:
         return None
+    return _fluid_data_path(obj, frame)
+
+
+def _fluid_data_path(obj, frame):
+    settings = fluid_modifier(obj).domain_settings
     directory = bpy.path.abspath(settings.cache_directory, library=obj.library)
     return os.path.join(directory, "data", f"fluid_data_{frame:04d}.vdb")
+
+
+def played_files(target):
+    """Absolute paths of every file ``target`` plays over the whole timeline, the one answer
+    for what a volume needs (Remove Unused, the first save's move, packing for a farm): a
+    Volume datablock (or Volume object) its file and, for a sequence, the whole frame-number
+    run Blender plays (``core.file_sequence.played_paths``); a fluid gas domain object its
+    cache's ``data`` files over the cache frame range. Paths whether the files exist or
+    not."""
+    if isinstance(target, bpy.types.Object):
+        if fluid_modifier(target) is not None:
+            settings = fluid_modifier(target).domain_settings
+            return [_fluid_data_path(target, frame) for frame in
+                    range(settings.cache_frame_start, settings.cache_frame_end + 1)]
+        if target.type != "VOLUME" or target.data is None:
+            return []
+        target = target.data
+    return volume_datablock_files(target)
+
+
+def volume_datablock_files(volume, blend=None):
+    """:func:`played_files` of a Volume datablock; ``blend``: the .blend a datablock read
+    from another file (not the open one) came from, its ``//`` paths' base."""
+    if not volume.filepath:
+        return []
+    paths = played_paths(volume.filepath, volume.is_sequence, volume.frame_duration,
+                         volume.frame_offset)
+    if blend is not None:
+        base = os.path.dirname(os.path.abspath(blend))
+        return [os.path.normpath(os.path.join(base, p[2:]) if p.startswith("//") else p)
+                for p in paths]
+    return [os.path.normpath(bpy.path.abspath(p, library=volume.library)) for p in paths]
 
 
 def sequence_frame(volume, scene_frame):

@@ -53,6 +53,23 @@ def numbered_path(path, number):
     return os.path.join(directory, prefix + str(number).zfill(len(digits)) + suffix + ext)
 
 
+def played_paths(path, is_sequence, frame_duration, frame_offset):
+    """Every file a Blender Volume with this ``filepath`` plays over the whole timeline: the
+    file itself and, for a sequence, the numbers ``frame_offset + 1`` … ``frame_offset +
+    frame_duration`` in its place (Blender's rule: each of the clip, extend, repeat and
+    ping-pong modes maps every scene frame into that run; ``blender.volume_source
+    .sequence_frame`` says which). Numbers below 0 are not files. Whether they exist is not
+    checked: a missing frame is still one the volume plays."""
+    paths = [path]
+    if is_sequence and frame_parts(path) is not None:
+        for number in range(frame_offset + 1, frame_offset + max(0, frame_duration) + 1):
+            if number >= 0:
+                candidate = numbered_path(path, number)
+                if candidate != path:
+                    paths.append(candidate)
+    return paths
+
+
 def _numbered_files(path):
     parts = frame_parts(path)
     if parts is None:

@@ -1,12 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators: enable a volume, read its range, isosurface list, table bake and EXR export, matching
-material, file clean-up, File > Import, and the effects library (bpy layer, kept thin)."""
+material, the files volumes play (clean-up, packing for a farm), File > Import, and the
+effects library (bpy layer, kept thin)."""
 
 from . import volume_ops
+from . import volume_files
 from . import import_volume
 from . import effects
 
-_modules = [volume_ops, import_volume, effects]
+_modules = [volume_ops, volume_files, import_volume, effects]
 
 
 def register():

@@ -10,7 +10,7 @@ from bpy_extras.io_utils import ExportHelper
 
 from ..blender.ramp import RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp
 from ..blender.tables import bake_emission_table, bake_tables, store_tables
-from ..blender import grid_choice, volume_files, volume_source
+from ..blender import grid_choice, volume_source
 
 
 def active_volume(context):
@@ -354,41 +354,7 @@ def copy_ramp(source, target):
     target.hue_interpolation = source.hue_interpolation
 
 
-class PIV_OT_volume_files_clean(bpy.types.Operator):
-    """Delete the generated VDB files in //piv_volumes that no volume of this file uses
-    (left by deleted volumes). Other .blend files saved in the same folder may still use
-    them"""
-    bl_idname = "piv.volume_files_clean"
-    bl_label = "Remove Unused Volume Files"
-    bl_options = {"REGISTER"}
-
-    @classmethod
-    def poll(cls, context):
-        return bool(bpy.data.filepath)
-
-    def invoke(self, context, event):
-        files = volume_files.unused_files()
-        if not files:
-            self.report({"INFO"}, "No unused volume files")
-            return {"CANCELLED"}
-        return context.window_manager.invoke_confirm(
-            self, event, title=f"Delete {len(files)} unused volume file(s)?")
-
-    def execute(self, context):
-        removed, failed = 0, []
-        for path in volume_files.unused_files():
-            try:
-                os.remove(path)
-                removed += 1
-            except OSError as error:
-                failed.append(f"{os.path.basename(path)} ({error})")
-        if failed:
-            self.report({"ERROR"}, "Could not delete " + ", ".join(failed))
-        self.report({"INFO"}, f"Deleted {removed} unused volume file(s)")
-        return {"FINISHED"}
-
-
-classes = (PIV_OT_volume_enable, PIV_OT_volume_files_clean, PIV_OT_range_read, PIV_OT_isosurface_add, PIV_OT_isosurface_remove,
+classes = (PIV_OT_volume_enable, PIV_OT_range_read, PIV_OT_isosurface_add, PIV_OT_isosurface_remove,
            PIV_OT_isosurface_move, PIV_OT_table_bake, PIV_OT_table_export,
            PIV_OT_material_create)
 

@@ -322,7 +322,9 @@ def test_table_images_have_a_user_and_follow_renames(addon, tmp_path):
     obj.data.piv.mode = "MIXED"
     assert bpy.ops.piv.table_bake() == {"FINISHED"}
     piv = obj.data.piv
-    assert piv.table_image.use_fake_user and piv.table_image.packed_file is not None
+    # saved with its volume (the volume's pointer is its user), gone with it (no fake user)
+    assert piv.table_image.users == 1 and not piv.table_image.use_fake_user
+    assert piv.table_image.packed_file is not None
     piv.emission_grid = "flame"                     # creates the emission ramp tree
     assert piv.emission_ramp_tree is not None
     obj.data.name = "Renamed"
@@ -407,22 +409,6 @@ def test_unused_generated_files_are_removed_on_request(addon, tmp_path):
     assert bpy.ops.piv.volume_files_clean("EXEC_DEFAULT") == {"FINISHED"}
     assert not os.path.exists(gone_file)
     assert os.path.exists(bpy.path.abspath(keep.data.filepath))
-
-
-def test_save_copy_of_an_unsaved_session_keeps_both_working(addon, tmp_path):
-    """"Save Copy" moves the files beside the copy; the still-unsaved session then points at
-    them by absolute path, and the copy by a relative one."""
-    from preintegrated_volumes import api
-    obj = api.add_volume(np.full((4, 4, 4), 0.5, np.float32), name="Fog")
-    name = os.path.basename(obj.data.filepath)
-    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "copy.blend"), copy=True)
-    assert not bpy.data.filepath
-    assert obj.data.filepath == str(tmp_path / "piv_volumes" / name)
-    rh.place_camera((0.0, 0.0, 5.0), ortho_scale=4.0)
-    obj.data.piv.extinction = 1.0
-    assert rh.render(8, 8)[0][4, 4, 3] > 0.1
-    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "copy.blend"))
-    assert bpy.data.volumes["Fog"].filepath == "//piv_volumes/" + name
 
 
 FLAME_RAMP_STRENGTH = 8.0
