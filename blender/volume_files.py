@@ -357,7 +357,7 @@ class _Move:
     record: str                                         # the record's text before
     paths: list = field(default_factory=list)           # (volume, filepath before)
     files: list = field(default_factory=list)           # (original, placed copy)
-    made_folder: str = ""
+    made_folders: list = field(default_factory=list)    # folders it made, deepest first
 
 
 _move = None
@@ -410,8 +410,11 @@ def _stage(filepath):
         if not files:
             continue
         if not os.path.isdir(target):
+            folder = target
+            while not os.path.lexists(folder):     # the folders made, deepest first
+                move.made_folders.append(folder)
+                folder = os.path.dirname(folder)
             os.makedirs(target)
-            move.made_folder = move.made_folder or target
         new = [placed.get(_key(p)) for p in files]
         todo = [p for p, n in zip(files, new) if n is None]
         token = None
@@ -450,11 +453,11 @@ def _undo_stage(move):
             os.remove(placed)
         except OSError:
             pass
-    if move.made_folder:
+    for folder in move.made_folders:
         try:
-            os.rmdir(move.made_folder)
+            os.rmdir(folder)
         except OSError:
-            pass
+            break
     text = _record_text()
     if text is not None:
         text.from_string(move.record)

@@ -179,6 +179,16 @@ def test_asset_tracer_lists_what_the_render_needs(tmp_path, addon):
     assert packed.returncode == 0, packed.stderr[-2000:]
     assert (tmp_path / "pack" / "piv_volumes" / os.path.basename(fog.data.filepath)).exists()
     assert not (tmp_path / "pack" / "cache" / "fluid_data_0002.vdb").exists()
+    # ... and of the extension's own baked effects: BAT copies frame 1 of 3
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 3
+    torch = api.add_effect("fire.torch", resolution=12)
+    api.bake_effect(torch)
+    bpy.ops.wm.save_mainfile()
+    listed = subprocess.run([str(bat), "--", "list", "--flat", str(project / "scene.blend")],
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    lines = {line.strip() for line in listed.stdout.splitlines()}
+    first = "piv_volumes/" + os.path.basename(torch.data.filepath)
+    assert first in lines and first.replace("_0001.vdb", "_0002.vdb") not in lines
 
 
 EFFECT_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
@@ -228,3 +238,68 @@ def test_a_baked_effect_renders_its_motion_on_a_farm(built_extension, tmp_path):
     assert np.abs(frames[0][:, torch] - frames[2][:, torch]).max() > 2 / 255
     # the steam kept its scattering and is lit by the saved sun on the farm
     assert all(frame[:, steam, :3].max() > 0.05 for frame in frames)
+
+
+PACK_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
+    import numpy as np
+    from bl_ext.user_default.preintegrated_volumes import api
+    from bl_ext.user_default.preintegrated_volumes.blender.vdb import write_vdb
+    domain = rh.fluid_domain(CACHE_DIR, frames=(1, 3), remove_lights=True)
+    domain.location = (0.0, 0.0, -1.4)
+    # factory settings turned the extension off again
+    bpy.ops.preferences.addon_enable(module="bl_ext.user_default.preintegrated_volumes")
+    bpy.context.view_layer.objects.active = domain
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    for obj in [o for o in bpy.data.objects if o.type == "MESH" and o is not domain]:
+        bpy.data.objects.remove(obj)
+    scene = bpy.context.scene
+    bpy.ops.wm.save_as_mainfile(filepath=BLEND)
+    scene.frame_start, scene.frame_end = 1, 3
+    torch = api.add_effect("fire.torch", resolution="low")
+    torch.location = (-1.2, 0.0, 0.6)
+    api.bake_effect(torch)
+    # The artist's own simulation, outside the project, linked by an absolute path.
+    x = np.linspace(-1.0, 1.0, 12)
+    r = np.sqrt(x[:, None, None] ** 2 + x[None, :, None] ** 2 + x[None, None, :] ** 2)
+    for n in (1, 2, 3):
+        write_vdb((r < 0.3 + 0.2 * n).astype(np.float32), f"{SIMS}/my_sim_{n:04d}.vdb", 1 / 6)
+    assert bpy.ops.piv.import_volume(filepath=f"{SIMS}/my_sim_0001.vdb") == {"FINISHED"}
+    sim = bpy.context.view_layer.objects.active
+    sim.location, sim.data.piv.extinction = (1.2, 0.0, 0.6), 4.0
+    sim.data.filepath = f"{SIMS}/my_sim_0001.vdb"
+    rh.place_camera((0.0, -7.0, 0.0), target=(0.0, 0.0, 0.0), lens=40.0)
+    rh.png_output(scene, 40, "//frames/frame_####")
+    bpy.ops.wm.save_mainfile()
+    bpy.ops.render.render(animation=True)        # what the artist sees
+    packed = api.pack_for_farm(PACK_DIR)
+    print("PACKED", len(packed["files"]), packed["missing"], packed["warnings"])
+""")
+
+
+def test_a_packed_folder_renders_every_frame_on_a_farm(built_extension, tmp_path):
+    """The artist packs a scene with a baked torch (3 frames), a sequence from outside the
+    project and a Mantaflow domain (api.pack_for_farm); the project and the outside files
+    are gone; a worker with a fresh user folder renders the packed .blend (`blender -b -a`):
+    every frame, and each the same as the artist's."""
+    project, sims, pack = tmp_path / "project", tmp_path / "sims", tmp_path / "pack"
+    shutil.copytree(CACHE.parent, project / "cache")
+    sims.mkdir()
+    made = run_blender_python(
+        PACK_SCENE.replace("CACHE_DIR", repr(str(project / "cache")))
+        .replace("BLEND", repr(str(project / "scene.blend"))).replace("SIMS", repr(str(sims)))
+        .replace("PACK_DIR", repr(str(pack))), _fresh_user(tmp_path, "artist", built_extension))
+    assert "PACKED" in made.stdout and " [] " in made.stdout, made.stdout[-2000:]
+    artist = [_png(project / "frames" / f"frame_{n:04d}.png") for n in (1, 2, 3)]
+    shutil.rmtree(project)
+    shutil.rmtree(sims)
+    run_blender_python(_render_script(pack / "scene.blend", (1, 3)).replace(
+        'table = bpy.data.images["PIV Table fluid_data"]\n', "").replace(
+        'print("TABLE", float(np.array(table.pixels[:]).sum()))\n', ""),
+        _fresh_user(tmp_path, "worker", built_extension))
+    farm = [_png(pack / "frames" / f"frame_{n:04d}.png") for n in (1, 2, 3)]
+    for mine, theirs in zip(artist, farm):
+        assert np.abs(mine - theirs).max() <= 1.5 / 255
+    left, right, middle = slice(0, 14), slice(26, 40), slice(14, 26)
+    for region in (left, right):            # the torch and the sequence move
+        assert np.abs(farm[0][:, region] - farm[2][:, region]).max() > 2 / 255
+    assert all(frame[:, middle, 3].max() > 0.05 for frame in farm)    # the smoke is there

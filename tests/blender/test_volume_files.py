@@ -254,6 +254,9 @@ def test_a_failed_save_leaves_the_session_working(addon, tmp_path):
     (tmp_path / "folder.blend").mkdir()
     with pytest.raises(RuntimeError):
         bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "folder.blend"))
+    with pytest.raises(RuntimeError):        # in a new folder: the folders made go again
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "new" / "piv_volumes"))
+    assert not (tmp_path / "new").exists()
     assert {o.name: o.data.filepath for o in (fog, torch)} == paths
     assert all(os.path.isfile(bpy.path.abspath(p)) for p in paths.values())
     assert not (tmp_path / "piv_volumes").exists() or not _names(tmp_path / "piv_volumes")
@@ -441,3 +444,252 @@ def test_a_deleted_volumes_table_images_are_not_saved(addon, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "scene.blend"))
     assert not [i.name for i in bpy.data.images if i.name.startswith("PIV ")]
     assert (tmp_path / "scene.blend").stat().st_size < 512 * 512 * 16 / 4
+
+
+# ------------------------------------------------------------------ what a volume plays
+
+@pytest.mark.parametrize("mode", ["CLIP", "EXTEND", "REPEAT", "PING_PONG"])
+def test_played_files_are_the_files_blender_plays(addon, tmp_path, mode):
+    """The one answer to "which files does this volume play" (Remove Unused, the first
+    save, packing) is exactly the set of files Blender's evaluated volume plays over the
+    timeline, in every sequence mode."""
+    from preintegrated_volumes.blender.volume_source import played_files
+    paths = _user_sequence(tmp_path / "sim", count=20)
+    obj = _import(paths[0])
+    volume = obj.data
+    volume.sequence_mode = mode
+    volume.frame_start, volume.frame_offset, volume.frame_duration = 3, 2, 12
+    scene = bpy.context.scene
+    blender = set()
+    for frame in range(-30, 60):
+        scene.frame_set(frame)
+        path = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.grids.frame_filepath
+        if path:
+            blender.add(os.path.normpath(bpy.path.abspath(path)))
+    ours = set(played_files(obj))
+    assert blender == ours - {str(paths[0])}        # plus the file it names itself
+    assert len(ours) == 13
+
+
+# ------------------------------------------------------------------ packing for a farm
+
+def _packable_scene(tmp_path):
+    """scene.blend in project/: a torch baked over 3 frames (//piv_volumes), the user's
+    my_sim sequence imported from outside the project (an absolute path), and a Mantaflow
+    domain whose cache is //cache."""
+    import shutil
+    project, outside = tmp_path / "project", tmp_path / "sims"
+    shutil.copytree(Path(__file__).parents[1] / "data" / "mantaflow_fire_r40", project / "cache")
+    domain = rh.fluid_domain(project / "cache", frames=(1, 3), remove_lights=True)
+    domain.location = (0.0, 0.0, -1.0)
+    bpy.context.view_layer.objects.active = domain
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    for obj in [o for o in bpy.data.objects if o.type == "MESH" and o is not domain]:
+        bpy.data.objects.remove(obj)
+    bpy.ops.wm.save_as_mainfile(filepath=str(project / "scene.blend"))
+    torch = _torch(frames=3)
+    torch.location = (-1.2, 0.0, 0.0)
+    sim = _import(_user_sequence(outside)[0])
+    sim.location = (1.2, 0.0, 0.0)
+    sim.data.filepath = str(outside / "my_sim_0001.vdb")      # linked by absolute path
+    bpy.ops.wm.save_mainfile()
+    return project, outside
+
+
+def test_pack_for_farm_copies_every_frame_with_relative_paths(addon, tmp_path):
+    """The packed folder holds the .blend, all 3 torch frames, all 3 of the outside
+    sequence's and the fluid cache; its paths are relative and inside the pack; with the
+    project and the outside files gone it renders the same 3 frames."""
+    import shutil
+    from preintegrated_volumes import api
+    project, outside = _packable_scene(tmp_path)
+    rh.place_camera((0.0, -9.0, 0.0), target=(0.0, 0.0, 0.0), ortho_scale=6.0)
+    bpy.ops.wm.save_mainfile()
+    scene = bpy.context.scene
+    before = []
+    for frame in (1, 2, 3):
+        scene.frame_set(frame)
+        before.append(rh.render(32, 32)[0])
+    session_paths = sorted(v.filepath for v in bpy.data.volumes)
+    packed = api.pack_for_farm(str(tmp_path / "pack"))
+    assert sorted(v.filepath for v in bpy.data.volumes) == session_paths   # session as it was
+    assert packed["missing"] == []
+    pack = tmp_path / "pack"
+    assert len(_torch_frames(pack / "piv_volumes")) == 3
+    outside_copy = pack / "_outside_project" / str(outside).lstrip("/")
+    assert _names(outside_copy) == ["my_sim_0001.vdb", "my_sim_0002.vdb", "my_sim_0003.vdb"]
+    assert len(list((pack / "cache" / "data").glob("fluid_data_*.vdb"))) == 16
+    shutil.rmtree(project)
+    shutil.rmtree(outside)
+    bpy.ops.wm.open_mainfile(filepath=packed["blend"])
+    for volume in bpy.data.volumes:
+        assert volume.filepath.startswith("//") and ".." not in volume.filepath, volume.filepath
+    domain = next(o for o in bpy.data.objects if o.name.startswith("Smoke Domain"))
+    cache = domain.modifiers["Fluid"].domain_settings.cache_directory
+    assert cache.startswith("//") and ".." not in cache, cache
+    scene = bpy.context.scene
+    for frame, expected in zip((1, 2, 3), before):
+        scene.frame_set(frame)
+        np.testing.assert_allclose(rh.render(32, 32)[0], expected, atol=1e-5)
+    assert np.abs(before[0] - before[2]).max() > 2 / 255     # the frames differ
+
+
+def test_pack_for_farm_refuses_a_folder_with_files(addon, tmp_path):
+    from preintegrated_volumes import api
+    (tmp_path / "project").mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "project" / "scene.blend"))
+    (tmp_path / "pack").mkdir()
+    (tmp_path / "pack" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty"):
+        api.pack_for_farm(str(tmp_path / "pack"))
+    assert (tmp_path / "pack" / "notes.txt").read_text() == "mine"
+    with pytest.raises(ValueError, match="own folder"):
+        api.pack_for_farm(str(tmp_path / "project"))
+
+
+# ------------------------------------------------------------------ the whole story, fresh processes
+
+SESSION = textwrap.dedent("""
+    import os, sys, re
+    sys.path[:0] = [TESTS, TOOLS]
+    import numpy as np
+    import bpy
+    from addon_loader import load_addon
+    load_addon().register()
+    import render_helpers as rh
+    from preintegrated_volumes import api
+    from preintegrated_volumes.blender import volume_files
+    PROJECT = PROJECT_DIR
+
+    def render(name):
+        rh.png_output(bpy.context.scene, 32, f"//{name}/frame_####")
+        bpy.ops.render.render(animation=True)
+
+    def plays():
+        from preintegrated_volumes.blender.volume_source import played_files
+        return sorted({p for v in bpy.data.volumes if v.users for p in played_files(v)})
+""")
+
+ARTIST = textwrap.dedent("""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 5
+    # unsaved: the torch is baked into the session's temporary folder
+    torch = api.add_effect("fire.torch", resolution=12, name="Torch")
+    torch.location = (-1.5, 0.0, 0.0)
+    api.bake_effect(torch)
+    assert bpy.ops.piv.import_volume(filepath=os.path.join(PROJECT, "piv_volumes",
+                                                           "my_sim_0001.vdb")) == {"FINISHED"}
+    sim = bpy.context.view_layer.objects.active
+    sim.location, sim.data.piv.extinction = (1.5, 0.0, 0.0), 4.0
+    for name, z in (("Fog", 1.5), ("Smoke", -1.5)):
+        obj = api.add_volume(np.full((4, 4, 4), 0.5, np.float32), name=name, voxel_size=0.2)
+        obj.location = (0.0, 0.0, z)
+    rh.place_camera((0.0, -9.0, 0.0), target=(0.0, 0.0, 0.0), ortho_scale=6.0)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(PROJECT, "scene.blend"))
+    render("reference_scene")
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(PROJECT, "other.blend"))
+    for name in ("my_sim", "Smoke"):                  # other.blend plays Torch and Fog
+        bpy.data.objects.remove(bpy.data.objects[name])
+    bpy.ops.wm.save_mainfile()
+    render("reference_other")
+""")
+
+EDITOR = textwrap.dedent("""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(PROJECT, "scene.blend"))
+    before = plays()
+    bpy.ops.ed.undo_push(message="opened")
+    for name in ("Torch", "Smoke"):
+        bpy.data.objects.remove(bpy.data.objects[name])
+    bpy.ops.ed.undo_push(message="deleted")
+    assert bpy.ops.piv.volume_files_clean("EXEC_DEFAULT") == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="removed")
+    root = volume_files.removed_root()
+    print("MOVED", sorted(n for b in os.listdir(root) for n in os.listdir(os.path.join(root, b))))
+    print("LEFT", sorted(os.listdir(os.path.join(PROJECT, "piv_volumes"))))
+    bpy.ops.ed.undo()
+    bpy.ops.ed.undo()
+    assert plays() == before and all(os.path.isfile(p) for p in before), before
+    render("after_undo")
+    assert bpy.ops.piv.volume_files_clean("EXEC_DEFAULT") == {"CANCELLED"}   # all played
+    bpy.ops.wm.save_mainfile()
+""")
+
+CHECK = textwrap.dedent("""
+    for blend in ("scene", "other"):
+        bpy.ops.wm.open_mainfile(filepath=os.path.join(PROJECT, blend + ".blend"))
+        missing = [p for p in plays() if not os.path.isfile(p)]
+        print("PLAYS", blend, len(plays()), "MISSING", missing)
+        render("reopened_" + blend)
+""")
+
+
+def _fresh(script, tmp_path, project):
+    from extension_tools import run_blender_python
+    prefix = (SESSION.replace("TESTS", repr(str(REPO_ROOT / "tests")))
+              .replace("TOOLS", repr(str(REPO_ROOT / "tools")))
+              .replace("PROJECT_DIR", repr(str(project))))
+    return run_blender_python(prefix + script, tmp_path / "user").stdout
+
+
+def _png_frames(folder, count=5):
+    images = []
+    for n in range(1, count + 1):
+        image = bpy.data.images.load(str(folder / f"frame_{n:04d}.png"))
+        images.append(np.array(image.pixels[:], np.float32).reshape(32, 32, 4))
+        bpy.data.images.remove(image)
+    return images
+
+
+@pytest.mark.slow
+def test_save_reopen_undo_remove_unused_reopen_keeps_every_played_file(addon, tmp_path):
+    """scene.blend plays a torch baked before the first save (5 frames), the artist's own
+    my_sim_0001…0003 in //piv_volumes imported as a sequence, Fog and Smoke; other.blend,
+    in the same folder, plays the torch and Fog. Reopened in a fresh process: the torch and
+    Smoke deleted, Remove Unused, undo twice, Remove Unused again, save. Reopened in another
+    fresh process, each .blend finds every file it plays and renders its 5 frames as
+    before. Only Smoke's file was moved (into piv_volumes/removed/), and undo brought it
+    back."""
+    project = tmp_path / "project"
+    _user_sequence(project / "piv_volumes")
+    _fresh(ARTIST, tmp_path, project)
+    folder = project / "piv_volumes"
+    written = _names(folder)
+    assert len(_torch_frames(folder)) == 5 and len(written) == 5 + 3 + 2
+    smoke = next(n for n in written if n.startswith("Smoke_"))
+    out = _fresh(EDITOR, tmp_path, project)
+    assert re.search(r"MOVED (\[.*\])", out).group(1) == repr([smoke])
+    left = re.search(r"LEFT (\[.*\])", out).group(1)
+    assert all(n in left for n in _torch_frames(folder))      # other.blend plays the torch
+    assert all(f"my_sim_000{n}.vdb" in left for n in (1, 2, 3))   # not the extension's
+    out = _fresh(CHECK, tmp_path, project)
+    assert "PLAYS scene 10 MISSING []" in out and "PLAYS other 6 MISSING []" in out, out
+    assert _names(folder) == written
+    for blend in ("scene", "other"):
+        reference = _png_frames(project / f"reference_{blend}")
+        for frame, (a, b) in enumerate(zip(reference, _png_frames(project / f"reopened_{blend}"))):
+            assert np.abs(a - b).max() <= 1 / 255, (blend, frame + 1)
+            assert a[..., 3].max() > 0.05
+    for a, b in zip(_png_frames(project / "reference_scene"), _png_frames(project / "after_undo")):
+        assert np.abs(a - b).max() <= 1 / 255
+
+
+def test_undo_brings_a_deleted_volume_back_with_its_table_images(addon, tmp_path):
+    """Deleted and saved (its Images let go), then Ctrl-Z: the volume is back with its
+    baked Images, and the next save keeps them."""
+    from preintegrated_volumes import api
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    obj = api.add_volume(np.full((4, 4, 4), 0.5, np.float32), name="Fog")
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.piv.table_bake() == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="baked")
+    _delete(obj)
+    bpy.ops.ed.undo_push(message="deleted")
+    bpy.ops.wm.save_mainfile()
+    bpy.ops.ed.undo()
+    image = bpy.data.volumes["Fog"].piv.table_image
+    assert "Fog" in bpy.data.objects and image is not None and image.packed_file is not None
+    bpy.ops.wm.save_mainfile()
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "scene.blend"))
+    assert bpy.data.volumes["Fog"].piv.table_image.name == "PIV Table Fog"
