@@ -85,7 +85,12 @@ class PIV_OT_volume_files_clean(bpy.types.Operator):
 
     def execute(self, context):
         unused = volume_files.unused_files()
-        target, moved, failed = volume_files.remove_unused(unused.files)
+        try:
+            target, moved, failed = volume_files.remove_unused(unused.files)
+        except OSError as error:       # the removed/ folder cannot be made: nothing moved
+            self.report({"ERROR"}, f"Could not make a folder in {volume_files.removed_root()}: "
+                                   f"{error.strerror or error}; nothing was moved")
+            return {"CANCELLED"}
         if failed:
             self.report({"ERROR"}, "Could not move " + ", ".join(failed))
         if not moved:

@@ -401,6 +401,15 @@ def test_start_up_removes_folders_of_crashed_sessions_only(tmp_path):
     autosave = Path(bpy.app.tempdir).parent / f"{recoverable_pid}_autosave.blend"
     autosave.write_bytes(b"BLENDER")
     running, running_folder, _pid = _session("run", tmp_path / "u3")
+    base = Path(tempfile.gettempdir())
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "precious.txt").write_text("mine")
+    planted = base / f"piv-unsaved-planted{os.getpid()}"     # a link to someone's folder
+    planted.symlink_to(victim, target_is_directory=True)
+    stranger = base / f"piv-unsaved-stranger{os.getpid()}"   # another user's (no lock)
+    stranger.mkdir()
+    os.chown(stranger, 65534, 65534)
     try:
         assert crashed_folder.is_dir() and recoverable_folder.is_dir()
         bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -410,7 +419,11 @@ def test_start_up_removes_folders_of_crashed_sessions_only(tmp_path):
         assert not crashed_folder.exists()
         assert recoverable_folder.is_dir() and running_folder.is_dir()
         assert list(running_folder.glob("*.vdb"))
+        assert planted.is_symlink() and (victim / "precious.txt").read_text() == "mine"
+        assert stranger.is_dir()
     finally:
+        planted.unlink()
+        stranger.rmdir()
         autosave.unlink()
         running.stdin.write("\n")
         running.stdin.flush()
@@ -545,6 +558,9 @@ def test_pack_for_farm_refuses_a_folder_with_files(addon, tmp_path):
     assert (tmp_path / "pack" / "notes.txt").read_text() == "mine"
     with pytest.raises(ValueError, match="own folder"):
         api.pack_for_farm(str(tmp_path / "project"))
+    with pytest.raises(RuntimeError, match="not empty"):      # the operator reports it
+        bpy.ops.piv.pack_for_farm(directory=str(tmp_path / "pack"))
+    assert sorted(os.listdir(tmp_path / "pack")) == ["notes.txt"]
 
 
 # ------------------------------------------------------------------ the whole story, fresh processes
