@@ -391,15 +391,18 @@ def _place(source, destination):
     space), the original left where it is."""
     try:
         os.link(source, destination, follow_symlinks=False)
-    except (OSError, NotImplementedError):
+    except FileExistsError:
+        raise
+    except (OSError, NotImplementedError):   # another disk, or no hard links there
         shutil.copy2(source, destination, follow_symlinks=False)
 
 
-def _stage(filepath):
+def _stage(move):
     """save_pre's work: the files the volumes play from an unsaved session's folder are
-    placed beside ``filepath`` and the volumes point at them (relative paths)."""
+    placed beside the .blend being written (``move.filepath``) and the volumes point at
+    them (relative paths); ``move`` notes each change as it is made."""
+    filepath = move.filepath
     target = project_folder(filepath)
-    move = _Move(filepath, _record_text().as_string() if _record_text() else "")
     placed = {}                                         # original key -> new name
     record = read_record()
     owner = _blend_name(filepath)
@@ -428,8 +431,10 @@ def _stage(filepath):
         names = {p: new_name(p) for p in todo}
         for path in todo:
             destination = os.path.join(target, names[path])
+            if os.path.lexists(destination):
+                raise FileExistsError(destination)
+            move.files.append((path, destination))     # first: a copy cut short goes too
             _place(path, destination)
-            move.files.append((path, destination))
             placed[_key(path)] = names[path]
             record["files"][names[path]] = owner
         first = bpy.path.abspath(volume.filepath)
@@ -442,7 +447,6 @@ def _stage(filepath):
         if written_for == owner and os.path.dirname(path) == _key(target):
             record["files"].setdefault(os.path.basename(path), owner)
     _write_record(record)
-    return move
 
 
 def _undo_stage(move):
@@ -470,14 +474,16 @@ def before_save(filepath, *_args):
     _move = None
     if not filepath:
         return
+    text = _record_text()
+    move = _Move(filepath, text.as_string() if text is not None else "")
     try:
-        _move = _stage(filepath)
+        _stage(move)
+        _move = move
     except OSError as error:
-        print(f"Pre-Integrated Volumes: could not place the volume files beside {filepath}: "
-              f"{error}; the saved file still points at the temporary folder")
-        if _move is not None:
-            _undo_stage(_move)
-        _move = None
+        _undo_stage(move)
+        print(f"Pre-Integrated Volumes: could not place the volume files beside {filepath} "
+              f"({error}); this save still points at the temporary folder, save again once "
+              "the folder can be written")
 
 
 @bpy.app.handlers.persistent

@@ -266,6 +266,21 @@ def test_a_failed_save_leaves_the_session_working(addon, tmp_path):
     assert len(_names(tmp_path / "piv_volumes")) == 3
 
 
+def test_files_that_cannot_be_placed_stay_where_they_are(addon, tmp_path, capfd):
+    """//piv_volumes cannot be made (a file of that name is there): nothing is half-moved,
+    the volumes keep playing their files, and the save says why."""
+    from preintegrated_volumes import api
+    torch = _torch(frames=2)
+    files = [bpy.path.abspath(torch.data.filepath)]
+    (tmp_path / "piv_volumes").write_text("a file, not a folder")
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    assert "could not place the volume files" in capfd.readouterr().out
+    assert os.path.normpath(bpy.path.abspath(torch.data.filepath)) == files[0]
+    assert os.path.isfile(files[0])
+    _camera()
+    assert all(image.max() > 0.05 for image in _frames(torch, (1, 2)))
+
+
 def test_save_copy_gives_the_copy_its_own_files(addon, tmp_path):
     """"Save Copy" of an unsaved session: the copy gets its files beside it (relative), the
     session keeps playing its own, and saving the session next to the copy later overwrites
