@@ -61,7 +61,7 @@ def _open_flags():
     return os.O_RDWR | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
 
 
-def _real_directory(path):
+def real_directory(path):
     """``path`` is a directory itself, not a link to one."""
     try:
         return stat.S_ISDIR(os.lstat(path).st_mode)
@@ -72,7 +72,7 @@ def _real_directory(path):
 def folder(create=True):
     """This session's folder (made on first use when ``create``), or None."""
     global _folder, _lock_fd
-    if _folder is not None and _real_directory(_folder):
+    if _folder is not None and real_directory(_folder):
         return _folder
     if not create:
         return None
@@ -100,7 +100,7 @@ def session_of(path):
     parent = os.path.dirname(os.path.abspath(path))
     if (os.path.basename(parent).startswith(PREFIX)
             and os.path.dirname(parent) == os.path.abspath(tempfile.gettempdir())
-            and _real_directory(parent)):
+            and real_directory(parent)):
         return parent
     return None
 
@@ -158,7 +158,7 @@ def remove_stale():
     autosaves = None
     removed = []
     for entry in entries:
-        if not entry.name.startswith(PREFIX) or not _real_directory(entry.path):
+        if not entry.name.startswith(PREFIX) or not real_directory(entry.path):
             continue
         if hasattr(os, "getuid") and entry.stat(follow_symlinks=False).st_uid != os.getuid():
             continue
@@ -182,5 +182,5 @@ def discard():
     if fd is not None:
         _unlock(fd)
         os.close(fd)
-    if path is not None and _real_directory(path):
+    if path is not None and real_directory(path):
         shutil.rmtree(path, ignore_errors=True)

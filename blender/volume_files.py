@@ -278,17 +278,10 @@ def remove_unused(files):
 
 def _batches_newest_first(root):
     try:
-        return sorted((n for n in os.listdir(root) if _real_directory(os.path.join(root, n))),
-                      reverse=True)
+        return sorted((n for n in os.listdir(root)
+                       if session_folder.real_directory(os.path.join(root, n))), reverse=True)
     except OSError:
         return []
-
-
-def _real_directory(path):
-    try:
-        return stat.S_ISDIR(os.lstat(path).st_mode)
-    except OSError:
-        return False
 
 
 def _move_back(source, destination):
@@ -307,7 +300,7 @@ def restore_needed():
     if not bpy.data.filepath:
         return []
     root = removed_root()
-    if not _real_directory(root):
+    if not session_folder.real_directory(root):
         return []
     folder = _key(project_folder())
     batches = _batches_newest_first(root)

@@ -578,7 +578,7 @@ def test_pack_for_farm_refuses_a_folder_with_files(addon, tmp_path):
     assert sorted(os.listdir(tmp_path / "pack")) == ["notes.txt"]
 
 
-# ------------------------------------------------------------------ the whole story, fresh processes
+# ------------------------------------------------------------- the whole story, fresh processes
 
 SESSION = textwrap.dedent("""
     import os, sys, re
