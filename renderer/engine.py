@@ -6,7 +6,9 @@ EGL on machines without a GPU), so this engine is also what the GPU tests render
 """
 
 import time
+import traceback
 
+import numpy as np
 import bpy
 
 from ..properties import preferences
@@ -30,6 +32,22 @@ def render_size(render_settings):
             max(1, int(render_settings.resolution_y * scale)))
 
 
+def render_region(render_settings, width, height):
+    """(x, y, w, h) of the pixels Blender asks the engine for in a ``width`` x ``height``
+    frame, row 0 at the bottom: the Render Region (``use_border``) as Blender's render
+    pipeline computes it (``int(border * size)`` in single precision), else the whole
+    frame. With or without Crop to Render Region the engine renders this rectangle; Blender
+    places it in the full frame itself when it does not crop."""
+    if not render_settings.use_border:
+        return 0, 0, width, height
+    f32 = np.float32
+    x0, x1 = (int(f32(b) * f32(width)) for b in (render_settings.border_min_x,
+                                                 render_settings.border_max_x))
+    y0, y1 = (int(f32(b) * f32(height)) for b in (render_settings.border_min_y,
+                                                  render_settings.border_max_y))
+    return x0, y0, max(x1 - x0, 0), max(y1 - y0, 0)
+
+
 def world_background(scene):
     """Premultiplied RGBA behind the volumes: transparent film, else the world colour."""
     if scene.render.film_transparent or scene.world is None:
@@ -47,7 +65,11 @@ def world_background(scene):
     return (*colour[:3], 1.0)
 
 
-class MissingVolumeError(RuntimeError):
+class RenderFailed(RuntimeError):
+    """PIV_RENDER could not render the frame (reported to Blender as an error)."""
+
+
+class MissingVolumeError(RenderFailed):
     """A frame cannot show every volume the scene asks for."""
 
 
@@ -58,16 +80,24 @@ def exits_on_render_error():
     return bpy.app.background and bool(bpy.app.binary_path)
 
 
-def fail_frame(engine, scene, missing):
-    """Report and abort: no frame is written, and a farm's ``blender -b`` exits with 1."""
-    message = (f"frame {scene.frame_current}: {len(missing)} volume(s) cannot be drawn: "
-               + "; ".join(missing) + " (Preferences > Add-ons > Pre-Integrated Volumes > "
-               "Render Without Missing Volumes allows such frames)")
+def fail_render(engine, message, error_class=RenderFailed):
+    """Report ``message`` as the render's error and abort: no frame is written,
+    ``bpy.ops.render.render`` raises RuntimeError, and a farm's ``blender -b`` exits with 1
+    (an engine error alone would leave it at 0)."""
+    message = f"Pre-Integrated Volumes: {message}"
     engine.report({"ERROR"}, message)
     if exits_on_render_error():
-        print(f"Pre-Integrated Volumes: {message}", flush=True)
+        print(message, flush=True)
         raise SystemExit(1)   # Blender's error printer exits the process with this status
-    raise MissingVolumeError(message)
+    raise error_class(message)
+
+
+def fail_frame(engine, scene, missing):
+    """A frame that cannot show its volumes fails (see :func:`fail_render`)."""
+    fail_render(engine, f"frame {scene.frame_current}: {len(missing)} volume(s) cannot be "
+                        "drawn: " + "; ".join(missing) + " (Preferences > Add-ons > "
+                        "Pre-Integrated Volumes > Render Without Missing Volumes allows such "
+                        "frames)", MissingVolumeError)
 
 
 class PIV_RENDER(bpy.types.RenderEngine):
@@ -79,8 +109,21 @@ class PIV_RENDER(bpy.types.RenderEngine):
     bl_use_eevee_viewport = True
 
     def render(self, depsgraph):
+        """Any failure fails the render loudly: Blender only logs an exception raised
+        here, finishes "successfully" and writes the empty frame."""
+        try:
+            self._render(depsgraph)
+        except RenderFailed:
+            raise   # already reported
+        except Exception as error:
+            traceback.print_exc()
+            fail_render(self, f"frame {depsgraph.scene.frame_current}: render failed: "
+                              f"{type(error).__name__}: {error}")
+
+    def _render(self, depsgraph):
         scene = depsgraph.scene
         width, height = render_size(scene.render)
+        region = render_region(scene.render, width, height)
         start = time.perf_counter()
         frame = {}
 
@@ -88,11 +131,8 @@ class PIV_RENDER(bpy.types.RenderEngine):
             frame["camera"], frame["missing"] = scene_draw.draw_for_render(self, depsgraph,
                                                                            targets)
 
-        try:
-            pixels = render_to_array(width, height, draw, clear_colour=world_background(scene))
-        except Exception as error:  # a failed frame must not take Blender down
-            self.report({"ERROR"}, f"Pre-Integrated Volumes render failed: {error}")
-            raise
+        pixels = render_to_array(width, height, draw, clear_colour=world_background(scene),
+                                 region=region)
         missing = frame.get("missing", ())
         if missing:
             if not preferences().render_missing_volumes:
@@ -103,10 +143,19 @@ class PIV_RENDER(bpy.types.RenderEngine):
         LastRender.camera = frame.get("camera")
         LastRender.frame_ms = (time.perf_counter() - start) * 1000.0
 
-        result = self.begin_result(0, 0, width, height)
-        # foreach_set copies the buffer in ~1 ms; assigning .rect goes through Python
-        # sequences and costs ~0.6 s at 512².
-        result.layers[0].passes["Combined"].rect.foreach_set(pixels.ravel())
+        # Blender's result is the region (coordinates relative to it), whatever is asked.
+        result = self.begin_result(0, 0, region[2], region[3])
+        try:
+            if (result.resolution_x, result.resolution_y) != region[2:]:
+                raise RuntimeError(f"Blender asked for a {result.resolution_x}x"
+                                   f"{result.resolution_y} result, the engine drew the "
+                                   f"{region[2]}x{region[3]} region {region}")
+            # foreach_set copies the buffer in ~1 ms; assigning .rect goes through Python
+            # sequences and costs ~0.6 s at 512².
+            result.layers[0].passes["Combined"].rect.foreach_set(pixels.ravel())
+        except Exception:
+            self.end_result(result, cancel=True)
+            raise
         self.end_result(result)
 
 

@@ -30,15 +30,32 @@ class FrameTargets:
         with self.opaque.bind():
             self.opaque.clear(color=tuple(colour), depth=1.0)
 
+    def restrict(self, region):
+        """Draw only the pixels of ``region`` = (x, y, width, height) from now on: a scissor
+        on both framebuffers (each keeps its own once bound), so a Render Region costs its
+        own pixels while every pixel is computed exactly as in the full frame."""
+        for framebuffer in (self.opaque, self.transparent):
+            with framebuffer.bind():
+                gpu.state.scissor_set(*region)
+                gpu.state.scissor_test_set(True)
+
     def read(self):
         """Colour as float32 ``(height, width, 4)``, row 0 at the bottom."""
         pixels = np.asarray(self.colour.read(), dtype=np.float32)
         return pixels.reshape(self.height, self.width, 4).copy()
 
 
-def render_to_array(width, height, draw, clear_colour=(0.0, 0.0, 0.0, 0.0)):
-    """Clear fresh targets, call ``draw(targets)`` and return the colour pixels."""
+def render_to_array(width, height, draw, clear_colour=(0.0, 0.0, 0.0, 0.0), region=None):
+    """Clear fresh ``width`` x ``height`` targets, call ``draw(targets)`` and return the
+    colour pixels; with ``region`` = (x, y, w, h) (pixels, row 0 at the bottom) only those
+    are drawn and returned, (h, w, 4), equal to that part of the whole frame."""
     targets = FrameTargets(width, height)
     targets.clear(clear_colour)
+    if region is not None:
+        targets.restrict(region)
     draw(targets)
-    return targets.read()
+    pixels = targets.read()
+    if region is not None:
+        x, y, w, h = region
+        pixels = pixels[y:y + h, x:x + w].copy()
+    return pixels
