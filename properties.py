@@ -295,8 +295,9 @@ class PIV_Preferences(bpy.types.AddonPreferences):
 
     render_missing_volumes: BoolProperty(
         name="Render Without Missing Volumes", default=False,
-        description="Write frames whose volume data is missing or unreadable (only a "
-                    "warning). Off: such a render fails naming the object and the file, "
+        description="Write frames without the volumes that cannot be drawn (data missing "
+                    "or unreadable, a setting that is not a finite number), with only a "
+                    "warning. Off: such a render fails naming the object and the reason, "
                     "and `blender -b` exits with status 1, so a farm never ships a frame "
                     "without its volumes")
 

@@ -1,12 +1,54 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """A volume's ``piv`` settings read once into a frozen ``core.volume_settings.VolumeSettings``
-(the only place the renderer's view of the RNA is made; docs/design.md §5)."""
+(the only place the renderer's view of the RNA is made; docs/design.md §5), after
+:func:`check_settings` found every number it draws with finite."""
+
+import math
 
 import numpy as np
 
 from ..core.scattering import ScatteringMedium
 from ..core.shading import Isosurface, Lighting
 from ..core.volume_settings import VolumeSettings
+
+
+# Float settings that never shape a frame (bookkeeping, or derived from another setting).
+NOT_DRAWN_NUMBERS = {"last_bake_ms", "data_value"}
+
+
+class InvalidSetting(ValueError):
+    """A drawing setting holds a value no volume can be drawn with (RNA float properties
+    accept NaN and inf from Python)."""
+
+
+def _non_finite(data, prefix=""):
+    """UI names (with ``prefix``) of the float properties of ``data`` that are NaN or inf."""
+    bad = []
+    for prop in data.bl_rna.properties:
+        if prop.type != "FLOAT" or prop.identifier in NOT_DRAWN_NUMBERS:
+            continue
+        value = getattr(data, prop.identifier)
+        values = tuple(value) if prop.array_length > 0 else (value,)
+        if not all(math.isfinite(v) for v in values):
+            shown = ", ".join(f"{v:g}" for v in values)
+            bad.append(f"{prefix}{prop.name} is {shown if len(values) == 1 else f'({shown})'}")
+    return bad
+
+
+def check_settings(owner, label=None):
+    """Raise :class:`InvalidSetting` naming ``label`` (the object the user knows; default
+    the datablock's name) and every non-finite number among ``owner``'s drawing settings:
+    the ``piv`` floats (extinction, data range, emission field, sampling, lighting,
+    scattering) and those of its enabled isosurfaces. The one check every path that draws
+    a volume passes (:func:`snapshot`, and ``renderer.scene_draw`` before it reads data)."""
+    piv = owner.piv
+    bad = _non_finite(piv)
+    for index, iso in enumerate(piv.isosurfaces):
+        if iso.enabled:
+            bad += _non_finite(iso, f"Isosurface {index + 1} ")
+    if bad:
+        raise InvalidSetting(f"{label or owner.name}: {'; '.join(bad)} (not a finite number; "
+                             "set from Python?)")
 
 
 def light_direction(piv, depsgraph, centre):
@@ -32,7 +74,9 @@ def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0), scene=None):
     frame; ``centre`` (the volume's centre in world space) places a point light relative to
     it (``blender.volume_source.VolumeData.world_centre``); ``scene``: the frame's lights
     (``blender.lights.read_scene``), read here when a scattering volume needs them and none
-    is given."""
+    is given). Raises :class:`InvalidSetting` first when a drawing setting is not a finite
+    number (:func:`check_settings`)."""
+    check_settings(owner)
     piv = owner.piv
     lighting = Lighting(ambient=piv.ambient, diffuse=piv.diffuse, specular=piv.specular,
                         shininess=piv.shininess, two_sided=piv.two_sided,

@@ -146,12 +146,14 @@ class ScatteringMedium:
     def __post_init__(self):
         if self.albedo is not None:
             albedo = tuple(float(a) for a in self.albedo)
-            if len(albedo) != 3 or min(albedo) < 0.0 or max(albedo) > 1.0:
+            # each value compared on its own: min/max skip NaN
+            if len(albedo) != 3 or not all(0.0 <= a <= 1.0 for a in albedo):
                 raise ValueError(f"albedo must be 3 values in [0, 1], got {self.albedo}")
             object.__setattr__(self, "albedo", albedo)
-        if not -MAX_ANISOTROPY <= self.anisotropy <= MAX_ANISOTROPY:
+        if not -MAX_ANISOTROPY <= float(self.anisotropy) <= MAX_ANISOTROPY:   # False for NaN
             raise ValueError(f"anisotropy must be in [-{MAX_ANISOTROPY}, {MAX_ANISOTROPY}], "
                              f"got {self.anisotropy}")
+        object.__setattr__(self, "anisotropy", float(self.anisotropy))
 
     def coefficient(self, extinction, emission):
         """sigma_s (..., 3) where the transfer function gives ``extinction`` (...) and

@@ -16,7 +16,7 @@ from ..core.camera import Camera
 from ..core.table_cache import baker
 from ..blender import lights, ramp, volume_source
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
-from ..blender.settings import snapshot
+from ..blender.settings import check_settings, snapshot
 from ..gpu_shaders import variants
 from . import resources, volume_draw
 
@@ -62,17 +62,20 @@ class FrameStats:
     provisional = False   # some volume shows a fast table until its exact stack is baked
     bake_progress = None  # fraction of the exact stacks being baked, None when none is
     warnings = ()
-    missing = ()          # volumes not drawn because their data cannot be read
+    missing = ()          # volumes not drawn: data unreadable, a setting not drawable
     whole_object = ()     # overlapping volumes that could not be interleaved
 
 
 def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing,
              scene=None):
-    """The :class:`PreparedVolume` of one volume, or None: nothing due this
-    frame, or the reason appended to ``missing`` (data that cannot be read) or ``warnings``.
-    A texture the GPU refuses is retried at half resolution."""
+    """The :class:`PreparedVolume` of one volume, or None: nothing due this frame, or the
+    reason it cannot be drawn as the scene asks appended to ``missing`` (data that cannot be
+    read, a setting no volume can be drawn with, a texture no GPU size takes), which fails
+    a final render (docs/design.md §5). A texture the GPU refuses is retried at half
+    resolution."""
     while True:
         try:
+            check_settings(volume, obj.original.name)
             data = volume_source.load_object_data(obj, depsgraph)
             if data is None:
                 return None
@@ -88,15 +91,12 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
                 data, volume_transfer_function(volume), settings, plan, volume.name_full,
                 interactive, emission_transfer_function(volume) if settings.emission else None,
                 world=world)
-        except volume_source.MissingVolumeData as error:
+        except (volume_source.MissingVolumeData, ValueError) as error:
             missing.append(str(error))
-            return None
-        except ValueError as error:
-            warnings.append(str(error))
             return None
         except resources.TextureAllocationError as error:
             if not volume_source.reduce_edge_limit(volume, data.scalar.shape):
-                warnings.append(f"{volume.name}: not drawn, the GPU refused its textures")
+                missing.append(f"{volume.name}: not drawn, the GPU refused its textures")
                 return None
             warnings.append(f"{volume.name}: the GPU refused a {data.scalar.shape} texture "
                             f"({error}); drawn at half resolution")

@@ -5,6 +5,7 @@ works: source, transfer function, rendering, isosurfaces, lighting, tables, stat
 import bpy
 
 from ..blender.ramp import RAMP_NODE, material_ramp_node
+from ..blender.settings import InvalidSetting, check_settings
 from ..blender.volume_source import fluid_modifier, settings_owner
 
 
@@ -61,6 +62,10 @@ class PIV_PT_volume(VolumePanel, bpy.types.Panel):
         row.operator("piv.range_read", text="", icon="FILE_REFRESH")
         if not piv.enabled or piv.ramp_tree is None:
             layout.operator("piv.volume_enable", icon="SHADING_RENDERED")
+        try:
+            check_settings(volume, context.active_object.name)
+        except InvalidSetting as error:   # a script set it: drawing and renders refuse it
+            layout.label(text=f"Not drawn: {error}", icon="ERROR")
 
 
 class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
