@@ -15,10 +15,11 @@ import numpy as np
 import bpy
 
 from .blender.ramp import ensure_ramp_node, set_ramp_stops
-from .blender.vdb import all_finite, write_vdb
+from .blender.vdb import write_vdb
 from .blender.volume_files import link_path, output_directory
 from .blender.volume_source import settings_owner
-from .core.readers import data_range
+from .core.readers import checked_value_range, data_range
+from .core.vdb_file import check_float32_data, checked_voxel_size
 
 PACKAGE = __package__
 
@@ -30,31 +31,51 @@ def cache_directory():
     return output_directory()
 
 
+# Bytes of the volume's name kept in its file name (Blender keeps 63 in the object's name;
+# the file name stays far below the 255 a file system allows).
+FILE_NAME_PART = 40
+
+
 def _file_name(name):
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "volume"
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)[:FILE_NAME_PART].strip("_.") or "volume"
     return f"{safe}_{uuid.uuid4().hex[:8]}.vdb"
+
+
+def _checked_volume_arguments(array, name, voxel_size, value_range):
+    """(array, voxel (3 floats), (lo, hi)) or ValueError naming the argument; nothing is
+    written or made before every argument passed."""
+    if not isinstance(name, str):
+        raise ValueError(f"name must be a string, got {name!r}")
+    array = np.asarray(array)
+    if array.dtype.kind not in "biuf":
+        raise ValueError(f"array (the volume data) must be real numbers (bool, int or float), "
+                         f"got dtype {array.dtype}")
+    if array.ndim != 3 or min(array.shape) < 1:
+        raise ValueError(f"array (the volume data) must be a non-empty 3D array, got shape "
+                         f"{array.shape}")
+    # before the float32 cast, which turns values beyond float32 into inf in the file
+    check_float32_data(array, "array (the volume data)")
+    if value_range is None:
+        value_range = (0.0, 1.0) if array.dtype.kind == "f" else data_range(array)
+    lo, hi = checked_value_range(value_range, "value_range")
+    voxel = checked_voxel_size(voxel_size, array.shape, "voxel_size")
+    return array, voxel, (lo, hi)
 
 
 def add_volume(array, name="Volume", voxel_size=1.0, value_range=None):
     """A new Volume object from a numeric array indexed ``[x, y, z]``, linked to the active
     collection; ``value_range`` maps data values to the transfer-function scalar [0, 1].
     Without one, float data maps (0, 1) and integer or boolean data its min-max range, as
-    File > Import does (a constant field maps to the end of the ramp, so it shows)."""
-    array = np.asarray(array)
-    if array.dtype.kind not in "biuf":
-        raise ValueError(f"volume data must be real numbers (bool, int or float), got "
-                         f"dtype {array.dtype}")
-    if array.ndim != 3 or min(array.shape) < 1:
-        raise ValueError(f"volume data must be a non-empty 3D array, got shape {array.shape}")
-    if not all_finite(array):
-        raise ValueError("volume data contains NaN or infinite values")
-    if value_range is None:
-        value_range = (0.0, 1.0) if array.dtype.kind == "f" else data_range(array)
-    lo, hi = (float(v) for v in value_range)
-    if not hi > lo:
-        raise ValueError(f"value_range must be increasing, got {value_range}")
-    if not np.all(np.asarray(voxel_size, dtype=float) > 0):
-        raise ValueError(f"voxel_size must be positive, got {voxel_size}")
+    File > Import does (a constant field maps to the end of the ramp, so it shows).
+    ``voxel_size``: a positive number or one per axis. Bad arguments raise ValueError naming
+    the argument and change nothing: values beyond float32 (the file's type), a voxel size
+    that is not finite and positive, a range that is not two finite numbers float32 can
+    tell apart."""
+    try:
+        array, voxel_size, (lo, hi) = _checked_volume_arguments(array, name, voxel_size,
+                                                                value_range)
+    except ValueError as error:
+        raise ValueError(f"add_volume: {error}") from None
 
     path = write_vdb(array, os.path.join(cache_directory(), _file_name(name)), voxel_size)
     volume = bpy.data.volumes.new(name)

@@ -41,6 +41,52 @@ INTERNAL2 = 32              # lower internal nodes per edge of an upper one (409
 NODE1_EDGE = LEAF * INTERNAL1
 NODE2_EDGE = NODE1_EDGE * INTERNAL2
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+# OpenVDB's ScaleTranslateMap refuses a voxel of smaller volume (a near-singular transform).
+MIN_VOXEL_VOLUME = 3e-15
+
+
+def check_float32_data(array, name="array"):
+    """ValueError naming ``name`` when a real ``array`` holds values the float32 file cannot
+    (NaN, ±inf, or beyond ±3.4e38, which the cast turns into ±inf); two reductions, no
+    temporary of the data's size."""
+    a = np.asarray(array)
+    if a.dtype.kind != "f" or a.size == 0:
+        return
+    low, high = float(a.min()), float(a.max())   # NaN propagates through both
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    if max(-low, high) > FLOAT32_MAX:
+        raise ValueError(f"{name} holds values up to {max(-low, high):.3g} in magnitude, beyond "
+                         f"the float32 range (±{FLOAT32_MAX:.3g}) a VDB file stores")
+
+
+def checked_voxel_size(voxel_size, shape, name="voxel_size"):
+    """``voxel_size`` (a positive number, or one per axis) as three floats for a grid of
+    ``shape``, or ValueError naming ``name``: finite, > 0, a voxel volume OpenVDB takes
+    (>= MIN_VOXEL_VOLUME) and a box within the float32 range Blender places objects in."""
+    expected = "a positive number or three of them (x, y, z)"
+    if voxel_size is None or isinstance(voxel_size, (str, bytes)):
+        raise ValueError(f"{name} must be {expected}, got {voxel_size!r}")
+    try:
+        voxel = np.asarray(voxel_size, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {expected}, got {voxel_size!r}") from None
+    if voxel.ndim == 0:
+        voxel = np.repeat(voxel, 3)
+    if voxel.shape != (3,):
+        raise ValueError(f"{name} must be {expected}, got {voxel.size} values")
+    if not (np.all(np.isfinite(voxel)) and np.all(voxel > 0.0)):
+        raise ValueError(f"{name} must be finite and > 0, got {tuple(voxel.tolist())}")
+    if float(np.prod(voxel)) < MIN_VOXEL_VOLUME:
+        raise ValueError(f"{name} {tuple(voxel.tolist())} is too small: OpenVDB needs a voxel "
+                         f"volume of at least {MIN_VOXEL_VOLUME:g}")
+    extent = voxel * np.asarray(shape, dtype=np.float64)
+    if float(extent.max()) > FLOAT32_MAX:
+        raise ValueError(f"{name} {tuple(voxel.tolist())} makes a box {extent.max():.3g} "
+                         f"across, beyond the float32 range (±{FLOAT32_MAX:.3g})")
+    return tuple(float(v) for v in voxel)
+
 
 
 def _string(text):
@@ -73,7 +119,7 @@ def metadata_entry(name, value):
 
 def _scale_translate_map(scale, translation):
     scale = np.asarray(scale, dtype=np.float64)
-    if abs(float(np.prod(scale))) < 3e-15:
+    if abs(float(np.prod(scale))) < MIN_VOXEL_VOLUME:
         raise ValueError(f"voxel size must be non-zero, got {tuple(scale)}")
     inverse = 1.0 / scale
     parts = (translation, scale, np.abs(scale), inverse, inverse * inverse, inverse / 2)

@@ -56,8 +56,8 @@ format names and file extensions to their readers and holds the dispatcher
 from .common import NRRD_TYPES, VolumeFile, VolumeReadError, parse_dtype
 from .npy import read_npy
 from .nrrd import read_nrrd
-from .processing import (constant_range, data_range, downsample, downsample_factor_for,
-                         downsample_factors, normalise)
+from .processing import (checked_value_range, constant_range, data_range, downsample,
+                         downsample_factor_for, downsample_factors, normalise)
 from .raw import read_raw
 from .registry import (EXTENSIONS, FORMATS, READERS, SUPPORTED_EXTENSIONS, VolumeFormat,
                        format_of, read_volume)
@@ -77,6 +77,7 @@ __all__ = [
     "downsample_factor_for",
     "downsample_factors",
     "constant_range",
+    "checked_value_range",
     "NRRD_TYPES",
     "VolumeFormat",
     "FORMATS",

@@ -55,6 +55,50 @@ def data_range(data, mode: str = "minmax", low: float = 0.5, high: float = 99.5)
     return lo, hi
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+# A data range narrower than this share of its magnitude leaves the float32 data and range
+# only a handful of distinct values (half the span constant_range gives a negative
+# constant, so its ranges pass).
+MIN_RELATIVE_SPAN = 2.0 ** -21
+
+
+def checked_value_range(value_range, name="value_range") -> tuple:
+    """``value_range`` as (lo, hi) Python floats, or ValueError naming ``name``: two finite
+    numbers within float32 (the range is stored, and the data normalised, in float32),
+    increasing, with a span float32 holds (not beyond ±3.4e38, not below its smallest normal
+    number) and at least ``MIN_RELATIVE_SPAN`` of the range's magnitude."""
+    expected = "two numbers (low, high)"
+    if isinstance(value_range, (str, bytes)):
+        raise ValueError(f"{name} must be {expected}, got {value_range!r}")
+    try:
+        values = tuple(value_range)
+    except TypeError:
+        raise ValueError(f"{name} must be {expected}, got {value_range!r}") from None
+    if len(values) != 2:
+        raise ValueError(f"{name} must be {expected}, got {len(values)} values")
+    try:
+        lo, hi = (float(v) for v in values)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {expected}, got {value_range!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{name} must be finite, got ({lo:g}, {hi:g})")
+    if max(abs(lo), abs(hi)) > FLOAT32_MAX:
+        raise ValueError(f"{name} ({lo:g}, {hi:g}) is beyond the float32 range "
+                         f"(±{FLOAT32_MAX:.3g}) it is stored in")
+    if not hi > lo:
+        raise ValueError(f"{name} must be increasing (low < high), got ({lo:g}, {hi:g})")
+    span = float(np.float32(hi)) - float(np.float32(lo))
+    if span > FLOAT32_MAX:
+        raise ValueError(f"{name} ({lo:g}, {hi:g}) spans {span:.3g}, beyond the float32 range "
+                         f"(±{FLOAT32_MAX:.3g}) the data is normalised in")
+    minimum = max(FLOAT32_TINY, MIN_RELATIVE_SPAN * max(abs(lo), abs(hi)))
+    if span < minimum:
+        raise ValueError(f"{name} ({lo:g}, {hi:g}) is too narrow to map data in float32: its "
+                         f"span must be at least {minimum:.3g}")
+    return lo, hi
+
+
 def constant_range(value: float) -> tuple:
     """The range for a constant field ``value``: a positive constant (a uniform fog) maps to
     the end of the ramp, s = 1, so it shows; zero (an empty field) stays at s = 0, and so
