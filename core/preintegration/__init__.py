@@ -34,8 +34,8 @@ from typing import Callable
 import numpy as np
 
 from .brute_force import build_table_reference, reference_segments
-from .checks import (_check_choice, _check_depth, _check_length, _check_size, _check_tf,
-                     _check_unit)
+from .checks import (_check_choice, _check_depth, _check_emission, _check_length, _check_size,
+                     _check_tf, _check_unit)
 from .exact import _exact_segments, _ExactGrid
 from .integral import (DEFAULT_INTEGRAL_COLOUR, INTEGRAL_COLOURS, _integral_segments,
                        _IntegralGrid)
@@ -104,6 +104,7 @@ def _check_request(tf, segment_length, method, colour):
     _check_method(method)
     _check_colour(colour)
     _check_depth(tf, d)
+    _check_emission(tf, d, method)
     return d
 
 
@@ -248,6 +249,7 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
         sf, sb, d = np.broadcast_arrays(sf, sb, d)
         d = d.ravel()
     _check_depth(tf, d)
+    _check_emission(tf, d, method)
     shape = sf.shape
     sf, sb = sf.ravel(), sb.ravel()
     with np.errstate(all="ignore"):
@@ -255,4 +257,7 @@ def segment_rgba(tf, sf, sb, segment_length, method="exact", *,
     out = np.concatenate([np.maximum(c, 0.0), np.clip(a, 0.0, 1.0)[:, None]], axis=1)
     if np.any(np.isnan(out)):
         raise FloatingPointError("pre-integration produced NaN (please report the TF)")
+    if not np.all(np.isfinite(out)):   # eq9's colour is unbounded: it may still pass float64
+        raise ValueError(f"a segment's colour exceeds the float64 range at extinction "
+                         f"{tf.extinction:g} and segment_length {float(np.max(d)):g}")
     return out.reshape(shape + (4,))

@@ -56,6 +56,29 @@ def _check_depth(tf, d):
                          f"extinction or the segment length")
 
 
+def _check_emission(tf, d, method):
+    """ValueError naming extinction, colour and segment_length when the emission of a
+    segment of length ``d`` can pass :data:`MAX_OPTICAL_DEPTH` on the way (each input
+    finite, their product beyond float64). What the arithmetic reaches: the associated
+    model's emission density ``extinction x colour`` and a segment's ``d`` times it (both
+    methods); tau_c's ``tau x colour`` and ``d`` times it in the integral method. The exact
+    tau_c colour is a weighted mean of the colours (<= the largest), so it needs no bound."""
+    if tf.colour_model == "tau_c" and method == "exact":
+        return
+    colour = float(np.max(tf.knot_rgba[:, :3])) if tf.knot_rgba.size else 0.0
+    if tf.colour_model == "tau_c":
+        density = (float(np.max(tf.knot_tau)) if tf.knot_tau.size else 0.0) * colour
+    else:
+        density = tf.extinction * colour
+    d_max = float(np.max(d))
+    peak = max(density, density * d_max)   # Python floats: overflow gives inf, no exception
+    if not peak <= MAX_OPTICAL_DEPTH:
+        raise ValueError(f"extinction {tf.extinction:g} x colour up to {colour:g} x "
+                         f"segment_length {d_max:g} gives emission up to {peak:g} per segment, "
+                         f"beyond the {MAX_OPTICAL_DEPTH:g} float64 pre-integration handles; "
+                         f"lower the colours, the extinction or the segment length")
+
+
 # Scalars (and opacities) this far outside [0, 1] are float noise: clipped, not an error.
 SCALAR_SLACK = 1e-9
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .checks import _check_length, _check_unit
+from .checks import SCALAR_SLACK, _check_length, _check_unit
 from .integral import DEFAULT_INTEGRAL_COLOUR
 
 
@@ -32,8 +32,9 @@ def partial_segment(rgba, r):
     Precision caveat: ``1 - alpha`` below the float resolution (6e-8 in float32, 1.1e-16 in
     float64) is lost, so shrinking (``r < 1``) a nearly opaque entry has an opacity error up
     to ``eps**r`` (float32: 0.016 at r = 0.25, 2.4e-4 at r = 0.5); otherwise opacity is exact.
-    ``rgba`` must be finite with alpha in [0, 1] (up to 1e-9 of float noise, clipped), else
-    ValueError.  Returns the dtype of ``rgba`` (float32 stays float32).
+    ``rgba`` must be finite with alpha in [0, 1] and colour >= 0 (up to 1e-9 of float noise,
+    clipped), else ValueError; so is a rescaled colour beyond the dtype's range.  Returns the
+    dtype of ``rgba`` (float32 stays float32).
     """
     arr = np.asarray(rgba)
     dtype = arr.dtype if np.issubdtype(arr.dtype, np.floating) else np.float64
@@ -42,6 +43,8 @@ def partial_segment(rgba, r):
         raise ValueError(f"rgba must have shape (..., 4), got {x.shape}")
     if not np.all(np.isfinite(x)):
         raise ValueError("rgba is NaN or inf")
+    if np.any(x[..., :3] < -SCALAR_SLACK):
+        raise ValueError("rgba colour must be >= 0 (premultiplied colour is never negative)")
     r = np.asarray(r, dtype=np.float64)
     if not np.all(np.isfinite(r)) or np.any(r < 0.0):
         raise ValueError("r must be finite and >= 0")
@@ -56,9 +59,15 @@ def partial_segment(rgba, r):
         ratio = np.where(small, r_b + 0.5 * alpha * r_b * (1.0 - r_b),
                          new_alpha / np.where(small, 1.0, alpha))
     out = np.empty(shape + (4,), dtype=np.float64)
-    out[..., :3] = x[..., :3] * ratio[..., None]
+    out[..., :3] = np.maximum(x[..., :3], 0.0) * ratio[..., None]
     out[..., 3] = new_alpha
-    return out.astype(dtype)
+    with np.errstate(over="ignore"):
+        out = out.astype(dtype)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"the rescaled colour exceeds the {np.dtype(dtype).name} range "
+                         f"(colour up to {float(x[..., :3].max()):g}, r up to "
+                         f"{float(r.max()):g})")
+    return out
 
 
 def stack_lengths(base_length, max_ratio=math.sqrt(3.0), count=4):

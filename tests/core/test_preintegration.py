@@ -446,6 +446,63 @@ def test_colour_beyond_float32_is_a_value_error():
             build_table(glow, 1.0, 8, method)
 
 
+def _bright(colour, extinction, model):
+    return TransferFunction.from_knots([0.0, 0.5, 1.0],
+                                       [[colour, colour, colour, 1.0], [0.0, 0.0, 0.0, 0.5],
+                                        [colour, 0.0, 0.0, 1.0]],
+                                       extinction=extinction, colour_model=model)
+
+
+# (colour, extinction, segment length): finite inputs whose emission overflows float64
+EMISSION_OVERFLOWS = [(1e308, 1e-10, 1e90), (1e300, 1.0, 1e10), (1e200, 1e100, 1e10),
+                      (1e308, 1e10, 1e10), (1e200, 1e200, 1e-10)]
+
+
+@pytest.mark.parametrize("model", ["tau_c", "associated"])
+@pytest.mark.parametrize("method", ["exact", "integral"])
+def test_overflowing_emission_is_a_value_error_naming_the_input(model, method):
+    """Colour x extinction x segment length beyond float64 (each finite): a ValueError naming
+    them from every entry point, never "please report the TF" (FloatingPointError) nor an
+    inf colour returned silently by segment_rgba."""
+    for colour, ext, d in EMISSION_OVERFLOWS:
+        tf = _bright(colour, ext, model)
+        calls = [lambda: segment_rgba(tf, [0.0, 0.1, 0.5], [1.0, 0.9, 0.5], d, method),
+                 lambda: build_table(tf, d, 16, method),
+                 lambda: TableBuilder(tf, d, 16, method).rows(0, 4),
+                 lambda: update_table(np.zeros((16, 16, 4), np.float32), tf, d, 0.2, 0.3,
+                                      method)]
+        for call in calls:
+            try:
+                got = call()
+            except ValueError as error:
+                assert "extinction" in str(error) and "segment_length" in str(error), error
+                assert "colour" in str(error), error
+            else:
+                # only what really fits may come back, and then finite
+                assert np.all(np.isfinite(got)), (colour, ext, d)
+        if model == "tau_c" and method == "exact":
+            # C = c_f A + c_b (alpha - A) <= max colour: nothing overflows, nothing to refuse
+            got = segment_rgba(tf, [0.0, 0.1, 0.5], [1.0, 0.9, 0.5], d, method)
+            assert np.all(np.isfinite(got)) and got[..., :3].max() <= colour
+        else:
+            with pytest.raises(ValueError, match="colour"):
+                segment_rgba(tf, [0.0, 0.1, 0.5], [1.0, 0.9, 0.5], d, method)
+
+
+def test_partial_segment_refuses_negative_colour_and_overflow():
+    """Premultiplied colour is never negative: refused like a bad alpha (float noise within
+    1e-9 clipped); a rescale that overflows the dtype is an error, not inf."""
+    for rgba in ([-0.5, 0.1, 0.1, 0.5], [0.1, -1e-6, 0.1, 0.5]):
+        with pytest.raises(ValueError, match="colour"):
+            partial_segment(np.array([rgba]), 0.5)
+    np.testing.assert_array_equal(partial_segment(np.array([[-1e-12, 0.1, 0.1, 0.5]]), 0.5),
+                                  partial_segment(np.array([[0.0, 0.1, 0.1, 0.5]]), 0.5))
+    with pytest.raises(ValueError, match="colour"):
+        partial_segment(np.array([[1.5e308, 0.1, 0.1, 0.5]]), 2.0)
+    with pytest.raises(ValueError, match="colour"):
+        partial_segment(np.array([[3e38, 0.1, 0.1, 0.5]], np.float32), 2.0)
+
+
 @pytest.mark.parametrize("model", ["tau_c", "associated"])
 @pytest.mark.parametrize("method", ["exact", "integral"])
 def test_all_zero_ramp_gives_all_zero_table(model, method):
