@@ -60,6 +60,8 @@ BENCHMARKS = (
     ("tables", "bench_tables.py", ("tables.json",), "pre-integration table bakes"),
     ("interactive", "bench_interactive.py", ("interactive.json", "interactive.md"),
      "what an artist meets at the defaults: Auto tables, edits, first frame, camera changes"),
+    ("planning", "bench_planning.py", ("planning.json", "planning.md"),
+     "Auto's plan + bake and F12 for the ramps that used to explode (knot budget)"),
     ("renderer", "bench_renderer.py", ("renderer.json", "renderer.md", "error_vs_time.png"),
      "frame time against error, every technique x classification x rate"),
     ("split", "bench_split.py", ("split.json", "split.md"),

@@ -7,7 +7,7 @@ viewport, a final render and the baked Images all take their stacks from here.
 
 Baking never has to block drawing: :class:`TableBaker` runs requests on one worker thread
 (numpy releases the GIL in its kernels), newest request per owner first, the previous one
-cancelled between row blocks. A finished request whose transfer function differs from the
+cancelled between its planning's measurements or its bake's row blocks. A finished request whose transfer function differs from the
 owner's last stack only on part of the scalar range is a *local update* of that stack (paper
 §3.5, :func:`core.preintegration.update_table`) when that touches at most
 ``preintegration.REBUILD_AREA`` of the entries; wider edits rebuild. Progress (0..1) is
@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from . import preintegration
-from .table_plan import ChoiceCache
+from .table_plan import Cancelled, ChoiceCache
 
 CACHE_BYTES = 384 * 1024 * 1024
 LOCAL_UPDATE_MAX_AREA = preintegration.REBUILD_AREA
@@ -87,10 +87,6 @@ class TableCache:
 
     def __len__(self):
         return len(self._stacks)
-
-
-class Cancelled(Exception):
-    """A newer request of the same owner replaced this one."""
 
 
 def affected_area(size, changed):
@@ -178,11 +174,11 @@ class TableBaker:
         self.bake_ms = {}       # key -> milliseconds its bake took
 
     # ------------------------------------------------------------------ synchronous use
-    def choose(self, tf, first, last, size, method, rule="ratio"):
-        return self.choices.choose(tf, first, last, size, method.lower(), rule)
+    def choose(self, tf, first, last, size, method, rule="ratio", cancelled=None):
+        return self.choices.choose(tf, first, last, size, method.lower(), rule, cancelled)
 
-    def key_for(self, tf, first, last, size, method, rule="ratio"):
-        choice = self.choose(tf, first, last, size, method, rule)
+    def key_for(self, tf, first, last, size, method, rule="ratio", cancelled=None):
+        choice = self.choose(tf, first, last, size, method, rule, cancelled)
         return TableKey.of(tf, choice.size, method, choice.lengths), choice
 
     def ready(self, tf, first, last, size, method, rule="ratio"):
@@ -321,8 +317,10 @@ class TableBaker:
                     self._lock.notify_all()
                     return
             try:
-                request.key, _choice = self.key_for(request.tf, request.first, request.last,
-                                                    request.size, request.method, request.rule)
+                # planning stops, like the bake, when a newer request replaces this one
+                request.key, _choice = self.key_for(
+                    request.tf, request.first, request.last, request.size, request.method,
+                    request.rule, cancelled=lambda: request.cancelled or self._stopping)
                 if self.cache.get(request.key) is None:
                     self._bake(request.owner, request.tf, request.key, request)
             except Cancelled:

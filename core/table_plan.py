@@ -21,7 +21,14 @@ within ``BAKE_BUDGET_SECONDS``; then the fewest layers that pass over the length
 capped choice says so). The prediction is a fixed cost model, not a timing, so the same
 scene chooses the same tables on every machine and every frame of a farm render:
 ``COST_PER_ENTRY_SECONDS * N^2 * layers * (1 + intervals / 40)``, fitted to exact bakes of
-2 to 256 stops at 128² and 256² on the 2-core reference machine (within ~2x either way).
+2 to 256 stops at 128² and 256² on the 2-core reference machine (within ~2x either way;
+2.4x under at 64² and 1024 intervals, where the bake's loop over intervals dominates).
+
+Planning itself is bounded: sizes and then layer counts are measured in ascending order,
+each at ``SAMPLE_COUNT`` segments, and no further than the first that passes, and a ramp
+has at most ``core.transfer.MAX_KNOT_INTERVALS`` knot intervals; :func:`choose_table` takes
+a ``cancelled`` flag it checks between measurements (the baker's worker stops a replaced
+request's planning as it stops its bake).
 """
 
 from __future__ import annotations
@@ -41,6 +48,10 @@ COST_PER_ENTRY_SECONDS = 4e-7
 MAX_LAYERS = 6
 SAMPLE_COUNT = 256
 KNOT_BAND = 0.005
+
+
+class Cancelled(Exception):
+    """A newer request of the same owner replaced this one (planning or baking stops)."""
 
 
 @dataclass(frozen=True)
@@ -85,11 +96,12 @@ def _relative_rms(estimate, exact):
     return float(np.sqrt(np.mean(errors ** 2)))
 
 
-def bilinear_errors(tf, length, sizes, sf, sb):
+def bilinear_errors(tf, length, sizes, sf, sb, exact=None):
     """Measured error of looking the segments up in a table of each of ``sizes`` with
     bilinear filtering (entries at ``s = i / (size - 1)``, as the shaders sample them); one
-    batched segment evaluation for all sizes."""
-    fronts, backs, weights = [sf], [sb], []
+    batched segment evaluation for all sizes. ``exact``: the segments' own values when
+    already evaluated (``segment_rgba(tf, sf, sb, length)``)."""
+    fronts, backs, weights = ([], [], []) if exact is not None else ([sf], [sb], [])
     for size in sizes:
         last = size - 1
         x, y = sf * last, sb * last
@@ -103,10 +115,11 @@ def bilinear_errors(tf, length, sizes, sf, sb):
             weights.append(w)
     values = segment_rgba(tf, np.concatenate(fronts), np.concatenate(backs), length)
     values = values.reshape(len(fronts), sf.size, 4)
-    exact = values[0]
+    if exact is None:
+        exact, values = values[0], values[1:]
     errors = []
     for q in range(len(sizes)):
-        corners = values[1 + 4 * q:5 + 4 * q]
+        corners = values[4 * q:4 + 4 * q]
         estimate = sum(w[:, None] * v for w, v in zip(weights[4 * q:4 * q + 4], corners))
         errors.append(_relative_rms(estimate, exact))
     return errors
@@ -163,34 +176,58 @@ def predicted_seconds(tf, size, layers):
     return COST_PER_ENTRY_SECONDS * size * size * layers * (1.0 + intervals / 40.0)
 
 
+def _first_within(candidates, error_of, bound, check):
+    """(index, errors so far) of the first candidate whose ``error_of`` is within ``bound``,
+    measured in order and no further (the last when none is); ``check()`` between."""
+    errors = []
+    for candidate in candidates:
+        errors.append(error_of(candidate))
+        check()
+        if errors[-1] <= bound:
+            break
+    return len(errors) - 1, errors
+
+
 def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_BOUND,
-                 budget=BAKE_BUDGET_SECONDS, rule="ratio"):
+                 budget=BAKE_BUDGET_SECONDS, rule="ratio", cancelled=None):
     """The table stack for ``tf`` serving segment lengths ``first``..``last`` (world units):
     ``size`` None chooses it (smallest of SIZES within ``bound``, capped by ``budget``), an
     int keeps it. The layer count is always the smallest within ``bound`` for the shader's
-    length ``rule`` (see :func:`layer_errors`)."""
+    length ``rule`` (see :func:`layer_errors`). Sizes and layer counts are measured in
+    ascending order and no further than the first that passes; ``cancelled()`` returning
+    True between measurements raises :class:`Cancelled` (a newer request replaced this one).
+    The work is at most ``SAMPLE_COUNT`` segments per measurement (see the module), each
+    crossing at most the transfer function's knots (``core.transfer.MAX_KNOT_INTERVALS``
+    for a ramp)."""
+    def check():
+        if cancelled is not None and cancelled():
+            raise Cancelled()
+
     if not (math.isfinite(first) and first > 0.0):
         raise ValueError(f"first length must be finite and > 0, got {first}")
     if not (math.isfinite(last) and last >= first):
         raise ValueError(f"last length must be finite and >= first, got {last}")
+    check()
     sf, sb = sample_segments(tf)
     if size is None:
         affordable = [n for n in SIZES if predicted_seconds(tf, n, 1) <= budget] or [SIZES[0]]
-        errors = bilinear_errors(tf, first, affordable, sf, sb)
-        passing = [q for q, error in enumerate(errors) if error <= bound]
-        q = passing[0] if passing else len(affordable) - 1
-        size, size_error, capped = affordable[q], errors[q], not passing
+        exact = segment_rgba(tf, sf, sb, first)
+        check()
+        q, errors = _first_within(
+            affordable, lambda n: bilinear_errors(tf, first, [n], sf, sb, exact)[0], bound,
+            check)
+        size, size_error, capped = affordable[q], errors[q], errors[q] > bound
     else:
         size, capped = int(size), False
         size_error = bilinear_errors(tf, first, [size], sf, sb)[0]
+        check()
     counts = [c for c in range(1, MAX_LAYERS + 1)
               if c == 1 or predicted_seconds(tf, size, c) <= budget]
-    errors = layer_errors(tf, first, last, counts, sf, sb, rule)
-    passing = [q for q, error in enumerate(errors) if error <= bound]
-    q = passing[0] if passing else len(counts) - 1
+    q, errors = _first_within(
+        counts, lambda c: layer_errors(tf, first, last, [c], sf, sb, rule)[0], bound, check)
     count = counts[q]
     return TableChoice(size, layer_lengths(first, last, count), size_error, errors[q],
-                       predicted_seconds(tf, size, count), capped or not passing)
+                       predicted_seconds(tf, size, count), capped or errors[q] > bound)
 
 
 class ChoiceCache:
@@ -211,13 +248,13 @@ class ChoiceCache:
         with self._lock:
             return self._entries.get(self.key(tf, first, last, size, method, rule))
 
-    def choose(self, tf, first, last, size, method, rule="ratio"):
+    def choose(self, tf, first, last, size, method, rule="ratio", cancelled=None):
         key = self.key(tf, first, last, size, method, rule)
         with self._lock:
             found = self._entries.get(key)
         if found is not None:
             return found
-        choice = choose_table(tf, first, last, size, method, rule=rule)
+        choice = choose_table(tf, first, last, size, method, rule=rule, cancelled=cancelled)
         with self._lock:
             if len(self._entries) >= self._capacity:
                 self._entries.pop(next(iter(self._entries)))

@@ -63,13 +63,28 @@ of every knot interval (refined until it holds).  Tolerances, in ramp units:
   (``reference_length`` 1 Blender unit by default).  The extinction error is then at most
   ``curve_tolerance`` per unit length, so the optical depth (hence transmittance and opacity)
   along any ray is off by at most ``curve_tolerance`` per Blender unit travelled, at any
-  extinction; at extinction <= 1 it is the colour tolerance.
+  extinction the knot budget (below) allows; at extinction <= 1 it is the colour tolerance.
 
-The measured max abs deviation (any channel) is kept in ``tf.sampling_error``.  For
+Knot budget
+-----------
+A sampled ramp has at most :data:`MAX_KNOT_INTERVALS` (1024) knot intervals, so Auto's
+planning and the exact bake stay within their budget for any legal ramp (both cost in
+proportion to the knots a segment crosses; docs/design.md §7). Where the tolerances above
+would need more (curved ramps at high extinction: a 4-stop EASE ramp at extinction 1e4 took
+12 289 knots), the tightest tolerances are relaxed together until the ramp fits
+(:func:`_within_knot_budget`: alpha first, since its tolerance is the one that shrinks with
+extinction, then every channel), and what was reached is measured and kept:
+``tf.knot_limited`` is True, ``tf.sampling_error`` / ``tf.alpha_error`` are the verified
+max deviations, so the optical depth along a ray is off by at most
+``extinction * alpha_error`` per Blender unit (``tf.optical_depth_error``), and the panel
+says so.
+
+The measured max abs deviation (any channel) is kept in ``tf.sampling_error``, that of
+alpha alone in ``tf.alpha_error``.  For
 comparison, Blender's renderers evaluate ramps through ~256-entry linearly interpolated lookup
 tables (an EASE step over a stop interval of width w is then off by ~0.75*(w*256)^-2: 1e-3 at
 w = 0.1).  Knot counts: ~60 per full 0->1 EASE step (more in alpha above extinction 1, as
-sqrt(extinction)); the demo fire ramp (11 stops) in HSV/HSL takes ~6 knots per stop interval
+sqrt(extinction), up to the knot budget); the demo fire ramp (11 stops) in HSV/HSL takes ~6 knots per stop interval
 with NEAR hue and ~23 with FAR (a full turn of the hue circle per interval).
 """
 
@@ -81,8 +96,8 @@ import math
 import numpy as np
 
 __all__ = ["TransferFunction", "INTERPOLATIONS", "COLOUR_MODELS", "COLOR_MODES",
-           "HUE_INTERPOLATIONS", "blender_ramp_evaluate", "fit_piecewise_linear",
-           "alpha_tolerance"]
+           "HUE_INTERPOLATIONS", "MAX_KNOT_INTERVALS", "blender_ramp_evaluate",
+           "fit_piecewise_linear", "alpha_tolerance"]
 
 INTERPOLATIONS = ("LINEAR", "CONSTANT", "EASE", "CARDINAL", "B_SPLINE")
 COLOUR_MODELS = ("tau_c", "associated")
@@ -94,6 +109,10 @@ _DEFAULT_CURVE_TOLERANCE = 2e-4
 _DEFAULT_HUE_TOLERANCE = 1e-3  # HSV/HSL colour channels
 _HUE_ROUND_TRIP = 1e-6  # a stop colour through Blender's float32 RGB -> HSV/HSL -> RGB
 _MAX_SUBDIVISIONS = 4096  # per piece; far above what any tolerance >= 1e-7 needs
+MAX_KNOT_INTERVALS = 1024  # per sampled ramp (module docstring, *Knot budget*)
+# A refit after verification left a ramp over the budget aims this much below it (knots go
+# as 1/sqrt(tolerance)), so one refit usually lands within it.
+_BUDGET_MARGIN = 1.2
 
 
 # --------------------------------------------------------------------------------------------
@@ -376,7 +395,37 @@ _PROBE_INTERVALS = 32  # probe grid measuring f'' on a piece (second differences
 _CHECK = np.linspace(0.0, 1.0, 17)[1:-1]  # 15 interior check points per knot interval
 
 
-def fit_piecewise_linear(evaluate, breaks, tolerance, *, join_tolerance=0.0):
+def _count_for(bound, width, tolerance):
+    """Uniform interval count per piece for ``tolerance`` (``h^2/8*max|f''| <= tol``)."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        per_piece = np.max(np.sqrt(bound / (8.0 * tolerance)), axis=1) * width
+    per_piece = np.where(np.isfinite(per_piece), per_piece, _MAX_SUBDIVISIONS)
+    return np.clip(np.ceil(per_piece), 1, _MAX_SUBDIVISIONS).astype(np.int64)
+
+
+def _budget_tolerance(bound, width, tolerance, intervals):
+    """``tolerance`` with its smallest entries raised to one common floor, the lowest (to a
+    few per cent) whose curvature counts total at most ``intervals``: bisection in log
+    space on the probe's curvature, so no fit beyond the budget is ever evaluated."""
+    def total(floor):
+        return int(_count_for(bound, width, np.maximum(tolerance, floor)).sum())
+    lo = float(np.min(tolerance))
+    hi = max(lo, float(np.max(bound)) * float(np.max(width)) ** 2)
+    while total(hi) > intervals and hi < 1e300:   # pieces already at one interval each
+        hi *= 16.0
+    for _ in range(40):
+        if hi <= lo * 1.02:
+            break
+        mid = math.sqrt(lo * hi)
+        if total(mid) > intervals:
+            lo = mid
+        else:
+            hi = mid
+    return np.maximum(tolerance, hi)
+
+
+def fit_piecewise_linear(evaluate, breaks, tolerance, *, join_tolerance=0.0,
+                         max_intervals=None):
     """Knots of a piecewise-linear approximation of a curve, within ``tolerance``.
 
     The curve is given piece by piece: ``breaks`` (non-decreasing, at least two distinct
@@ -394,6 +443,10 @@ def fit_piecewise_linear(evaluate, breaks, tolerance, *, join_tolerance=0.0):
     points of every knot interval, and a piece that fails is subdivided twice as finely
     until it passes (at most 4096 intervals a piece).  Returns ``(x, v, error)``: knots,
     values ``(M, C)`` and the measured max abs error per channel ``(C,)``.
+    ``max_intervals``: when the curvature counts would take more knot intervals than this,
+    the smallest tolerances are first raised to the lowest common floor that takes fewer
+    (so the work stays bounded whatever the tolerance); the returned error says what was
+    reached (verification may still refine a piece past the budget).
     Raises ValueError for bad input, or when ``evaluate`` gives NaN/inf or the wrong shape.
     """
     breaks = np.asarray(breaks, dtype=np.float64)
@@ -434,10 +487,13 @@ def fit_piecewise_linear(evaluate, breaks, tolerance, *, join_tolerance=0.0):
     d2 = (v[:, :-2] - 2.0 * v[:, 1:-1] + v[:, 2:]) / (h * h)[:, None, None]
     ends = np.stack([2.0 * d2[:, 0] - d2[:, 1], 2.0 * d2[:, -1] - d2[:, -2]], axis=1)
     bound = np.max(np.abs(np.concatenate([d2, ends], axis=1)), axis=1)  # (P, C)
-    with np.errstate(over="ignore", invalid="ignore"):
-        per_piece = np.max(np.sqrt(bound / (8.0 * tolerance)), axis=1) * width
-    per_piece = np.where(np.isfinite(per_piece), per_piece, _MAX_SUBDIVISIONS)
-    count = np.clip(np.ceil(per_piece), 1, _MAX_SUBDIVISIONS).astype(np.int64)
+    # a chord cannot be verified below the rounding of the values it joins
+    rounding = 64.0 * np.finfo(np.float64).eps * np.max(np.abs(v), axis=(0, 1))
+    tolerance = np.maximum(np.broadcast_to(tolerance, (bound.shape[1],)), rounding)
+    count = _count_for(bound, width, tolerance)
+    if max_intervals is not None and int(count.sum()) > max_intervals:
+        tolerance = _budget_tolerance(bound, width, tolerance, max_intervals)
+        count = _count_for(bound, width, tolerance)
 
     # Verify all pending pieces together; double the count of those that fail.
     knots = [None] * ids.size
@@ -491,7 +547,33 @@ def alpha_tolerance(curve_tolerance, extinction, reference_length=1.0):
     return curve_tolerance / max(1.0, extinction * reference_length)
 
 
-def _sample_ramp(positions, rgba, interpolation, tolerance):
+def _within_knot_budget(sample, tolerance, budget=MAX_KNOT_INTERVALS):
+    """``sample(tolerance, max_intervals) -> (x, v, error per channel)`` (a fit that raises
+    its tolerance up front when its curvature needs more than ``max_intervals``) with at
+    most ``budget`` knot intervals (None: any number): while verification still left it over, refitted with
+    every channel's tolerance raised to at least the error reached times
+    ``_BUDGET_MARGIN * (intervals / budget)**2`` (knots go as ``1/sqrt(tolerance)``).
+    Returns ``(x, v, errors, limited)``, ``limited`` when a measured error exceeds the
+    tolerance asked for."""
+    asked = np.asarray(tolerance, dtype=np.float64)
+    tolerance = asked
+    x, v, errors = sample(tolerance, budget)
+    if budget is None:
+        return x, v, errors, False
+    for _ in range(64):
+        intervals = x.size - 1
+        if intervals <= budget:
+            return x, v, errors, bool(np.any(errors > asked * (1.0 + 1e-9)))
+        # the fit may have relaxed its tolerance itself: its errors say to where
+        reached = max(float(np.min(tolerance)), float(np.max(errors)))
+        floor = reached * _BUDGET_MARGIN * (intervals / budget) ** 2
+        tolerance = np.maximum(tolerance, floor)
+        x, v, errors = sample(tolerance, budget)
+    raise ValueError(f"the ramp needs more than {budget} knot intervals at any tolerance "
+                     f"(got {x.size - 1})")
+
+
+def _sample_ramp(positions, rgba, interpolation, tolerance, max_intervals=None):
     """Knots of a piecewise-linear approximation of an EASE/CARDINAL/B_SPLINE ramp (RGB colour
     mode): ``(x, v, error per channel)``."""
     # piece j between [0, stops..., 1] is region j (Blender's "first stop with pos > s")
@@ -512,10 +594,10 @@ def _sample_ramp(positions, rgba, interpolation, tolerance):
     region = np.asarray(region)
     return fit_piecewise_linear(
         lambda s, piece: _ramp_in_region(positions, rgba, interpolation, s, region[piece]),
-        breaks, tolerance)
+        breaks, tolerance, max_intervals=max_intervals)
 
 
-def _sample_hue_ramp(hue_ramp, tolerance):
+def _sample_hue_ramp(hue_ramp, tolerance, max_intervals=None):
     """Knots of a piecewise-linear approximation of an HSV/HSL ramp: stops are breaks, and so
     are the kinks inside each stop interval (hue hexagon corners, HSL lightness 1/2).
     Negative colour (HSL blends of stops brighter than 1) is clamped to 0."""
@@ -538,7 +620,8 @@ def _sample_hue_ramp(hue_ramp, tolerance):
         return v
 
     # pieces meet at stops up to the float32 HSV/HSL round trip of the stop colour
-    return fit_piecewise_linear(f, breaks, tolerance, join_tolerance=_HUE_ROUND_TRIP)
+    return fit_piecewise_linear(f, breaks, tolerance, join_tolerance=_HUE_ROUND_TRIP,
+                                max_intervals=max_intervals)
 
 
 def _check_array(name, arr):
@@ -556,16 +639,20 @@ class TransferFunction:
     Attributes: ``knots`` (M,), ``knot_rgba`` (M, 4), ``knot_tau`` (M,), ``extinction``,
     ``colour_model``, ``interpolation``, ``color_mode``/``hue_interpolation`` (Blender's
     ColorRamp colour mode), ``stop_positions``/``stop_rgba`` (the source stops),
-    ``sampling_error`` (max abs deviation from Blender's curve, ramp units, any channel).
+    ``sampling_error`` (max abs deviation from Blender's curve, ramp units, any channel),
+    ``alpha_error`` (that of alpha), ``knot_limited`` (the knot budget relaxed the
+    tolerances: module docstring, *Knot budget*).
     """
 
     __slots__ = ("knots", "knot_rgba", "knot_tau", "extinction", "colour_model",
                  "interpolation", "color_mode", "hue_interpolation", "stop_positions",
-                 "stop_rgba", "sampling_error", "_hold_until", "_digest")
+                 "stop_rgba", "sampling_error", "alpha_error", "knot_limited", "_hold_until",
+                 "_digest")
 
     def __init__(self, knots, knot_rgba, *, extinction=1.0, colour_model="tau_c",
                  interpolation="LINEAR", color_mode="RGB", hue_interpolation="NEAR",
-                 stop_positions=None, stop_rgba=None, sampling_error=0.0, hold_until=-1.0):
+                 stop_positions=None, stop_rgba=None, sampling_error=0.0, alpha_error=0.0,
+                 knot_limited=False, hold_until=-1.0):
         # Internal constructor: inputs are already validated.
         self.knots = np.asarray(knots, dtype=np.float64)
         self.knot_rgba = np.asarray(knot_rgba, dtype=np.float64)
@@ -578,6 +665,8 @@ class TransferFunction:
         self.stop_positions = None if stop_positions is None else np.asarray(stop_positions)
         self.stop_rgba = None if stop_rgba is None else np.asarray(stop_rgba)
         self.sampling_error = float(sampling_error)
+        self.alpha_error = float(alpha_error)
+        self.knot_limited = bool(knot_limited)
         self._hold_until = float(hold_until)
         self._digest = None
         for arr in (self.knots, self.knot_rgba, self.knot_tau, self.stop_positions,
@@ -616,7 +705,8 @@ class TransferFunction:
     @classmethod
     def from_ramp(cls, positions, rgba, interpolation="LINEAR", extinction=1.0,
                   colour_model="tau_c", *, curve_tolerance=None, color_mode="RGB",
-                  hue_interpolation="NEAR", reference_length=1.0):
+                  hue_interpolation="NEAR", reference_length=1.0,
+                  max_intervals=MAX_KNOT_INTERVALS):
         """Transfer function from ColorRamp stops.
 
         positions: stop positions in [0, 1], non-decreasing (ties allowed: a jump, kept in the
@@ -630,7 +720,10 @@ class TransferFunction:
         (default 2e-4 for RGB, 1e-3 for HSV/HSL, ramp units) and within
         :func:`alpha_tolerance` ``= curve_tolerance / max(1, extinction * reference_length)``
         in alpha, so the opacity error along a ray up to ``reference_length`` (Blender units)
-        long is within ``curve_tolerance`` at any extinction.
+        long is within ``curve_tolerance`` at any extinction, unless that needs more than
+        :data:`MAX_KNOT_INTERVALS` knot intervals: then the tolerances are relaxed until it
+        fits and ``knot_limited``, ``sampling_error`` and ``alpha_error`` say what was
+        reached (module docstring, *Knot budget*); ``max_intervals`` None lifts the budget.
         Raises ValueError naming the problem for bad input.
         """
         extinction = cls._validate_common(extinction, colour_model)
@@ -676,16 +769,18 @@ class TransferFunction:
 
         k = positions.size
         hold = -1.0
-        err = 0.0
+        err = alpha_err = 0.0
+        limited = False
         if color_mode != "RGB":
             interpolation = "LINEAR"  # what Blender uses in these colour modes
         if k == 1:
             x = np.array([0.0, 1.0])
             v = np.stack([rgba[0], rgba[0]])
         elif color_mode != "RGB":
-            x, v, errs = _sample_hue_ramp(
-                _HueRamp(positions, rgba, color_mode, hue_interpolation), tolerance)
-            err = float(np.max(errs))
+            hue_ramp = _HueRamp(positions, rgba, color_mode, hue_interpolation)
+            x, v, errs, limited = _within_knot_budget(
+                lambda t, m: _sample_hue_ramp(hue_ramp, t, m), tolerance, max_intervals)
+            err, alpha_err = float(np.max(errs)), float(errs[3])
             hold = positions[0]
         elif interpolation == "LINEAR":
             x = np.concatenate([[0.0], positions, [1.0]])
@@ -697,15 +792,18 @@ class TransferFunction:
             v = np.repeat(rgba, 2, axis=0)
             hold = positions[0]
         else:
-            x, v, errs = _sample_ramp(positions, rgba, interpolation, tolerance)
-            err = float(np.max(errs))
+            x, v, errs, limited = _within_knot_budget(
+                lambda t, m: _sample_ramp(positions, rgba, interpolation, t, m), tolerance,
+                max_intervals)
+            err, alpha_err = float(np.max(errs)), float(errs[3])
             if interpolation == "EASE":
                 hold = positions[0]
         x, v = _drop_redundant_knots(x, v)
         return cls(x, v, extinction=extinction, colour_model=colour_model,
                    interpolation=interpolation, color_mode=color_mode,
                    hue_interpolation=hue_interpolation, stop_positions=positions.copy(),
-                   stop_rgba=rgba.copy(), sampling_error=err, hold_until=hold)
+                   stop_rgba=rgba.copy(), sampling_error=err, alpha_error=alpha_err,
+                   knot_limited=limited, hold_until=hold)
 
     @classmethod
     def from_knots(cls, knots, knot_rgba, extinction=1.0, colour_model="tau_c"):
@@ -744,9 +842,16 @@ class TransferFunction:
                     interpolation=self.interpolation, color_mode=self.color_mode,
                     hue_interpolation=self.hue_interpolation, stop_positions=self.stop_positions,
                     stop_rgba=self.stop_rgba, sampling_error=self.sampling_error,
+                    alpha_error=self.alpha_error, knot_limited=self.knot_limited,
                     hold_until=self._hold_until)
         args.update(kw)
         return TransferFunction(self.knots, self.knot_rgba, **args)
+
+    @property
+    def optical_depth_error(self):
+        """The most the sampled alpha changes the optical depth along a ray, per Blender
+        unit travelled (``extinction * alpha_error``)."""
+        return self.extinction * self.alpha_error
 
     # ---------------------------------------------------------------- evaluation
     def _interp(self, s, values):

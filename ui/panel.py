@@ -94,6 +94,9 @@ class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
         column.prop(piv, "colour_model")
         column.prop(piv, "table_size")
         column.label(text=table_summary(volume))
+        limited = ramp_summary(volume)
+        if limited:
+            column.label(text=limited, icon="INFO")
         column.prop(piv, "table_method")
         layout.operator("piv.material_create", icon="MATERIAL")
         draw_emission_field(layout.box(), piv)
@@ -116,6 +119,21 @@ def draw_emission_field(box, piv):
     node = tree.nodes.get(RAMP_NODE) if tree is not None else None
     if node is not None:
         box.template_color_ramp(node, "color_ramp", expand=True)
+
+
+def ramp_summary(volume):
+    """What the knot budget cost a curved ramp (core.transfer, *Knot budget*), or "" when
+    the ramp is within its tolerances."""
+    from ..blender.ramp import volume_transfer_function
+    try:
+        tf = volume_transfer_function(volume)
+    except ValueError:
+        return ""   # the render and check_settings say why
+    if not tf.knot_limited:
+        return ""
+    return (f"Ramp sampled at the {tf.knots.size - 1}-interval limit: colour within "
+            f"{tf.sampling_error:.1e}, optical depth within {tf.optical_depth_error:.1e} "
+            f"per unit")
 
 
 def table_summary(volume):

@@ -196,28 +196,7 @@ def _exact_segments(k, sf, sb, d):
     t0, c0 = k.value_in(j_first, sf)
     t1, c1 = k.value_in(j_first, end_first)
     acc_c, acc_a = _piece(k.model, len_first, t0, t1, c0, c1)
-    for direction in ("up", "down"):
-        order = range(k.m - 1) if direction == "up" else range(k.m - 2, -1, -1)
-        sel = up if direction == "up" else ~up
-        for j in order:
-            if k.width[j] <= 0.0:
-                continue
-            if direction == "up":
-                mask = sel & (j_first < j) & (j_last > j)
-            else:
-                mask = sel & (j_first > j) & (j_last < j)
-            idx = np.nonzero(mask)[0]
-            if idx.size == 0:
-                continue
-            length = (d if np.ndim(d) == 0 else d[idx]) * k.width[j] / ds_safe[idx]
-            fi, bi = (j, j + 1) if direction == "up" else (j + 1, j)
-            ones = np.ones(idx.size)
-            pc, pa = _piece(k.model, length, k.tau[fi] * ones, k.tau[bi] * ones,
-                            np.broadcast_to(k.col[fi], (idx.size, 3)),
-                            np.broadcast_to(k.col[bi], (idx.size, 3)))
-            sub_c, sub_a = acc_c[idx], acc_a[idx]
-            _over(sub_c, sub_a, pc, pa)
-            acc_c[idx], acc_a[idx] = sub_c, sub_a
+    _middle_pieces(k, acc_c, acc_a, up, j_first, j_last, d, ds_safe)
     t0, c0 = k.value_in(j_last, start_last)
     t1, c1 = k.value_in(j_last, sb)
     lc, la = _piece(k.model, len_last, t0, t1, c0, c1)
@@ -228,3 +207,59 @@ def _exact_segments(k, sf, sb, d):
         hc, ha = _homogeneous(k.model, d if np.ndim(d) == 0 else d[diag], tau, col)
         acc_c[diag], acc_a[diag] = hc, ha
     return acc_c, acc_a
+
+
+# Whole knot intervals are integrated this many (segment, interval) pairs per _piece call.
+_MIDDLE_BLOCK = 1 << 16
+
+
+def _middle_pieces(k, acc_c, acc_a, up, j_first, j_last, d, ds_safe):
+    """Composite, in ray order and in place, the whole knot intervals strictly inside each
+    segment (ascending: ``j_first < j < j_last``; descending: ``j_last < j < j_first``).
+
+    Work in proportion to the intervals the segments cross, in a few large ``_piece``
+    calls: segments sorted by how many they cross, pieces computed for blocks of steps
+    (the t-th middle interval of every segment still crossing), then composited step by
+    step on the segments still active, a prefix of the sorted order (in place on sorted
+    copies of the accumulators). Each segment sees the
+    same arithmetic in the same order as compositing interval by interval, so results do
+    not depend on the batch."""
+    full = np.nonzero(k.width > 0.0)[0]      # intervals of positive width have a piece
+    if full.size == 0:
+        return
+    # the middle intervals of a segment are full[lo:hi], walked up or down
+    lo = np.where(up, np.searchsorted(full, j_first, "right"),
+                  np.searchsorted(full, j_last, "right"))
+    hi = np.where(up, np.searchsorted(full, j_last, "left"),
+                  np.searchsorted(full, j_first, "left"))
+    count = np.maximum(hi - lo, 0)
+    steps = int(count.max()) if count.size else 0
+    if steps == 0:
+        return
+    order = np.argsort(-count, kind="stable")
+    order = order[count[order] > 0]
+    sorted_count = count[order]
+    # active[t] = segments crossing more than t middle intervals (a prefix of ``order``)
+    active = np.searchsorted(-sorted_count, -(np.arange(steps) + 1), side="right")
+    lengths = np.ndim(d) != 0
+    # the accumulators in sorted order: the active segments are a prefix, composited in place
+    sorted_c, sorted_a = acc_c[order], acc_a[order]
+    t0 = 0
+    while t0 < steps:
+        rows = order[:active[t0]]
+        block = max(1, _MIDDLE_BLOCK // rows.size)
+        t1 = min(steps, t0 + block)
+        t = np.arange(t0, t1)
+        p = np.where(up[rows, None], lo[rows, None] + t, hi[rows, None] - 1 - t)
+        p = np.clip(p, 0, full.size - 1)    # lanes past a segment's count are never used
+        j = full[p]
+        down = ~up[rows, None]
+        fi, bi = np.where(down, j + 1, j), np.where(down, j, j + 1)
+        # (d * width) / ds, as interval by interval: the same rounding
+        length = (d[rows, None] if lengths else d) * k.width[j] / ds_safe[rows, None]
+        pc, pa = _piece(k.model, length, k.tau[fi], k.tau[bi], k.col[fi], k.col[bi])
+        for step in range(t0, t1):
+            n = active[step]
+            _over(sorted_c[:n], sorted_a[:n], pc[:n, step - t0], pa[:n, step - t0])
+        t0 = t1
+    acc_c[order], acc_a[order] = sorted_c, sorted_a

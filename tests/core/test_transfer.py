@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from preintegrated_volumes.core.transfer import (COLOUR_MODELS, INTERPOLATIONS, TransferFunction,
-                           alpha_tolerance, blender_ramp_evaluate, fit_piecewise_linear)
+                           MAX_KNOT_INTERVALS, alpha_tolerance, blender_ramp_evaluate,
+                           fit_piecewise_linear)
 
 SIX_POS = [0.09375, 0.25, 0.40625, 0.5, 0.78125, 0.90625]
 SIX_RGBA = [[0.9, 0.1, 0.0, 0.05], [1.0, 0.6, 0.2, 0.8], [0.2, 0.9, 0.3, 0.3],
@@ -213,11 +214,17 @@ def test_curve_tolerance_is_honoured(interp, tol):
     rng = np.random.default_rng(11)
     pos = np.sort(rng.random(7))
     rgba = rng.random((7, 4))
-    tf = TransferFunction.from_ramp(pos, rgba, interp, curve_tolerance=tol)
+    tf = TransferFunction.from_ramp(pos, rgba, interp, curve_tolerance=tol,
+                                    max_intervals=None)   # no knot budget
     s = np.linspace(0.0, 1.0, 50001)
     err = np.abs(tf.classify(s) - blender_ramp_evaluate(pos, rgba, interp, s)).max()
     assert err <= tol * 1.001
     assert tf.knots.size < 20000
+    budgeted = TransferFunction.from_ramp(pos, rgba, interp, curve_tolerance=tol)
+    assert budgeted.knots.size - 1 <= MAX_KNOT_INTERVALS
+    assert budgeted.knot_limited == (tf.knots.size - 1 > MAX_KNOT_INTERVALS)
+    err = np.abs(budgeted.classify(s) - blender_ramp_evaluate(pos, rgba, interp, s)).max()
+    assert err <= budgeted.sampling_error * 1.001 + 1e-12   # what it states
 
 
 def test_linear_ramp_knots_are_exactly_the_stops():
@@ -607,11 +614,17 @@ def test_alpha_tolerance_bounds_the_extinction_error():
     pos, rgba = np.sort(rng.random(6)), rng.random((6, 4))
     s = np.linspace(0.0, 1.0, 20001)
     for extinction in (1.0, 50.0):
-        tf = TransferFunction.from_ramp(pos, rgba, "EASE", extinction)
-        tau_err = np.abs(tf.extinction_at(s)
-                         - extinction * blender_ramp_evaluate(pos, rgba, "EASE", s)[:, 3])
-        assert tau_err.max() <= 2e-4 * 1.001  # optical depth error <= tol per unit length
-        assert np.abs(tf.classify(s) - tf.evaluate_ramp(s))[:, :3].max() <= 2e-4 * 1.001
+        for budget in (None, MAX_KNOT_INTERVALS):
+            tf = TransferFunction.from_ramp(pos, rgba, "EASE", extinction,
+                                            max_intervals=budget)
+            tau_err = np.abs(tf.extinction_at(s)
+                             - extinction * blender_ramp_evaluate(pos, rgba, "EASE", s)[:, 3])
+            # optical depth error <= tol per unit length; past the knot budget (this ramp
+            # at 50 needs 1077 intervals) what it states
+            assert tau_err.max() <= max(2e-4, tf.optical_depth_error) * 1.001
+            assert tf.knot_limited == (tau_err.max() > 2e-4 * 1.001)
+            assert (np.abs(tf.classify(s) - tf.evaluate_ramp(s))[:, :3].max()
+                    <= max(2e-4, tf.sampling_error) * 1.001)
 
 
 @pytest.mark.parametrize("kwargs, message", [
