@@ -90,6 +90,7 @@ def test_planning_work_is_bounded_whatever_the_ramp(monkeypatch, ramp, interpola
     """Planning evaluates at most PLAN_SEGMENTS segments, each crossing at most the knot
     budget: its work has a bound independent of the ramp."""
     tf = _tf(ramp, interpolation, colour_mode, extinction)
+    assert tf.knots.size - 1 <= MAX_KNOT_INTERVALS
     seen = _counting(monkeypatch)
     choice = table_plan.choose_table(tf, 0.02, 0.06, rule="nearest")
     assert 0 < sum(seen) <= PLAN_SEGMENTS
