@@ -59,9 +59,9 @@ def partial_segment(rgba, r):
         ratio = np.where(small, r_b + 0.5 * alpha * r_b * (1.0 - r_b),
                          new_alpha / np.where(small, 1.0, alpha))
     out = np.empty(shape + (4,), dtype=np.float64)
-    out[..., :3] = np.maximum(x[..., :3], 0.0) * ratio[..., None]
-    out[..., 3] = new_alpha
-    with np.errstate(over="ignore"):
+    with np.errstate(over="ignore"):   # an overflow is refused just below, by name
+        out[..., :3] = np.maximum(x[..., :3], 0.0) * ratio[..., None]
+        out[..., 3] = new_alpha
         out = out.astype(dtype)
     if not np.all(np.isfinite(out)):
         raise ValueError(f"the rescaled colour exceeds the {np.dtype(dtype).name} range "
