@@ -7,8 +7,9 @@ viewport, a final render and the baked Images all take their stacks from here.
 
 Baking never has to block drawing: :class:`TableBaker` runs requests on one worker thread
 (numpy releases the GIL in its kernels), newest request per owner first, the previous one
-cancelled between its planning's measurements or its bake's row blocks. A finished request whose transfer function differs from the
-owner's last stack only on part of the scalar range is a *local update* of that stack (paper
+cancelled between its planning's measurements or its bake's row blocks. A finished request
+whose transfer function differs from the owner's last stack only on part of the scalar
+range is a *local update* of that stack (paper
 §3.5, :func:`core.preintegration.update_table`) when that touches at most
 ``preintegration.REBUILD_AREA`` of the entries; wider edits rebuild. Progress (0..1) is
 reported per owner.

@@ -84,8 +84,9 @@ alpha alone in ``tf.alpha_error``.  For
 comparison, Blender's renderers evaluate ramps through ~256-entry linearly interpolated lookup
 tables (an EASE step over a stop interval of width w is then off by ~0.75*(w*256)^-2: 1e-3 at
 w = 0.1).  Knot counts: ~60 per full 0->1 EASE step (more in alpha above extinction 1, as
-sqrt(extinction), up to the knot budget); the demo fire ramp (11 stops) in HSV/HSL takes ~6 knots per stop interval
-with NEAR hue and ~23 with FAR (a full turn of the hue circle per interval).
+sqrt(extinction), up to the knot budget); the demo fire ramp (11 stops) in HSV/HSL takes ~6
+knots per stop interval with NEAR hue and ~23 with FAR (a full turn of the hue circle per
+interval).
 """
 
 from __future__ import annotations
@@ -550,8 +551,8 @@ def alpha_tolerance(curve_tolerance, extinction, reference_length=1.0):
 def _within_knot_budget(sample, tolerance, budget=MAX_KNOT_INTERVALS):
     """``sample(tolerance, max_intervals) -> (x, v, error per channel)`` (a fit that raises
     its tolerance up front when its curvature needs more than ``max_intervals``) with at
-    most ``budget`` knot intervals (None: any number): while verification still left it over, refitted with
-    every channel's tolerance raised to at least the error reached times
+    most ``budget`` knot intervals (None: any number): while verification still left it
+    over, refitted with every channel's tolerance raised to at least the error reached times
     ``_BUDGET_MARGIN * (intervals / budget)**2`` (knots go as ``1/sqrt(tolerance)``).
     Returns ``(x, v, errors, limited)``, ``limited`` when a measured error exceeds the
     tolerance asked for."""

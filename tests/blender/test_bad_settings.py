@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Values set from Python that no volume can be drawn with (RNA float properties take NaN;
-inf they clamp to the float32 limit): the render fails naming the object and the setting, exactly as missing data does
-(the preference still renders without the volume), and the panel says why."""
+inf they clamp to the float32 limit): the render fails naming the object and the setting,
+exactly as missing data does (the preference still renders without the volume), and the
+panel says why."""
 
 import numpy as np
 import pytest
