@@ -39,8 +39,8 @@ from .volume import VolumeGrid
 
 CASTER_EDGE = 24
 
-__all__ = ["caster_transmittance", "coarse_extinction", "extinction_grid",
-           "light_transmittance", "resample_linear"]
+__all__ = ["caster_transmittance", "coarse_extinction", "entry_faces", "extinction_grid",
+           "light_transmittance", "resample_linear", "with_face_texels"]
 
 
 def extinction_grid(volume: VolumeGrid, tf) -> np.ndarray:
@@ -56,24 +56,6 @@ def extinction_grid(volume: VolumeGrid, tf) -> np.ndarray:
     return np.asarray(tf.extinction_at(volume.data.astype(np.float64)), dtype=np.float64)
 
 
-def _bilinear(plane, a, b, edge):
-    """``plane`` sampled bilinearly at continuous in-slice indices (a, b) (same shapes),
-    with ``edge`` one voxel beyond the border voxels (a ray leaving the box sideways sees
-    the box's face in between); ``edge`` further out. Also returns where (a, b) is outside
-    the box (beyond half a voxel from the border centres)."""
-    na, nb = plane.shape
-    padded = np.pad(plane, 1, constant_values=edge)
-    a = np.clip(a + 1.0, 0.0, na + 1.0)
-    b = np.clip(b + 1.0, 0.0, nb + 1.0)
-    a0 = np.minimum(np.floor(a).astype(np.int64), na)
-    b0 = np.minimum(np.floor(b).astype(np.int64), nb)
-    fa, fb = a - a0, b - b0
-    value = ((1 - fa) * ((1 - fb) * padded[a0, b0] + fb * padded[a0, b0 + 1])
-             + fa * ((1 - fb) * padded[a0 + 1, b0] + fb * padded[a0 + 1, b0 + 1]))
-    outside = (a < 0.5) | (a > na + 0.5) | (b < 0.5) | (b > nb + 0.5)
-    return value, outside
-
-
 def _index_frame(volume: VolumeGrid):
     """(3x3 world-vector -> index-vector map, index -> world affine (4x4))."""
     n = np.array(volume.shape, dtype=np.float64)
@@ -84,75 +66,222 @@ def _index_frame(volume: VolumeGrid):
     return to_index, index_to_world
 
 
-def _shifted_bilinear(planes, offset_a, offset_b):
-    """``planes`` (C, na, nb) sampled at every (i + offset_a, j + offset_b): the same rule as
-    :func:`_bilinear` (0 beyond the border voxels' centres) for one offset everywhere, by
-    slicing a zero-padded copy instead of gathering; also the outside mask (na, nb)."""
-    channels, na, nb = planes.shape
-    ia, ib = math.floor(offset_a), math.floor(offset_b)
-    fa, fb = offset_a - ia, offset_b - ib
-    pad = max(abs(ia), abs(ib)) + 2
-    padded = np.zeros((channels, na + 2 * pad, nb + 2 * pad))
-    padded[:, pad:pad + na, pad:pad + nb] = planes
-
-    def window(da, db):
-        a0, b0 = pad + ia + da, pad + ib + db
-        return padded[:, a0:a0 + na, b0:b0 + nb]
-
-    value = ((1 - fa) * ((1 - fb) * window(0, 0) + fb * window(0, 1))
-             + fa * ((1 - fb) * window(1, 0) + fb * window(1, 1)))
-    a = np.arange(na) + offset_a
-    b = np.arange(nb) + offset_b
-    outside = (((a < -0.5) | (a > na - 0.5))[:, None]) | (((b < -0.5) | (b > nb - 0.5))[None, :])
-    return value, outside
+FAR = 1e12    # steps toward a face the ray runs parallel to (finite: 0 x FAR is 0)
 
 
-def _slice_points(shape, axis, k):
-    """Index coordinates (na, nb, 3) of slice ``k`` across ``axis``."""
+def _steps_to_face(position, step, count):
+    """Steps of ``step`` index units (per step, along one axis) from index ``position``
+    until the ray crosses that axis's face at -0.5 or ``count`` - 0.5 (at most FAR)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        steps = np.where(step > 0.0, (count - 0.5 - position) / step,
+                         np.where(step < 0.0, (position + 0.5) / -step, FAR))
+    return np.minimum(steps, FAR)
+
+
+# How a sweep works (both kinds): slice j's optical depth toward the light is slice j-1's
+# (nearer the light) at the point c where each voxel's ray crosses it, bilinear between
+# its four neighbours (beyond the border voxels' centres the border's values: the medium
+# reaches the face), plus the trapezoid of the extinction over the step. Bilinear
+# interpolation is exact where the depth is linear across the neighbours, and the depth is
+# far from linear where the light path's length L in the box is: near a face the light
+# enters by (L is 0 on it), where the rays' exit face changes (L kinked) and in a point
+# light's fan (L curved). The depth at c is taken as tau~(c) + e (L(c) - L~(c)): L~
+# interpolated like the depth, L(c) exact (the voxel's own, one step shorter), e the
+# extinction where the path ends (paths that differ in length differ by their ends). A
+# homogeneous medium is then exact for every light; without it a thin layer under a low sun
+# counted the medium half a voxel beyond the face it enters by (up to twice the true depth
+# in the top voxels). A voxel whose ray leaves the box (or reaches the light) within one
+# step, before slice j-1, has the depth of that part alone: an oblique light enters a thin
+# layer through the faces parallel to the sweep axis, between slices.
+#
+# Everything but the depth depends on the geometry and the extinction alone, so it is
+# computed for the whole sweep at once (whole-volume numpy, not per slice); only the depth
+# lookup runs slice by slice.
+
+
+def _end_extinction(sigma, axis, others, end):
+    """The extinction at the voxel nearest each path's end (index coordinates along
+    ``axis`` and ``others``, each an array): e only weighs a length difference, so its
+    own error is second order."""
+    n = sigma.shape
+    strides = (n[1] * n[2], n[2], 1)
+    flat = np.zeros(np.broadcast(*end).shape, dtype=np.int64)
+    for coordinate, dim in zip(end, [axis] + list(others)):
+        flat += np.clip(np.rint(coordinate), 0, n[dim] - 1).astype(np.int64) * strides[dim]
+    return np.ascontiguousarray(sigma).reshape(-1)[flat]
+
+
+def _sweep_sun(sigma, light, to_index, axis, order):
+    """Optical depth toward a sun of the slices ``order`` across ``axis`` (nearest the light
+    first). One direction, so one in-slice offset per step (the lookups are shifted
+    windows, not gathers) and separable path lengths (each lateral axis's steps to its face
+    depend on that coordinate alone): the voxels where L is not linear across the
+    neighbours (a few rows, columns and a diagonal band per slice) come from 1D arrays."""
     others = [a for a in range(3) if a != axis]
-    grid_a, grid_b = np.meshgrid(np.arange(shape[others[0]], dtype=np.float64),
-                                 np.arange(shape[others[1]], dtype=np.float64), indexing="ij")
-    index = np.zeros(grid_a.shape + (3,))
-    index[..., axis], index[..., others[0]], index[..., others[1]] = k, grid_a, grid_b
-    return index, grid_a, grid_b
-
-
-def _sweep(sigma, light, to_index, index_to_world, axis, order, first_length):
-    """Optical depth of the slices ``order`` across ``axis`` (nearest the light first), each
-    from the one before; NaN elsewhere. ``first_length(k)``: voxels from slice ``k`` to
-    where the light's ray leaves the medium (in steps of the sweep axis)."""
-    others = [a for a in range(3) if a != axis]
+    na, nb = sigma.shape[others[0]], sigma.shape[others[1]]
+    d = to_index @ (-np.asarray(light.direction))   # voxels per world unit, per axis
+    step = d / abs(d[axis])                           # index units per step: 1 along axis
+    h = 1.0 / abs(d[axis])                            # world length of a step
+    o_a, o_b = float(step[others[0]]), float(step[others[1]])
+    ks = np.asarray(order)
+    n = len(ks)
     # slices contiguous in memory (a strided slice costs more than the arithmetic on it)
     sigma_s = np.ascontiguousarray(np.moveaxis(sigma, axis, 0))
-    tau_s = np.full(sigma_s.shape, np.nan)
-    cached = None
-    previous = None
-    for k in order:
-        if cached is None or light.kind != "SUN":   # a sun's step is the same everywhere
-            index, grid_a, grid_b = _slice_points(sigma.shape, axis, k)
-            world = index @ index_to_world[:3, :3].T + index_to_world[:3, 3]
-            to_light, _distance = light.toward(world)
-            d = to_light @ to_index.T                  # voxels per world unit, per axis
-            along = np.maximum(np.abs(d[..., axis]), 1e-9)
-            cached = (grid_a + d[..., others[0]] / along, grid_b + d[..., others[1]] / along,
-                      1.0 / along)
-        a, b, h = cached
-        if previous is None:
-            tau_s[k] = sigma_s[k] * first_length(k) * h
-        elif light.kind == "SUN":      # one offset for the whole slice: slices, not gathers
-            values, outside = _shifted_bilinear(
-                np.stack([tau_s[previous], sigma_s[previous]]),
-                float(a.flat[0] - grid_a.flat[0]), float(b.flat[0] - grid_b.flat[0]))
-            sigma_prev = np.where(outside, sigma_s[k], values[1])
-            tau_s[k] = values[0] + 0.5 * (sigma_s[k] + sigma_prev) * h
-        else:
-            # no medium outside the box: depth 0 beyond its faces, and the step's extinction
-            # there is this voxel's (the ray leaves within the step)
-            tau_prev, outside = _bilinear(tau_s[previous], a, b, 0.0)
-            sigma_prev, _outside = _bilinear(sigma_s[previous], a, b, 0.0)
-            sigma_prev = np.where(outside, sigma_s[k], sigma_prev)
-            tau_s[k] = tau_prev + 0.5 * (sigma_s[k] + sigma_prev) * h
-        previous = k
+    side_a = _steps_to_face(np.arange(na, dtype=np.float64), o_a, na)
+    side_b = _steps_to_face(np.arange(nb, dtype=np.float64), o_b, nb)
+    sideways = np.minimum.outer(side_a, side_b)      # steps to the faces beside the axis
+    # c's neighbours, clipped (the border's values beyond its centres)
+    ia, ib = math.floor(o_a), math.floor(o_b)
+    fa, fb = o_a - ia, o_b - ib
+    rows = [np.clip(np.arange(na) + ia + r, 0, na - 1) for r in (0, 1)]
+    cols = [np.clip(np.arange(nb) + ib + c, 0, nb - 1) for c in (0, 1)]
+    weights = [(1 - fa) * (1 - fb), (1 - fa) * fb, fa * (1 - fb), fa * fb]
+    corners = [np.minimum.outer(side_a[r], side_b[c]) for r in rows for c in cols]
+
+    # path-length corrections: slice j's c is t = j - 0.5 steps from the axis's face, so
+    # L(c)/h = min(sideways - 1, t) against L~/h = the corners' min(sideways, t), which
+    # differ only where t is between the corners' steps, or past where the voxel's own
+    # lateral steps stop being linear across them (a lateral kink, a face it heads for)
+    lo, hi = np.minimum.reduce(corners), np.maximum.reduce(corners)
+    interpolated = sum(w * corner for w, corner in zip(weights, corners))
+    kinked = np.abs(interpolated - (sideways - 1.0)) > 1e-9 * (1.0 + np.abs(sideways))
+    first = np.where(kinked, np.minimum(lo, sideways - 1.0), lo) + 0.5
+    last = np.where(kinked, np.inf, hi + 0.5)
+    j_from = np.clip(np.floor(first) + 1, 1, n).astype(np.int64).reshape(-1)
+    j_to = np.clip(np.ceil(last) - 1, 0, n - 1).astype(np.int64).reshape(-1)
+    counts = np.maximum(j_to - j_from + 1, 0)
+    total = int(counts.sum())
+    voxel = np.repeat(np.arange(na * nb), counts)
+    j = np.repeat(j_from, counts) + np.arange(total) - np.repeat(np.cumsum(counts) - counts,
+                                                                   counts)
+    t = j - 0.5
+    exact = np.minimum(sideways.flat[voxel] - 1.0, t)
+    interp = sum(w * np.minimum(corner.flat[voxel], t) for w, corner in zip(weights, corners))
+    a, b = np.divmod(voxel, nb)
+    steps = np.minimum(sideways.flat[voxel], j + 0.5)
+    end = [ks[j] + step[axis] * steps, a + o_a * steps, b + o_b * steps]
+    correction = _end_extinction(sigma, axis, others, end) * (exact - interp) * h
+    by_slice = np.argsort(j, kind="stable")
+    voxel, correction = voxel[by_slice], correction[by_slice]
+    bounds = np.searchsorted(j[by_slice], np.arange(n + 1))
+
+    # tau_j = B(tau_j-1 + h sigma_j-1 / 2) + h sigma_j / 2 + the correction (bilinear is
+    # linear: the trapezoid's half from the previous slice is interpolated with its depth)
+    half = 0.5 * h * sigma_s
+    leaves = np.flatnonzero(sideways < 1.0)          # within a step (beyond the first)
+    leaving = sideways.flat[leaves] * h
+    tau_s = np.empty_like(sigma_s)
+    tau_s[ks[0]] = sigma_s[ks[0]] * np.minimum(sideways, 0.5) * h
+    # the lookup: tau_j-1 in a buffer with a ring of its border values (all that a window
+    # reads with a non-zero weight), shifted windows
+    pad = max(abs(ia), abs(ib)) + 2
+    buffer = np.zeros((na + 2 * pad, nb + 2 * pad))
+    inner = buffer[pad:pad + na, pad:pad + nb]
+    windows = [buffer[pad + ia + da:pad + ia + da + na, pad + ib + db:pad + ib + db + nb]
+               for da in (0, 1) for db in (0, 1)]
+    terms = [(w, window) for w, window in zip(weights, windows) if w != 0.0]
+    for j in range(1, n):
+        k, previous = ks[j], ks[j - 1]
+        np.add(tau_s[previous], half[previous], out=inner)
+        buffer[pad - 1, pad:pad + nb] = buffer[pad, pad:pad + nb]
+        buffer[pad + na, pad:pad + nb] = buffer[pad + na - 1, pad:pad + nb]
+        buffer[:, pad - 1] = buffer[:, pad]
+        buffer[:, pad + nb] = buffer[:, pad + nb - 1]
+        tau = tau_s[k]
+        np.multiply(terms[0][1], terms[0][0], out=tau)
+        for w, window in terms[1:]:
+            tau += w * window
+        tau += half[k]
+        flat = tau.reshape(-1)
+        s0, s1 = bounds[j], bounds[j + 1]
+        if s1 > s0:
+            flat[voxel[s0:s1]] += correction[s0:s1]
+        flat[leaves] = sigma_s[k].reshape(-1)[leaves] * leaving
+    return np.moveaxis(tau_s, 0, axis)
+
+
+CHUNK_VOXELS = 1 << 19   # the point sweep's geometry is computed this many voxels at a time
+
+
+def _sweep_point(sigma, light_index, index_to_world, axis, order):
+    """Optical depth toward a point light at ``light_index`` (its position in index
+    coordinates; rays end there) of the slices ``order`` across ``axis`` (nearest the light
+    first): a direction, offset and path length per voxel, so bilinear gathers."""
+    others = [a for a in range(3) if a != axis]
+    count = np.array(sigma.shape, dtype=np.float64)
+    na, nb = sigma.shape[others[0]], sigma.shape[others[1]]
+    ks = np.asarray(order)
+    n = len(ks)
+    sigma_j = np.ascontiguousarray(np.moveaxis(sigma, axis, 0)[ks]).reshape(n, -1)
+    grid_a, grid_b = np.meshgrid(np.arange(na, dtype=np.float64),
+                                 np.arange(nb, dtype=np.float64), indexing="ij")
+    grid_a, grid_b = grid_a.reshape(-1), grid_b.reshape(-1)
+    da, db = (nb if na > 1 else 0), (1 if nb > 1 else 0)   # c's neighbours: base + these
+    base = np.empty((n, na * nb), dtype=np.int64)
+    frac_a, frac_b = np.empty((n, na * nb)), np.empty((n, na * nb))
+    increment = np.empty((n, na * nb))
+    leaving = np.empty((n, na * nb), dtype=bool)
+    to_world = index_to_world[:3, :3]
+
+    def at_c(plane, j0, j1):
+        """Planes (j1 - j0, na * nb) bilinear at each voxel's c (rows of ``base``)."""
+        rows = base[j0:j1] + (np.arange(j1 - j0) * (na * nb))[:, None]
+        flat = plane.reshape(-1)
+        fa, fb = frac_a[j0:j1], frac_b[j0:j1]
+        return ((1 - fa) * ((1 - fb) * flat[rows] + fb * flat[rows + db])
+                + fa * ((1 - fb) * flat[rows + da] + fb * flat[rows + da + db]))
+
+    length_before = None
+    per_chunk = max(1, CHUNK_VOXELS // (na * nb))
+    for j0 in range(0, n, per_chunk):
+        j1 = min(n, j0 + per_chunk)
+        k = ks[j0:j1, None].astype(np.float64)
+        toward = [light_index[axis] - k, light_index[others[0]] - grid_a,
+                  light_index[others[1]] - grid_b]    # index units toward the light
+        along = np.maximum(np.abs(toward[0]), 1e-9)
+        step_a, step_b = toward[1] / along, toward[2] / along   # per step (1 along axis)
+        world_step = (to_world[:, axis, None, None] * np.sign(toward[0])
+                      + to_world[:, others[0], None, None] * step_a
+                      + to_world[:, others[1], None, None] * step_b)
+        h = np.sqrt(np.sum(world_step * world_step, axis=0))   # world length of a step
+        ahead = np.where(toward[0] > 0.0, count[axis] - 0.5 - k, k + 0.5)
+        steps = np.minimum(along, ahead)               # to the light or the axis's face
+        steps = np.minimum(np.minimum(steps, _steps_to_face(grid_a, step_a, na)),
+                           _steps_to_face(grid_b, step_b, nb))
+        length = steps * h
+        # c's bilinear neighbours in the previous slice (clamped: the border's values)
+        ca = np.clip(grid_a + step_a, 0.0, na - 1)
+        cb = np.clip(grid_b + step_b, 0.0, nb - 1)
+        a0 = np.minimum(ca.astype(np.int64), max(na - 2, 0))
+        b0 = np.minimum(cb.astype(np.int64), max(nb - 2, 0))
+        base[j0:j1] = a0 * nb + b0
+        frac_a[j0:j1], frac_b[j0:j1] = ca - a0, cb - b0
+        before = np.concatenate([sigma_j[j0 - 1:j0] if j0 else sigma_j[:1], sigma_j[j0:j1 - 1]])
+        sigma_cross = at_c(before, j0, j1)
+        before = np.concatenate([length_before if j0 else length[:1], length[:-1]])
+        miss = (length - h) - at_c(before, j0, j1)     # L(c) - L~(c)
+        end = [k + np.sign(toward[0]) * steps, grid_a + step_a * steps,
+               grid_b + step_b * steps]
+        ends = _end_extinction(sigma, axis, others, end)
+        increment[j0:j1] = 0.5 * (sigma_j[j0:j1] + sigma_cross) * h + ends * miss
+        leaves = steps < 1.0
+        leaving[j0:j1] = leaves
+        increment[j0:j1][leaves] = (sigma_j[j0:j1] * length)[leaves]
+        if j0 == 0:
+            increment[0] = sigma_j[0] * length[0]    # the first slice: its own part alone
+            leaving[0] = True
+        length_before = length[-1:]
+    tau_j = np.empty((n, na * nb))
+    tau_j[0] = increment[0]
+    for j in range(1, n):
+        previous, rows = tau_j[j - 1], base[j]
+        fa, fb = frac_a[j], frac_b[j]
+        tau = ((1 - fa) * ((1 - fb) * previous[rows] + fb * previous[rows + db])
+               + fa * ((1 - fb) * previous[rows + da] + fb * previous[rows + da + db]))
+        tau += increment[j]
+        tau_j[j] = np.where(leaving[j], increment[j], tau)
+    tau_s = np.full((sigma.shape[axis], na, nb), np.nan)
+    tau_s[ks] = tau_j.reshape(n, na, nb)
     return np.moveaxis(tau_s, 0, axis)
 
 
@@ -190,7 +319,7 @@ def light_transmittance(volume: VolumeGrid, tf, light, max_edge=None) -> np.ndar
         toward = to_index @ (-np.asarray(light.direction))
         axis = int(np.argmax(np.abs(toward)))
         order = range(shape[axis] - 1, -1, -1) if toward[axis] > 0 else range(shape[axis])
-        tau = _sweep(sigma, light, to_index, index_to_world, axis, order, lambda _k: 0.5)
+        tau = _sweep_sun(sigma, light, to_index, axis, order)
         return np.exp(-tau).astype(np.float32)
     light_index = np.linalg.solve(index_to_world[:3, :3],
                                   np.asarray(light.position) - index_to_world[:3, 3])
@@ -208,10 +337,52 @@ def light_transmittance(volume: VolumeGrid, tf, light, max_edge=None) -> np.ndar
                 continue
             ks = [k for k in range(shape[axis]) if (k < light_index[axis]) == side]
             order = ks[::-1] if side else ks
-            swept = _sweep(sigma, light, to_index, index_to_world, axis, order,
-                           lambda k, axis=axis: min(abs(light_index[axis] - k), 0.5))
+            swept = _sweep_point(sigma, light_index, index_to_world, axis, order)
             tau[chosen] = swept[chosen]
     return np.exp(-tau).astype(np.float32)
+
+
+def entry_faces(volume: VolumeGrid, light) -> np.ndarray:
+    """(3, 2) bool: per grid axis, whether ``light`` enters the box by its low and its high
+    face (its rays leave the box there at once, so the transmittance on them is 1): a sun
+    shining against the face's outward normal, a point light beyond the face's plane."""
+    to_index, index_to_world = _index_frame(volume)
+    n = np.array(volume.shape, dtype=np.float64)
+    if light.kind == "SUN":
+        toward = to_index @ (-np.asarray(light.direction))
+        return np.stack([toward < 0.0, toward > 0.0], axis=-1)
+    light_index = np.linalg.solve(index_to_world[:3, :3],
+                                  np.asarray(light.position) - index_to_world[:3, 3])
+    return np.stack([light_index < -0.5, light_index > n - 0.5], axis=-1)
+
+
+def with_face_texels(transmittance, entry) -> np.ndarray:
+    """``transmittance`` (float, the light volume's shape) with one more texel beyond each
+    face (float32, each edge + 2), so that a linearly filtered texture of it is right
+    between the border voxels' centres and the box's faces, which clamping to the edge
+    is not (half a voxel of shadow that is not there: the top half voxel of a layer under a
+    low sun, 1.3% of a layer 8 voxels thick at 75 deg). The box spans the inner texels: a
+    shader maps box coordinate u to ``(u n + 1) / (n + 2)``. On a face the light enters by
+    (``entry``, :func:`entry_faces`) the outer texel is 2 - T, so that the transmittance is
+    1 on the face; on the others the transmittance on the face continues the last two
+    voxels' ratio (exact for Beer-Lambert along the normal), at most 1. Each axis in turn,
+    so an edge and a corner take both rules."""
+    padded = np.asarray(transmittance, dtype=np.float64)
+    for axis in range(3):
+        outer = []
+        for end, enters in zip((0, -1), entry[axis]):
+            border = np.take(padded, [end], axis=axis)
+            if enters:
+                face = np.ones_like(border)
+            else:
+                inner = np.take(padded, [1 if end == 0 else -2], axis=axis) \
+                    if padded.shape[axis] > 1 else border
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    face = np.where(inner > 0.0, border * np.sqrt(border / inner), border)
+                face = np.clip(face, 0.0, 1.0)
+            outer.append(2.0 * face - border)
+        padded = np.concatenate([outer[0], padded, outer[1]], axis=axis)
+    return padded.astype(np.float32)
 
 
 def resample_linear(array, shape):

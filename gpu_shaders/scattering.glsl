@@ -45,6 +45,15 @@ vec3 light_term(vec4 light_vector, vec4 radiance, vec4 axis, vec3 p, Ray ray, fl
   return irradiance * (henyey_greenstein(dot(to_light, ray.direction), g) * shadow);
 }
 
+/* Where box coordinate uv falls in a light-transmittance texture of ``size`` texels: they
+ * carry one texel beyond each face (core/light_volume.py with_face_texels), so that the
+ * lookup is right up to the faces; the box spans the inner ones. */
+vec3 light_texel_coordinate(vec3 uv, ivec3 size)
+{
+  vec3 n = vec3(size);
+  return (uv * (n - 2.0) + 1.0) / n;
+}
+
 /* In-scattered radiance per unit scattering coefficient at object point p seen along the
  * ray: the world's ambient and each light, written out (each samples its own transmittance
  * texture). */
@@ -56,19 +65,27 @@ vec3 in_scattered(Ray ray, vec3 p)
   vec3 total = params.ambient_radiance.rgb;
 #if LIGHT_COUNT > 0
   total += light_term(params.light_0_vector, params.light_0_radiance, params.light_0_axis,
-                      world, ray, g, texture(light_transmittance_0, uv).r);
+                      world, ray, g,
+                      texture(light_transmittance_0, light_texel_coordinate(
+                          uv, textureSize(light_transmittance_0, 0))).r);
 #endif
 #if LIGHT_COUNT > 1
   total += light_term(params.light_1_vector, params.light_1_radiance, params.light_1_axis,
-                      world, ray, g, texture(light_transmittance_1, uv).r);
+                      world, ray, g,
+                      texture(light_transmittance_1, light_texel_coordinate(
+                          uv, textureSize(light_transmittance_1, 0))).r);
 #endif
 #if LIGHT_COUNT > 2
   total += light_term(params.light_2_vector, params.light_2_radiance, params.light_2_axis,
-                      world, ray, g, texture(light_transmittance_2, uv).r);
+                      world, ray, g,
+                      texture(light_transmittance_2, light_texel_coordinate(
+                          uv, textureSize(light_transmittance_2, 0))).r);
 #endif
 #if LIGHT_COUNT > 3
   total += light_term(params.light_3_vector, params.light_3_radiance, params.light_3_axis,
-                      world, ray, g, texture(light_transmittance_3, uv).r);
+                      world, ray, g,
+                      texture(light_transmittance_3, light_texel_coordinate(
+                          uv, textureSize(light_transmittance_3, 0))).r);
 #endif
   return total;
 }

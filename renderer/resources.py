@@ -277,7 +277,7 @@ class VolumeTextures:
         light, the volume's placement, its data or its extinction change: never for a
         camera move. The viewport builds it at most INTERACTIVE_LIGHT_EDGE voxels per edge
         (dragging a light stays interactive), final renders at the volume's resolution."""
-        from ..core.light_volume import light_transmittance
+        from ..core.light_volume import entry_faces, light_transmittance, with_face_texels
         from ..core.volume import VolumeGrid
         placement = np.asarray(data.centred_matrix(np.eye(4) if world is None else world))
         textures, keys = [], []
@@ -294,9 +294,10 @@ class VolumeTextures:
             transmittance = light_transmittance(grid, tf, light, max_edge=edge)
             self.light_self[k] = transmittance
             self.light_casters_key[k] = None
-            self.light_bytes[k] = transmittance.size * 2
+            texels = with_face_texels(transmittance, entry_faces(grid, light))
+            self.light_bytes[k] = texels.size * 2
             try:
-                textures.append(volume_texture(transmittance, format="R16F"))
+                textures.append(volume_texture(texels, format="R16F"))
             except Exception as error:   # the gpu module reports allocation failures so
                 raise TextureAllocationError(f"light transmittance texture: {error}") from error
             self.light_bake_ms = (clock() - start) * 1000.0
@@ -308,7 +309,8 @@ class VolumeTextures:
         """Multiply other volumes' shadows into the light-transmittance textures:
         ``casters`` [(key, reference_media.Medium)] of the other visible volumes. Rebuilt
         only when a light's self-shadow or a caster changed."""
-        from ..core.light_volume import CASTER_EDGE, caster_transmittance, resample_linear
+        from ..core.light_volume import (CASTER_EDGE, caster_transmittance, entry_faces,
+                                         resample_linear, with_face_texels)
         from ..core.volume import VolumeGrid
         if not settings.lights:
             return
@@ -325,13 +327,14 @@ class VolumeTextures:
             self.light_casters_key[k] = key
             if not media and textures[k] is not None:
                 continue                 # the self-shadow texture is already bound
+            combined = with_face_texels(own, entry_faces(grid, light))
             if media:
                 coarse = tuple(min(n, CASTER_EDGE) for n in own.shape)
                 step = min(float(np.min(m.volume.world_voxel_size)) for m in media) / 2.0
                 shadow = caster_transmittance(grid, media, light, coarse, step)
-                combined = (own * resample_linear(shadow, own.shape)).astype(np.float32)
-            else:
-                combined = own
+                # the casters' shadow on the faces is their border's (the face texels
+                # bring the self-shadow to 1 on a face the light enters by, not theirs)
+                combined *= np.pad(resample_linear(shadow, own.shape), 1, mode="edge")
             textures[k] = volume_texture(combined, format="R16F")
         self.light_transmittance = tuple(textures)
 

@@ -46,6 +46,169 @@ def test_homogeneous_box_under_an_axis_sun_is_beer_lambert():
     np.testing.assert_allclose(T[0, 7, :], T[4, 2, :], rtol=1e-6)
 
 
+def _sun_at(zenith_deg, azimuth_deg=0.0):
+    """A sun whose light travels down at ``zenith_deg`` from the vertical."""
+    zenith, azimuth = math.radians(zenith_deg), math.radians(azimuth_deg)
+    return Light("SUN", direction=(math.sin(zenith) * math.cos(azimuth),
+                                   math.sin(zenith) * math.sin(azimuth), -math.cos(zenith)))
+
+
+def _thin_layer(rotation=None):
+    """A homogeneous layer 8 voxels thick (voxel 1/16, cubic): 48 x 40 x 8 voxels, a fog
+    layer's proportions; optionally rotated (the box need not be axis-aligned)."""
+    matrix = np.eye(4)
+    if rotation is not None:
+        matrix[:3, :3] = rotation
+    matrix[:3, 3] = (0.2, -0.1, 0.05)
+    return VolumeGrid(np.full((48, 40, 8), 0.5, np.float32), voxel_size=1.0 / 16,
+                      object_matrix=matrix)
+
+
+def _beer_lambert_in_the_box(volume, sigma, light):
+    """The closed form for a homogeneous box: exp(-sigma * the length of each voxel centre's
+    ray toward ``light`` inside the box), from the exact ray-box intersection."""
+    from preintegrated_volumes.core.reference import ray_box_interval
+    n = np.array(volume.shape)
+    index = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), axis=-1)
+    world = volume.texture_to_world_points((index + 0.5) / n).reshape(-1, 3)
+    to_light, distance = light.toward(world)
+    _t0, t1 = ray_box_interval(volume, world, to_light)
+    return np.exp(-sigma * np.clip(np.minimum(t1, distance), 0.0, None)).reshape(volume.shape)
+
+
+THIN_LAYER_LIGHTS = (
+    _sun_at(30.0), _sun_at(50.0), _sun_at(50.0, 90.0), _sun_at(62.0, 35.0), _sun_at(75.0, 200.0),
+    Light("POINT", position=(0.6, 0.3, 0.05 + 0.25 + 0.08)),   # 0.08 above the top face
+    Light("POINT", position=(0.2 + 1.5 + 0.05, 0.0, 0.1)),     # 0.05 beside a side face
+    Light("SPOT", position=(-0.4, -0.2, 0.05 + 0.25 + 0.2), direction=(0.5, 0.2, -1.0),
+          spot_size=math.radians(80)),
+)
+
+
+@pytest.mark.parametrize("light", THIN_LAYER_LIGHTS, ids=(
+    "sun-30", "sun-50", "sun-50-y", "sun-62-az35", "sun-75-az200", "point-over-top",
+    "point-beside-side", "spot-over-top"))
+def test_a_thin_layer_is_beer_lambert_along_every_light_path(light):
+    """A homogeneous layer 8 voxels thick, optical depth 0.8 through it, lit at oblique
+    angles up to 75 deg from the vertical and by point and spot lights just outside a face:
+    every voxel centre's transmittance is exp(-sigma * its light ray's length in the box)
+    (the closed form; exact ray-box intersection). The sweep steps along the grid axis most
+    aligned with the light, so an oblique light enters the layer through faces parallel to
+    the sweep, between slices: rays that leave the box within a step must stop at its face
+    and the depth must be 0 on the face (not half a voxel beyond it). Bound: the depth
+    within 1e-3 relative (+1e-6) at every voxel (measured in the print)."""
+    sigma = 1.6
+    volume = _thin_layer()
+    sweep = light_transmittance(volume, ConstantTF(sigma, (1, 1, 1)), light)
+    exact = _beer_lambert_in_the_box(volume, sigma, light)
+    depth_error = np.abs(np.log(sweep) - np.log(exact))
+    relative = depth_error / (-np.log(exact) + 1e-6)
+    worst = np.unravel_index(np.argmax(relative), relative.shape)
+    print(f"{light.kind} {light.direction}: max depth error {depth_error.max():.2e}, "
+          f"relative {relative.max():.2e} at {worst} (exact T {exact[worst]:.4f})")
+    assert exact.min() < 0.6                          # the light crosses real medium
+    assert bool(np.all(depth_error <= 1e-3 * -np.log(exact) + 1e-6))
+
+
+def test_a_rotated_thin_layer_under_a_low_sun_is_beer_lambert():
+    """The same for a layer rotated about an oblique axis (its faces are not the world's)
+    under a sun 70 deg from the vertical: within 1e-3 relative (+1e-6)."""
+    axis = np.array([0.3, 0.8, 0.5]) / np.linalg.norm([0.3, 0.8, 0.5])
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    rotation = np.eye(3) + math.sin(0.4) * k + (1 - math.cos(0.4)) * (k @ k)
+    volume, light, sigma = _thin_layer(rotation), _sun_at(70.0, 20.0), 1.6
+    sweep = light_transmittance(volume, ConstantTF(sigma, (1, 1, 1)), light)
+    exact = _beer_lambert_in_the_box(volume, sigma, light)
+    depth_error = np.abs(np.log(sweep) - np.log(exact))
+    print(f"rotated layer: max depth error {depth_error.max():.2e}")
+    assert bool(np.all(depth_error <= 1e-3 * -np.log(exact) + 1e-6))
+
+
+def _linear_texture_lookup(texels, coords):
+    """What a linearly filtered 3D texture of ``texels`` (clamped to the edge) returns at
+    texture coordinates ``coords`` (..., 3) in [0, 1] (texel i's centre at (i + 0.5) / n)."""
+    n = np.array(texels.shape)
+    p = np.clip(coords * n - 0.5, 0.0, n - 1)
+    i0 = np.minimum(np.floor(p).astype(int), n - 2)
+    f = p - i0
+    total = 0.0
+    for corner in np.ndindex(2, 2, 2):
+        weight = np.prod([f[..., c] if corner[c] else 1 - f[..., c] for c in range(3)], axis=0)
+        total = total + weight * texels[tuple(i0[..., c] + corner[c] for c in range(3))]
+    return total
+
+
+@pytest.mark.parametrize("light", (_sun_at(75.0, 200.0), _sun_at(40.0, 10.0),
+                                   THIN_LAYER_LIGHTS[5], THIN_LAYER_LIGHTS[6]),
+                         ids=("sun-75", "sun-40", "point-over-top", "point-beside-side"))
+def test_the_light_texture_is_right_up_to_the_faces(light):
+    """The thin layer's light volume as the GPU samples it (linear filtering, the box over
+    the inner texels of ``with_face_texels``) between the border voxels' centres and the
+    faces, along lines through voxel centres normal to each face (so what is left is the
+    texels' rule, not interpolation within the slice), against the closed form exp(-sigma *
+    the path's length in the box). On a face the light enters by: 1 (1e-6), where clamping
+    to the edge (the texture without them) holds the border voxel's shadow up to the face
+    (checked: off by > 0.1 here); at worst no worse than clamping (1e-5). Where the closed
+    form's depth is linear along the line (a sun's, but where the rays' exit face changes:
+    no texel rule follows a kink) as exact as a linear interpolation of the exponential
+    can be: within 0.2 d^2 + 1e-5, d its change across the half voxel (a face the light
+    leaves by continues the last two voxels' ratio). Lines within 2 voxels of a second face
+    are left out."""
+    from preintegrated_volumes.core.light_volume import entry_faces, with_face_texels
+    from preintegrated_volumes.core.reference import ray_box_interval
+    sigma, volume = 1.6, _thin_layer()
+    transmittance = light_transmittance(volume, ConstantTF(sigma, (1, 1, 1)), light)
+    entering = entry_faces(volume, light)
+    texels = with_face_texels(transmittance, entering)
+    assert texels.shape == tuple(np.array(volume.shape) + 2)
+    n = np.array(volume.shape)
+
+    def closed_form_depth(index):
+        world = volume.texture_to_world_points((index + 0.5) / n)
+        to_light, distance = light.toward(world)
+        _t0, t1 = ray_box_interval(volume, world, to_light)
+        return sigma * np.clip(np.minimum(t1, distance), 0.0, None)
+
+    def at(index, axis, value):
+        moved = index.copy()
+        moved[:, axis] = value
+        return moved
+
+    rng = np.random.default_rng(3)
+    clamped_off = 0.0
+    for axis in range(3):
+        for high, enters in zip((False, True), entering[axis]):
+            lines = rng.integers(2, n - 2, (400, 3)).astype(np.float64)   # voxel centres
+            inward = -1.0 if high else 1.0
+            face = n[axis] - 0.5 if high else -0.5
+            border = face + 0.5 * inward
+            index = at(lines, axis, face + rng.uniform(0.0, 0.5, 400) * inward)
+            tau = closed_form_depth(index)
+            looked_up = _linear_texture_lookup(texels, (index + 1.5) / (n + 2.0))
+            error = np.abs(looked_up - np.exp(-tau))
+            clamped = np.abs(_linear_texture_lookup(transmittance, (index + 0.5) / n)
+                             - np.exp(-tau))
+            tau_face, tau_border, tau_inner = (closed_form_depth(at(lines, axis, x))
+                                               for x in (face, border, border + inward))
+            d = np.abs(tau_border - tau_face)
+            linear = np.abs((tau_border - tau_face) - 0.5 * (tau_inner - tau_border)) < 1e-9
+            bound = 0.2 * d ** 2 + 1e-5
+            if enters:
+                on_face = _linear_texture_lookup(texels, (at(lines, axis, face) + 1.5)
+                                                 / (n + 2.0))
+                np.testing.assert_allclose(on_face, 1.0, atol=1e-6)
+                clamped_off = max(clamped_off, float(clamped.max()))
+            print(f"{light.kind} face {axis}{'+' if high else '-'} "
+                  f"{'enters' if enters else 'leaves'}: max error {error.max():.2e} "
+                  f"(clamped {clamped.max():.2e}); {linear.sum()} lines linear, "
+                  f"{(error - bound)[linear].max(initial=-1):.1e} past their bound")
+            assert error.max() <= clamped.max() + 1e-5
+            assert bool(np.all(error[linear] <= bound[linear]))
+            if light.kind == "SUN" and axis == 2:      # the top and the bottom
+                assert linear.sum() > 100
+    assert clamped_off > 0.1
+
+
 @pytest.mark.parametrize("light", (
     Light("SUN", direction=(0.3, -0.5, -0.8)),
     Light("SUN", direction=(-0.9, 0.2, 0.1)),

@@ -57,6 +57,128 @@ def test_sunlit_slab_at_normal_incidence_is_the_closed_form(addon, g):
     assert centre[3] == pytest.approx(-math.expm1(-sigma * thickness), abs=1e-3)
 
 
+def _thin_layer(sigma, voxels=8, thickness=0.5, width=5.0, albedo=(0.9, 0.6, 0.3), g=0.0):
+    """A homogeneous layer ``voxels`` thick (cubic voxels), wide enough that every light path
+    from the camera's view of its middle stays inside it (a fog layer, seen from above)."""
+    from preintegrated_volumes import api
+    voxel = thickness / voxels
+    edge = int(round(width / voxel))
+    obj = api.add_volume(np.full((edge, edge, voxels), 0.5, np.float32), name="Layer",
+                         voxel_size=voxel)
+    api.set_ramp(obj, *rh.linear_ramp((0.2, 0.2, 0.2)), extinction=sigma)
+    piv = obj.data.piv
+    piv.scattering, piv.albedo_source, piv.albedo = True, "COLOUR", albedo
+    piv.anisotropy, piv.world_ambient = g, False
+    bpy.context.view_layer.update()
+    return obj
+
+
+def oblique_sun_closed_form(albedo, sigma, thickness, strength, zenith, g):
+    """Single scattering from a homogeneous slab (extinction s, thickness L, albedo a) under
+    a sun at ``zenith`` from the vertical (mu = cos zenith), seen straight down by an
+    orthographic camera. At depth z below the top face the sun's light has come z / mu
+    through the slab and the scattered light goes z back up to the camera, so
+
+        L_out = int_0^L a s E p(-mu) exp(-s z / mu) exp(-s z) dz
+              = a E p(-mu) mu (1 - exp(-s L (1 + 1 / mu))) / (1 + mu)
+
+    with p the Henyey-Greenstein phase at cos theta = dot(toward the sun, view) = -mu
+    (alpha = 1 - exp(-s L)). At mu = 1 it is a s E p(-1) (1 - exp(-2 s L)) / (2 s)."""
+    from preintegrated_volumes.core.scattering import henyey_greenstein
+    mu = math.cos(zenith)
+    return (np.asarray(albedo) * strength * henyey_greenstein(-mu, g) * mu
+            * -math.expm1(-sigma * thickness * (1.0 + 1.0 / mu)) / (1.0 + mu))
+
+
+@pytest.mark.parametrize("zenith, azimuth", ((30, 0), (50, 0), (50, 130), (62, 35), (75, 200)))
+def test_a_thin_layer_under_an_oblique_sun_is_the_closed_form(addon, zenith, azimuth):
+    """A fog layer 8 voxels thick (cubic voxels, optical depth 0.8) under a sun up to 75 deg
+    from the vertical, seen straight down (orthographic): every pixel within 1% of
+    ``oblique_sun_closed_form`` (measured in the print). An oblique light enters a thin
+    layer through its top face between the slices of a sweep along a lateral axis, so both
+    the light volume's sweep (the depth near the face it enters by) and the lookup between
+    the top voxels' centres and the face decide it: it was 10% dark at 50 deg, 16% at 75."""
+    sigma, thickness, albedo, strength, g = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0, 0.3
+    _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
+    _sun(rotation=(math.radians(zenith), 0.0, math.radians(azimuth)), strength=strength)
+    rh.place_camera((0, 0, 4), ortho_scale=1.0)
+    pixels, _camera = rh.render(16, 16)
+    expected = oblique_sun_closed_form(albedo, sigma, thickness, strength,
+                                       math.radians(zenith), g)
+    relative = np.abs(pixels[..., :3] / expected - 1.0)
+    print(f"sun {zenith} deg (azimuth {azimuth}): centre {pixels[8, 8, :3]} vs {expected}, "
+          f"mean relative {relative.mean():+.2e}, max {relative.max():.2e}")
+    assert relative.max() < 1e-2
+    np.testing.assert_allclose(pixels[..., 3], -math.expm1(-sigma * thickness), atol=1e-3)
+
+
+def _point_over_layer_reference(camera, lamp, albedo, sigma, thickness, top, g, samples=4000):
+    """Single scattering from a homogeneous slab whose top face is at height ``top``, lit by
+    a point or spot ``lamp`` (a core.scattering.Light) above it, seen straight down along
+    each pixel's ray: at depth z the light has come r z / (h + z) through the slab (r: the
+    distance to the lamp, h: its height above the face; the rest of its path is above the
+    slab) with irradiance P / (4 pi r^2) (times the spot's cone), and the view z, so
+
+        L_out = int_0^L a s E(r) p(-(h + z) / r) exp(-s r z / (h + z)) exp(-s z) dz
+
+    evaluated per pixel by the midpoint rule at ``samples`` steps (its own error < 1e-7)."""
+    from preintegrated_volumes.core.scattering import henyey_greenstein
+    origins, _directions = camera.rays()
+    x, y = origins[..., 0], origins[..., 1]
+    z = (np.arange(samples) + 0.5) / samples * thickness
+    points = np.stack(np.broadcast_arrays(x[..., None], y[..., None], top - z), axis=-1)
+    irradiance = lamp.irradiance(points)                      # P / (4 pi r^2) (x the cone)
+    height = lamp.position[2] - top
+    r = np.linalg.norm(np.asarray(lamp.position) - points, axis=-1)
+    inside = r * z / (height + z)
+    phase = henyey_greenstein(-(height + z) / r, g)
+    source = (albedo * sigma) * irradiance * (phase * np.exp(-sigma * (inside + z)))[..., None]
+    return source.sum(axis=-2) * (thickness / samples)
+
+
+@pytest.mark.parametrize("kind, rate, bound", (("POINT", 2.0, 1e-2), ("SPOT", 2.0, 1e-2),
+                                               ("POINT", 1.0, 1.5e-2), ("SPOT", 1.0, 1.5e-2)))
+def test_a_point_light_just_above_a_thin_layer_is_the_closed_form(addon, kind, rate, bound):
+    """The fog layer (8 voxels, optical depth 0.8) lit by a point or spot light 0.25 (four
+    voxels) above its top face, seen straight down over 1.6 x 1.6 around the lamp (light
+    paths up to 77 deg from the vertical), against the single-scattering integral of each
+    pixel's ray (``_point_over_layer_reference``): every pixel within 1% at 2 segments per
+    voxel (measured 0.86% point, 0.72% spot, worst where the paths graze the top face; it
+    was 9.5% and 7.7% with the light volume's old boundary), 1.5% at the default 1
+    (measured 1.1% under the lamp, 1.4% in the spot's blend: the light is taken at each
+    segment's midpoint, and 1/r^2 and the cone's edge curve across a voxel this close)."""
+    from preintegrated_volumes.core.scattering import Light
+    sigma, thickness, albedo, g = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 0.3
+    obj = _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
+    obj.data.piv.sampling_rate = rate
+    top, height, power = thickness / 2, 0.25, 40.0
+    light = bpy.data.lights.new("Lamp", kind)
+    light.energy, light.shadow_soft_size = power, 0.0
+    spot = dict(spot_size=math.radians(150), spot_blend=0.3) if kind == "SPOT" else {}
+    for key, value in spot.items():
+        setattr(light, key, value)
+    lamp = bpy.data.objects.new("Lamp", light)
+    bpy.context.collection.objects.link(lamp)
+    lamp.location = (0.12, -0.07, top + height)
+    bpy.context.view_layer.update()
+    rh.place_camera((0, 0, 4), ortho_scale=1.6)
+    pixels, camera = rh.render(16, 16)
+    model = Light(kind, strength=power, position=tuple(lamp.location),
+                  direction=(0.0, 0.0, -1.0), **spot)
+    expected = _point_over_layer_reference(camera, model, albedo, sigma, thickness, top, g)
+    relative = np.abs(pixels[..., :3] / expected - 1.0)
+    worst = np.unravel_index(np.argmax(relative.max(axis=-1)), relative.shape[:2])
+    print(f"{kind} {height} above the layer, {rate} segments per voxel: max relative "
+          f"{relative.max():.2e} at pixel {worst} ({pixels[worst][:3]} vs {expected[worst]}), "
+          f"mean {relative.mean():.2e}")
+    if rate == 1.0:
+        reference = np.concatenate([expected, np.full_like(expected[..., :1], -math.expm1(
+            -sigma * thickness))], axis=-1)
+        rh.save_png(np.kron(np.concatenate([pixels, reference], axis=1), np.ones((8, 8, 1))),
+                    f"{kind.lower()}_over_a_thin_layer.png", background=0.1)
+    assert expected.min() > 0.0 and relative.max() < bound
+
+
 def _blob(n=24, name="Smoke"):
     from preintegrated_volumes import api
     x = (np.arange(n) + 0.5) / n - 0.5
@@ -224,14 +346,15 @@ def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gp
     rh.place_camera((1.8, -2.2, 1.2), lens=45.0)
     rendered, camera = rh.render(24, 24)
     textures = resources.cache.textures_for(obj.data.name_full)
-    assert textures.light_keys[0][-1] is None and textures.light_bytes[0] == 96 ** 3 * 2
+    # the volume's resolution and a texel beyond each face (light_volume.with_face_texels)
+    assert textures.light_keys[0][-1] is None and textures.light_bytes[0] == 98 ** 3 * 2
 
     def draw_interactive():
         return rh.viewport_image(camera, 24)
 
     image = gpu_run(draw_interactive)
     assert textures.light_keys[0][-1] == resources.INTERACTIVE_LIGHT_EDGE
-    assert textures.light_bytes[0] == 48 ** 3 * 2              # blocks of 2
+    assert textures.light_bytes[0] == 50 ** 3 * 2              # blocks of 2
     error = np.abs(image - rendered).max()
     print(f"coarse viewport light volume: max abs {error:.2e}")
     assert error < 5e-3 and rendered[..., :3].max() > 0.05
