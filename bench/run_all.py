@@ -68,6 +68,8 @@ BENCHMARKS = (
      "overlapping volumes and two-field fire: frame time against each alone"),
     ("lit", "bench_lit.py", ("lit.json", "lit.md", "lit_vs_cycles.png"),
      "lit smoke beside Cycles (single scattering, one sun), and what lighting costs"),
+    ("light_volume", "bench_light_volume.py", ("light_volume.json", "light_volume.md"),
+     "the light-transmittance sweep's CPU time (sun, point; 64^3 and 128^3)"),
     ("effects", "bench_effects.py", ("effects.json", "effects.md"),
      "procedural effects: a frame of each generator at 64^3 and 128^3"),
     ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),

@@ -367,22 +367,26 @@ def with_face_texels(transmittance, entry) -> np.ndarray:
     1 on the face; on the others the transmittance on the face continues the last two
     voxels' ratio (exact for Beer-Lambert along the normal), at most 1. Each axis in turn,
     so an edge and a corner take both rules."""
-    padded = np.asarray(transmittance, dtype=np.float64)
+    transmittance = np.asarray(transmittance)
+    padded = np.empty(tuple(n + 2 for n in transmittance.shape), dtype=np.float32)
+    padded[1:-1, 1:-1, 1:-1] = transmittance
     for axis in range(3):
-        outer = []
+        # this axis's two outer layers, over the layers already added along earlier axes
+        inside = tuple(slice(None) if a <= axis else slice(1, -1) for a in range(3))
+        view = np.moveaxis(padded[inside], axis, 0)
         for end, enters in zip((0, -1), entry[axis]):
-            border = np.take(padded, [end], axis=axis)
+            step = 1 if end == 0 else -1
+            border = view[end + step].astype(np.float64)
             if enters:
                 face = np.ones_like(border)
             else:
-                inner = np.take(padded, [1 if end == 0 else -2], axis=axis) \
-                    if padded.shape[axis] > 1 else border
+                inner = view[end + 2 * step] if view.shape[0] > 3 else border
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    face = np.where(inner > 0.0, border * np.sqrt(border / inner), border)
+                    face = np.where((inner > 0.0) & (border > 0.0),
+                                    border * np.sqrt(border / inner), border)
                 face = np.clip(face, 0.0, 1.0)
-            outer.append(2.0 * face - border)
-        padded = np.concatenate([outer[0], padded, outer[1]], axis=axis)
-    return padded.astype(np.float32)
+            view[end] = 2.0 * face - border
+    return padded
 
 
 def resample_linear(array, shape):

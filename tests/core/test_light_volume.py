@@ -3,7 +3,6 @@
 (reference_media.optical_depth_toward) and closed forms, bpy-free."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -236,21 +235,6 @@ def test_sweep_matches_shadow_rays(light):
           f"(max anywhere {error.max():.2e}) min T {rays.min():.3f}")
     assert rays.min() < 0.2                 # the blob casts a real shadow
     assert weighted < 2e-2 and dense < 8e-2
-
-
-def test_a_128_cube_takes_well_under_a_second():
-    """Speed belongs to make bench; this only guards against an accidental per-voxel Python
-    loop (128³, oblique sun: measured ~0.1 s)."""
-    x = np.linspace(-1, 1, 128)
-    data = np.exp(-4 * (x[:, None, None] ** 2 + x[None, :, None] ** 2 + x[None, None, :] ** 2))
-    volume = VolumeGrid(data, voxel_size=1.0 / 64)
-    tf = RampTF([0.0, 1.0], [(1, 1, 1, 0.0), (1, 1, 1, 1.0)], extinction=4.0)
-    start = time.perf_counter()
-    T = light_transmittance(volume, tf, Light("SUN", direction=(0.3, -0.5, -0.8)))
-    elapsed = time.perf_counter() - start
-    print(f"128³ sweep {elapsed * 1000:.0f} ms")
-    assert T.shape == (128, 128, 128) and T.dtype == np.float32
-    assert elapsed < 10.0 and 0.0 < T.min() < 0.5 and math.isclose(T.max(), 1.0, abs_tol=0.02)
 
 
 def test_a_coarse_light_volume_spans_the_same_box_and_keeps_optical_depth():
