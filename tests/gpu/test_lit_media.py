@@ -112,6 +112,70 @@ def test_a_thin_layer_under_an_oblique_sun_is_the_closed_form(addon, zenith, azi
     np.testing.assert_allclose(pixels[..., 3], -math.expm1(-sigma * thickness), atol=1e-3)
 
 
+def _cycles_scatter_material(obj, sigma, albedo, g):
+    """Cycles' own model of the same medium: a Volume Scatter (colour = albedo) and a Volume
+    Absorption (colour = albedo, so absorption (1 - albedo) x density) on the grid's
+    ``density`` (0.5) x 2 sigma: extinction sigma, albedo, Henyey-Greenstein g."""
+    material = bpy.data.materials.new("Layer (Cycles)")
+    nodes, links = material.node_tree.nodes, material.node_tree.links
+    nodes.clear()
+    output = nodes.new("ShaderNodeOutputMaterial")
+    attribute = nodes.new("ShaderNodeAttribute")
+    attribute.attribute_name = "density"
+    density = nodes.new("ShaderNodeMath")
+    density.operation = "MULTIPLY"
+    density.inputs[1].default_value = 2.0 * sigma
+    links.new(attribute.outputs["Fac"], density.inputs[0])
+    scatter = nodes.new("ShaderNodeVolumeScatter")
+    scatter.inputs["Color"].default_value = (*albedo, 1.0)
+    scatter.inputs["Anisotropy"].default_value = g
+    absorb = nodes.new("ShaderNodeVolumeAbsorption")
+    absorb.inputs["Color"].default_value = (*albedo, 1.0)
+    links.new(density.outputs[0], scatter.inputs["Density"])
+    links.new(density.outputs[0], absorb.inputs["Density"])
+    add = nodes.new("ShaderNodeAddShader")
+    links.new(scatter.outputs[0], add.inputs[0])
+    links.new(absorb.outputs[0], add.inputs[1])
+    links.new(add.outputs[0], output.inputs["Volume"])
+    obj.data.materials.clear()
+    obj.data.materials.append(material)
+
+
+@pytest.mark.slow
+def test_a_thin_layer_under_an_oblique_sun_matches_cycles(addon):
+    """The fog layer (8 voxels, optical depth 0.8) under a sun 50 deg from the vertical,
+    seen straight down, beside Cycles rendering the same grid with Volume Scatter + Volume
+    Absorption of the same extinction, albedo and g (direct light only: single scattering;
+    the sun's angle 0): the mean over the frame (the layer is the same everywhere in view)
+    of each within 1% of ``oblique_sun_closed_form`` (Cycles' noise at 64 samples: measured
+    in the print), and the two within 1.5% of each other."""
+    import cycles_oracle
+    sigma, thickness, albedo, strength, g = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0, 0.3
+    obj = _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
+    _cycles_scatter_material(obj, sigma, tuple(albedo), g)
+    sun = _sun(rotation=(math.radians(50), 0.0, math.radians(20)), strength=strength)
+    sun.data.angle = 0.0
+    rh.place_camera((0, 0, 4), ortho_scale=1.0)
+    scene = bpy.context.scene
+    ours = cycles_oracle.render_piv(scene, 24)
+    cycles = cycles_oracle.render_cycles(scene, 24, samples=64, max_bounces=0,
+                                         volume_bounces=0, volume_step_rate=0.25)
+    cycles_oracle.side_by_side_png(np.kron(ours, np.ones((4, 4, 1))),
+                                   np.kron(cycles, np.ones((4, 4, 1))),
+                                   rh.output_path("thin_layer_sun_50_vs_cycles.png"))
+    expected = oblique_sun_closed_form(albedo, sigma, thickness, strength, math.radians(50), g)
+    mean_ours = ours[..., :3].reshape(-1, 3).mean(axis=0)
+    mean_cycles = cycles[..., :3].reshape(-1, 3).mean(axis=0)
+    noise = cycles[..., :3].reshape(-1, 3).std(axis=0) / math.sqrt(cycles[..., 0].size)
+    print(f"closed form {expected}; ours {mean_ours / expected - 1}; Cycles "
+          f"{mean_cycles / expected - 1} (its standard error {noise / expected}); alpha "
+          f"ours {ours[..., 3].mean():.4f} Cycles {cycles[..., 3].mean():.4f} closed form "
+          f"{-math.expm1(-sigma * thickness):.4f}")
+    np.testing.assert_allclose(mean_ours, expected, rtol=1e-2)
+    np.testing.assert_allclose(mean_cycles, expected, rtol=1e-2)
+    np.testing.assert_allclose(mean_ours, mean_cycles, rtol=1.5e-2)
+
+
 def _point_over_layer_reference(camera, lamp, albedo, sigma, thickness, top, g, samples=4000):
     """Single scattering from a homogeneous slab whose top face is at height ``top``, lit by
     a point or spot ``lamp`` (a core.scattering.Light) above it, seen straight down along
