@@ -73,8 +73,13 @@ def measure(cores, sizes, repeats):
         results[n] = {}
         for kind in ("sun", "point"):
             best = {}
-            for _ in range(repeats if kind == "sun" or n <= 64 else max(1, repeats // 2)):
-                for tag, (light_volume, scattering, volume) in cores.items():
+            runs = repeats if kind == "sun" or n <= 64 else max(1, repeats // 2)
+            for run in range(runs):
+                # each checkout first in turn (whichever runs second finds the memory the
+                # first freed: measured up to 1.4x on a point light at 64³)
+                tags = list(cores)[::1 if run % 2 == 0 else -1]
+                for tag in tags:
+                    light_volume, scattering, volume = cores[tag]
                     grid = volume.VolumeGrid(data, voxel_size=2.0 / n)
                     light = lights(scattering)[kind]
                     seconds = cpu_seconds(

@@ -4,24 +4,35 @@ one light through the volume itself (its self-shadowing), bpy-free (docs/design.
 
 Computed by a sweep, not by a shadow ray per voxel: slices are taken across the grid axis
 most aligned with the direction toward the light, starting at the slice nearest the light.
-The optical depth of a voxel is the depth at the point where its ray toward the light
-crosses the previous slice (bilinear in that slice) plus the trapezoid of the extinction
-over the one-slice step::
+The optical depth of a voxel is the depth where its ray toward the light crosses the
+previous slice (bilinear in that slice) plus the trapezoid of the extinction over the
+one-slice step::
 
-    tau[k](v) = tau[k-1](v + o) + (sigma[k](v) + sigma[k-1](v + o)) / 2 * h
+    tau[k](v) = tau[k-1](c) + e (L(c) - L~(c)) + (sigma[k](v) + sigma[k-1](c)) / 2 * h
 
-with ``o`` the in-slice offset of that crossing and ``h`` the world length of the step.
-Each voxel costs one bilinear lookup per light, so a 128³ volume and a sun take ~0.25 s in
-numpy on this 2-core machine (against ~N shadow-ray samples per voxel). Its error against
-shadow rays (``reference_media.optical_depth_toward``) is the repeated bilinear
-interpolation (a blur of the shadow along the light) and the trapezoid rule: on a 24³ blob
-of optical depth ~3.5, transmittance off by 4e-3 to 1.6e-2 weighted by extinction, worst
-for a point light inside the box (``tests/core/test_light_volume.py``).
+with ``c = v + o`` the crossing, ``h`` the world length of the step, ``L`` the exact length
+of a light path in the box (to the face it leaves by, or to the light), ``L~`` the same
+interpolated like the depth, ``e`` the extinction where the path ends; a voxel whose ray
+leaves the box (or reaches the light) within the step has the depth of that part alone.
+The correction makes a homogeneous medium exact under any light (tested to 1e-6 at every
+voxel): without it an oblique light entering a thin layer between slices counted the
+medium half a voxel beyond the face it enters by, and a layer 8 voxels thick under a sun
+50 deg from the vertical rendered 10% dark (the "How a sweep works" note below).
+
+Its error against shadow rays (``reference_media.optical_depth_toward``) is then the
+repeated bilinear interpolation (a blur of the shadow along the light) and the trapezoid
+rule: on a 24³ blob of optical depth ~3.5, transmittance off by 2.5e-3 to 3.7e-3 weighted
+by extinction (suns, a point light outside and inside the box;
+``tests/core/test_light_volume.py``). Cost (``bench/bench_light_volume.py``, CPU time on
+this 2-core machine): 64³ and a sun 11 ms, a point light 0.13 s; 128³ 33 ms and 0.9 s.
 
 A sun has one direction and so one offset for every voxel; a point or spot light has one
 per voxel, and when it lies within the grid's range along the sweep axis the grid is swept
-from the light's slice outward both ways. Rays that leave the box sideways between two
-slices see no further medium.
+from the light's slice outward both ways.
+
+A texture of it is sampled up to the box's faces, half a voxel beyond the border voxels'
+centres: ``with_face_texels`` adds a texel beyond each face so that linear filtering is
+right there (1 on a face the light enters by) instead of holding the border's shadow.
 
 Other volumes' shadows (``caster_transmittance``) come from shadow rays through them at the
 centres of a coarse grid over the receiving volume (at most ``CASTER_EDGE`` per edge),
@@ -125,8 +136,10 @@ def _sweep_sun(sigma, light, to_index, axis, order):
     o_a, o_b = float(step[others[0]]), float(step[others[1]])
     ks = np.asarray(order)
     n = len(ks)
-    # slices contiguous in memory (a strided slice costs more than the arithmetic on it)
-    sigma_s = np.ascontiguousarray(np.moveaxis(sigma, axis, 0))
+    # h sigma / 2 per slice (the trapezoid's halves), slices contiguous in memory (a
+    # strided slice costs more than the arithmetic on it)
+    moved = np.moveaxis(sigma, axis, 0)
+    half = np.multiply(moved, 0.5 * h, out=np.empty(moved.shape))
     side_a = _steps_to_face(np.arange(na, dtype=np.float64), o_a, na)
     side_b = _steps_to_face(np.arange(nb, dtype=np.float64), o_b, nb)
     sideways = np.minimum.outer(side_a, side_b)      # steps to the faces beside the axis
@@ -167,11 +180,10 @@ def _sweep_sun(sigma, light, to_index, axis, order):
 
     # tau_j = B(tau_j-1 + h sigma_j-1 / 2) + h sigma_j / 2 + the correction (bilinear is
     # linear: the trapezoid's half from the previous slice is interpolated with its depth)
-    half = 0.5 * h * sigma_s
     leaves = np.flatnonzero(sideways < 1.0)          # within a step (beyond the first)
-    leaving = sideways.flat[leaves] * h
-    tau_s = np.empty_like(sigma_s)
-    tau_s[ks[0]] = sigma_s[ks[0]] * np.minimum(sideways, 0.5) * h
+    leaving = 2.0 * sideways.flat[leaves]            # x h sigma / 2: sigma x the length
+    tau_s = np.empty_like(half)
+    tau_s[ks[0]] = half[ks[0]] * (2.0 * np.minimum(sideways, 0.5))
     # the lookup: tau_j-1 in a buffer with a ring of its border values (all that a window
     # reads with a non-zero weight), shifted windows
     pad = max(abs(ia), abs(ib)) + 2
@@ -196,11 +208,12 @@ def _sweep_sun(sigma, light, to_index, axis, order):
         s0, s1 = bounds[j], bounds[j + 1]
         if s1 > s0:
             flat[voxel[s0:s1]] += correction[s0:s1]
-        flat[leaves] = sigma_s[k].reshape(-1)[leaves] * leaving
+        flat[leaves] = half[k].reshape(-1)[leaves] * leaving
     return np.moveaxis(tau_s, 0, axis)
 
 
-CHUNK_VOXELS = 1 << 19   # the point sweep's geometry is computed this many voxels at a time
+CHUNK_VOXELS = 1 << 16   # the point sweep's geometry a chunk of slices at a time: 512 KiB arrays
+# stay in the heap and the cache (4x as many slices at once: 1.5x the time, page faults)
 
 
 def _sweep_point(sigma, light_index, index_to_world, axis, order):
@@ -217,23 +230,11 @@ def _sweep_point(sigma, light_index, index_to_world, axis, order):
                                  np.arange(nb, dtype=np.float64), indexing="ij")
     grid_a, grid_b = grid_a.reshape(-1), grid_b.reshape(-1)
     da, db = (nb if na > 1 else 0), (1 if nb > 1 else 0)   # c's neighbours: base + these
-    base = np.empty((n, na * nb), dtype=np.int64)
-    frac_a, frac_b = np.empty((n, na * nb)), np.empty((n, na * nb))
-    increment = np.empty((n, na * nb))
-    leaving = np.empty((n, na * nb), dtype=bool)
     to_world = index_to_world[:3, :3]
-
-    def at_c(plane, j0, j1):
-        """Planes (j1 - j0, na * nb) bilinear at each voxel's c (rows of ``base``)."""
-        rows = base[j0:j1] + (np.arange(j1 - j0) * (na * nb))[:, None]
-        flat = plane.reshape(-1)
-        fa, fb = frac_a[j0:j1], frac_b[j0:j1]
-        return ((1 - fa) * ((1 - fb) * flat[rows] + fb * flat[rows + db])
-                + fa * ((1 - fb) * flat[rows + da] + fb * flat[rows + da + db]))
-
-    length_before = None
+    tau_s = np.full((sigma.shape[axis], na * nb), np.nan)
+    length_before = tau_before = None
     per_chunk = max(1, CHUNK_VOXELS // (na * nb))
-    for j0 in range(0, n, per_chunk):
+    for j0 in range(0, n, per_chunk):              # the geometry a chunk of slices at once
         j1 = min(n, j0 + per_chunk)
         k = ks[j0:j1, None].astype(np.float64)
         toward = [light_index[axis] - k, light_index[others[0]] - grid_a,
@@ -254,35 +255,41 @@ def _sweep_point(sigma, light_index, index_to_world, axis, order):
         cb = np.clip(grid_b + step_b, 0.0, nb - 1)
         a0 = np.minimum(ca.astype(np.int64), max(na - 2, 0))
         b0 = np.minimum(cb.astype(np.int64), max(nb - 2, 0))
-        base[j0:j1] = a0 * nb + b0
-        frac_a[j0:j1], frac_b[j0:j1] = ca - a0, cb - b0
-        before = np.concatenate([sigma_j[j0 - 1:j0] if j0 else sigma_j[:1], sigma_j[j0:j1 - 1]])
-        sigma_cross = at_c(before, j0, j1)
-        before = np.concatenate([length_before if j0 else length[:1], length[:-1]])
-        miss = (length - h) - at_c(before, j0, j1)     # L(c) - L~(c)
-        end = [k + np.sign(toward[0]) * steps, grid_a + step_a * steps,
-               grid_b + step_b * steps]
-        ends = _end_extinction(sigma, axis, others, end)
-        increment[j0:j1] = 0.5 * (sigma_j[j0:j1] + sigma_cross) * h + ends * miss
+        base, fa, fb = a0 * nb + b0, ca - a0, cb - b0
+
+        def at_c(planes):
+            """Planes (j1 - j0, na * nb) bilinear at each voxel's c."""
+            rows = base + (np.arange(j1 - j0) * (na * nb))[:, None]
+            flat = planes.reshape(-1)
+            return ((1 - fa) * ((1 - fb) * flat[rows] + fb * flat[rows + db])
+                    + fa * ((1 - fb) * flat[rows + da] + fb * flat[rows + da + db]))
+
+        sigma_here = sigma_j[j0:j1]
+        sigma_cross = at_c(np.concatenate([sigma_j[max(j0 - 1, 0):max(j0, 1)],
+                                           sigma_j[j0:j1 - 1]]))
+        miss = (length - h) - at_c(np.concatenate([length_before if j0 else length[:1],
+                                                   length[:-1]]))   # L(c) - L~(c)
+        ends = _end_extinction(sigma, axis, others,
+                               [k + np.sign(toward[0]) * steps, grid_a + step_a * steps,
+                                grid_b + step_b * steps])
+        increment = 0.5 * (sigma_here + sigma_cross) * h + ends * miss
         leaves = steps < 1.0
-        leaving[j0:j1] = leaves
-        increment[j0:j1][leaves] = (sigma_j[j0:j1] * length)[leaves]
         if j0 == 0:
-            increment[0] = sigma_j[0] * length[0]    # the first slice: its own part alone
-            leaving[0] = True
-        length_before = length[-1:]
-    tau_j = np.empty((n, na * nb))
-    tau_j[0] = increment[0]
-    for j in range(1, n):
-        previous, rows = tau_j[j - 1], base[j]
-        fa, fb = frac_a[j], frac_b[j]
-        tau = ((1 - fa) * ((1 - fb) * previous[rows] + fb * previous[rows + db])
-               + fa * ((1 - fb) * previous[rows + da] + fb * previous[rows + da + db]))
-        tau += increment[j]
-        tau_j[j] = np.where(leaving[j], increment[j], tau)
-    tau_s = np.full((sigma.shape[axis], na, nb), np.nan)
-    tau_s[ks] = tau_j.reshape(n, na, nb)
-    return np.moveaxis(tau_s, 0, axis)
+            leaves[0] = True                           # the first slice: its own part alone
+        own = sigma_here * length
+        for j in range(j1 - j0):                      # the lookup, slice by slice
+            if j0 + j == 0:
+                tau = own[0]
+            else:
+                previous = tau_s[ks[j0 + j - 1]] if j else tau_before
+                rows, wa, wb = base[j], fa[j], fb[j]
+                tau = ((1 - wa) * ((1 - wb) * previous[rows] + wb * previous[rows + db])
+                       + wa * ((1 - wb) * previous[rows + da] + wb * previous[rows + da + db]))
+                tau += increment[j]
+                tau = np.where(leaves[j], own[j], tau)
+            tau_s[ks[j0 + j]] = tau
+        length_before, tau_before = length[-1:], tau_s[ks[j1 - 1]]
+    return np.moveaxis(tau_s.reshape(sigma.shape[axis], na, nb), 0, axis)
 
 
 def coarse_extinction(sigma, max_edge):

@@ -237,6 +237,21 @@ def test_sweep_matches_shadow_rays(light):
     assert weighted < 2e-2 and dense < 8e-2
 
 
+def test_the_point_sweep_in_chunks_is_the_sweep_at_once(monkeypatch):
+    """A point light's sweep computes its geometry a chunk of slices at a time (memory): one
+    slice per chunk gives the same transmittance bit for bit."""
+    from preintegrated_volumes.core import light_volume
+    data = np.random.default_rng(2).random((20, 24, 18))
+    volume = VolumeGrid(data, voxel_size=0.1)
+    tf = RampTF([0.0, 1.0], [(1, 1, 1, 0.0), (1, 1, 1, 1.0)], extinction=4.0)
+    for light in (Light("POINT", position=(0.3, 0.2, 2.0)), Light("POINT", position=(0.1, -0.2, 0.3))):
+        whole = light_transmittance(volume, tf, light)
+        monkeypatch.setattr(light_volume, "CHUNK_VOXELS", 1)
+        sliced = light_transmittance(volume, tf, light)
+        monkeypatch.undo()
+        assert np.array_equal(whole, sliced)
+
+
 def test_a_coarse_light_volume_spans_the_same_box_and_keeps_optical_depth():
     """A 40³ constant box under an axis sun swept at most 16 per edge: 14³ cells (blocks of
     3, the last padded), Beer–Lambert of the same extinction at the coarse centres."""
