@@ -217,11 +217,12 @@ def test_the_light_texture_is_right_up_to_the_faces(light):
 def test_sweep_matches_shadow_rays(light):
     """A smooth rotated blob (optical depth ~3.5 through its core) against shadow rays at
     1/125 voxel. What an image sees is the light where the medium is, so the error is
-    weighted by the extinction (bound 2e-2; measured 3.9e-3 and 4.6e-3 suns, 5.9e-3 point
-    outside, 1.6e-2 point inside the box) and its maximum taken where the extinction is
-    above a tenth of its peak (bound 8e-2; measured 2.4e-2, 2.7e-2, 3.1e-2, 7.3e-2). The
+    weighted by the extinction (bound 1e-2; measured 3.5e-3 and 2.5e-3 suns, 3.7e-3 point
+    outside, 2.7e-3 point inside the box) and its maximum taken where the extinction is
+    above a tenth of its peak (bound 4e-2; measured 1.8e-2, 7.7e-3, 2.1e-2, 1.5e-2). The
     sweep's error is the repeated bilinear interpolation of the depth across slices (a blur
-    of the shadow), worst where rays fan out from a light inside the box."""
+    of the shadow). Before the path-length correction (the boundary's depth, a point
+    light's fan of rays) a point light inside the box was 1.6e-2 and 7.3e-2."""
     rotation = np.array([[0.8, -0.6, 0.0], [0.6, 0.8, 0.0], [0.0, 0.0, 1.0]])
     volume = _blob(rotation=rotation)
     tf = RampTF([0.0, 1.0], [(1, 1, 1, 0.0), (1, 1, 1, 1.0)], extinction=4.0)
@@ -234,7 +235,7 @@ def test_sweep_matches_shadow_rays(light):
     print(f"{light.kind}: weighted {weighted:.2e} max where dense {dense:.2e} "
           f"(max anywhere {error.max():.2e}) min T {rays.min():.3f}")
     assert rays.min() < 0.2                 # the blob casts a real shadow
-    assert weighted < 2e-2 and dense < 8e-2
+    assert weighted < 1e-2 and dense < 4e-2
 
 
 def test_the_point_sweep_in_chunks_is_the_sweep_at_once(monkeypatch):

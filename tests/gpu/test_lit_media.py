@@ -40,8 +40,8 @@ def _slab(sigma, thickness=0.5, width=3.0, albedo=(0.9, 0.6, 0.3), g=0.0):
 def test_sunlit_slab_at_normal_incidence_is_the_closed_form(addon, g):
     """A homogeneous slab (extinction s, thickness L, albedo a) under a sun straight above,
     seen straight down: L_out = a s E p(-1) (1 - exp(-2 s L)) / (2 s), alpha = 1 - exp(-s L),
-    at the centre to 3e-3 relative (measured 2.3e-3: light taken constant over a segment,
-    the transmittance volume in half floats)."""
+    at the centre to 3e-4 relative (measured 3.4e-5; 2.3e-3 when the transmittance texture
+    was clamped to its edge between the top voxels' centres and the top face)."""
     from preintegrated_volumes.core.scattering import henyey_greenstein
     sigma, thickness, albedo, strength = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0
     _slab(sigma, thickness, albedo=tuple(albedo), g=g)
@@ -53,7 +53,7 @@ def test_sunlit_slab_at_normal_incidence_is_the_closed_form(addon, g):
     centre = pixels[8, 8]
     print(f"g={g}: {centre[:3]} vs {expected}, relative "
           f"{np.abs(centre[:3] / expected - 1).max():.2e}")
-    np.testing.assert_allclose(centre[:3], expected, rtol=3e-3)
+    np.testing.assert_allclose(centre[:3], expected, rtol=3e-4)
     assert centre[3] == pytest.approx(-math.expm1(-sigma * thickness), abs=1e-3)
 
 
@@ -94,10 +94,12 @@ def oblique_sun_closed_form(albedo, sigma, thickness, strength, zenith, g):
 def test_a_thin_layer_under_an_oblique_sun_is_the_closed_form(addon, zenith, azimuth):
     """A fog layer 8 voxels thick (cubic voxels, optical depth 0.8) under a sun up to 75 deg
     from the vertical, seen straight down (orthographic): every pixel within 1% of
-    ``oblique_sun_closed_form`` (measured in the print). An oblique light enters a thin
-    layer through its top face between the slices of a sweep along a lateral axis, so both
-    the light volume's sweep (the depth near the face it enters by) and the lookup between
-    the top voxels' centres and the face decide it: it was 10% dark at 50 deg, 16% at 75."""
+    ``oblique_sun_closed_form`` (measured 5.6e-6 at 30 deg, 6.9e-4 at 50, 1.7e-3 at 62,
+    7.5e-3 at 75). An oblique light enters a thin layer through its top face between the
+    slices of a sweep along a lateral axis, so both the light volume's sweep (the depth near
+    the face it enters by) and the lookup between the top voxels' centres and the face
+    decide it: it was 7.9% dark at 50 deg, 10.6% at 62 and 14% at 75 (sweeps along the
+    vertical, at 30 deg and at 50 deg towards a diagonal, were right)."""
     sigma, thickness, albedo, strength, g = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0, 0.3
     _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
     _sun(rotation=(math.radians(zenith), 0.0, math.radians(azimuth)), strength=strength)
@@ -147,8 +149,9 @@ def test_a_thin_layer_under_an_oblique_sun_matches_cycles(addon):
     seen straight down, beside Cycles rendering the same grid with Volume Scatter + Volume
     Absorption of the same extinction, albedo and g (direct light only: single scattering;
     the sun's angle 0): the mean over the frame (the layer is the same everywhere in view)
-    of each within 1% of ``oblique_sun_closed_form`` (Cycles' noise at 64 samples: measured
-    in the print), and the two within 1.5% of each other."""
+    of each within 1% of ``oblique_sun_closed_form`` and the two within 1.5% of each other
+    (measured: the add-on +0.07%, Cycles -0.06% with a standard error of 0.23% at 64
+    samples; on the old light volume the add-on was 8% dark here)."""
     import cycles_oracle
     sigma, thickness, albedo, strength, g = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0, 0.3
     obj = _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
@@ -265,7 +268,7 @@ def test_lit_smoke_matches_the_shadow_ray_reference(addon, kind):
     rotated, in perspective, at 1 sample per voxel, against the CPU reference with shadow
     rays at fine steps: RMSE within the renderer's bound 5e-3 (measured in the print; the
     light is taken constant over each segment, at its midpoint, and from the swept
-    transmittance volume; measured 5.7e-4 sun, 3.5e-4 point and spot at peak 0.3)."""
+    transmittance volume; measured 3.1e-4 sun, 3.4e-4 point and spot at peak 0.3)."""
     metrics_module = __import__("preintegrated_volumes.core.metrics", fromlist=["rmse"])
     obj = _blob()
     obj.data.piv.anisotropy = 0.3
@@ -403,7 +406,7 @@ def test_light_volumes_are_rebuilt_only_when_what_they_depend_on_changes(addon):
 def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gpu_run):
     """A 96³ smoke: the viewport's light-transmittance volume is at most 64 per edge (a
     light drag stays interactive), the final render's is full size; the two pictures agree
-    to 5e-3 max abs (measured 2.8e-3 at peak ~0.3: the shadow is smooth at this scale)."""
+    to 5e-3 max abs (measured 1.1e-3 at peak ~0.3: the shadow is smooth at this scale)."""
     from preintegrated_volumes.renderer import resources, viewport
     obj = _blob(96)
     _sun(rotation=(0.5, 0.3, 0.0), strength=6.0)
