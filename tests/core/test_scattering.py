@@ -95,6 +95,28 @@ def test_sunlit_slab_at_normal_incidence_is_the_closed_form(g):
     assert image[4, 4, 3] == pytest.approx(-math.expm1(-sigma * thickness), rel=1e-6)
 
 
+@pytest.mark.parametrize("zenith, g", ((30.0, 0.0), (50.0, 0.6), (75.0, 0.3)))
+def test_sunlit_slab_at_oblique_incidence_is_the_closed_form(zenith, g):
+    """The slab under a sun ``zenith`` from the vertical, seen straight down: the CPU
+    reference (shadow rays) against ``closed_forms.oblique_sun_closed_form``, a E p(-mu) mu
+    (1 - exp(-s L (1 + 1 / mu))) / (1 + mu), at every pixel (the slab wide enough that each
+    pixel's light paths stay inside it). Bound 2e-4 relative at these steps (measured 9.7e-6,
+    1.5e-5, 6.0e-5: the midpoint rule on the exponentials); the closed form the renderer's
+    oblique tests are held to."""
+    from closed_forms import oblique_sun_closed_form
+    sigma, thickness, albedo, strength = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 5.0
+    grid = _slab(sigma, thickness, width=6.0)
+    medium = Medium(grid, ConstantTF(sigma, (0.2, 0.2, 0.2)), ScatteringMedium(tuple(albedo), g))
+    theta = math.radians(zenith)
+    sun = Light("SUN", strength=strength, direction=(math.sin(theta), 0.0, -math.cos(theta)))
+    image = render_media([medium], _camera(), step=0.005, lighting=SceneLighting((sun,)),
+                         shadow_step=0.005)
+    expected = oblique_sun_closed_form(albedo, sigma, thickness, strength, theta, g)
+    print(f"{zenith} deg: max relative {np.abs(image[..., :3] / expected - 1).max():.1e}")
+    np.testing.assert_allclose(image[..., :3], np.broadcast_to(expected, image[..., :3].shape),
+                               rtol=2e-4)
+
+
 def test_ambient_light_scatters_unshadowed():
     """World colour only: source a s L_amb, so the slab shows a L_amb alpha."""
     sigma = 0.8
