@@ -245,7 +245,8 @@ def test_the_point_sweep_in_chunks_is_the_sweep_at_once(monkeypatch):
     data = np.random.default_rng(2).random((20, 24, 18))
     volume = VolumeGrid(data, voxel_size=0.1)
     tf = RampTF([0.0, 1.0], [(1, 1, 1, 0.0), (1, 1, 1, 1.0)], extinction=4.0)
-    for light in (Light("POINT", position=(0.3, 0.2, 2.0)), Light("POINT", position=(0.1, -0.2, 0.3))):
+    for position in ((0.3, 0.2, 2.0), (0.1, -0.2, 0.3)):       # outside, inside the box
+        light = Light("POINT", position=position)
         whole = light_transmittance(volume, tf, light)
         monkeypatch.setattr(light_volume, "CHUNK_VOXELS", 1)
         sliced = light_transmittance(volume, tf, light)
