@@ -148,6 +148,16 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
         description="Emission per Blender unit at emission ramp colour 1 (the emitting "
                     "field absorbs nothing). The default fire ramp is Principled Volume's "
                     "blackbody emission, so 1 matches its Blackbody Intensity 1")
+    colour_grid: StringProperty(
+        name="Colour Grids", default="", update=_tag_redraw,
+        description="A smoke's per-voxel colour: 'color' reads a fluid cache's colour grids "
+                    "(color_r, color_g, color_b), as Principled Volume's Color Attribute "
+                    "'color' does; it tints the scattering albedo (or the ramp's colour "
+                    "when the volume does not scatter). Empty: off")
+    material_notes: StringProperty(
+        name="Not Followed", default="",
+        description="What the look read from the object's volume material could not follow "
+                    "(one line each): shown in the panel")
     emission_ramp_tree: PointerProperty(
         type=bpy.types.NodeTree, name="Emission Ramp Node Tree",
         description="Node tree owning the emission field's ColorRamp")

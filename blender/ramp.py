@@ -96,24 +96,33 @@ def blackbody_emission(kelvin):
 
 
 def default_emission_stops(value_min=0.0, value_max=1.0, ignition=FLAME_IGNITION,
-                           max_temp=FLAME_MAX_TEMP):
+                           max_temp=FLAME_MAX_TEMP, kelvin_per_unit=FLAME_KELVIN_PER_UNIT,
+                           tint=(1.0, 1.0, 1.0), flame=True):
     """(positions, rgba) of the default emission ramp for the emission range
     ``value_min … value_max`` (ramp position s is the flame value value_min + s·(max − min)):
     black up to the flame threshold, then Blender's fire emission
     ``blackbody_emission(flame_kelvin(flame))`` (colours above 1: light per Blender unit),
     alpha 0 (a pure emitter). With emission strength 1 it emits what Principled Volume at
     Blackbody Intensity 1 emits on a fire domain whose flame temperatures are ``ignition``
-    and ``max_temp`` (× 1000 K); the strength then plays Blackbody Intensity's part."""
+    and ``max_temp`` (× 1000 K); the strength then plays Blackbody Intensity's part.
+    Principled Volume's other fire inputs: ``kelvin_per_unit`` is its Temperature (the
+    kelvin of temperature attribute 1, 1000 by default), ``tint`` its Blackbody Tint;
+    ``flame=False`` reads the grid as the temperature attribute itself (kelvin =
+    ``kelvin_per_unit`` × value, no threshold), as Cycles reads a Volume object's grid."""
     lo, hi = float(value_min), float(value_max)
     if not hi > lo:
         return [0.0, 1.0], [(0.0, 0.0, 0.0, 0.0)] * 2
-    start = max(lo, FLAME_THRESHOLD)
+    threshold = FLAME_THRESHOLD if flame else 0.0
+    start = max(lo, threshold)
     if start >= hi:       # nothing in the range is hot enough to glow
         return [0.0, 1.0], [(0.0, 0.0, 0.0, 0.0)] * 2
-    flame = np.linspace(start, hi, EMISSION_STOPS)
-    positions = (flame - lo) / (hi - lo)
-    kelvin = FLAME_KELVIN_PER_UNIT * (ignition + flame * (max_temp - ignition))
-    colours = blackbody_emission(kelvin)
+    values = np.linspace(start, hi, EMISSION_STOPS if flame else 2 * EMISSION_STOPS)
+    positions = (values - lo) / (hi - lo)
+    if flame:
+        kelvin = kelvin_per_unit * (ignition + values * (max_temp - ignition))
+    else:
+        kelvin = kelvin_per_unit * values
+    colours = blackbody_emission(kelvin) * np.maximum(np.asarray(tint, dtype=np.float64), 0.0)
     if start > lo:        # black below the threshold, the jump just above it
         positions[0] = min(positions[0] + EMISSION_JUMP, 0.5 * (positions[0] + positions[1]))
         positions = np.concatenate([[0.0, (start - lo) / (hi - lo)], positions])

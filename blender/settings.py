@@ -53,4 +53,4 @@ def snapshot(owner, depsgraph=None, centre=(0.0, 0.0, 0.0), scene=None):
         table_method=piv.table_method, shading=piv.shading, lighting=lighting,
         isosurfaces=surfaces, split_segments=piv.split_segments,
         emission=bool(piv.emission_grid) and piv.classification == "PRE_INTEGRATED",
-        scattering=scattering, scene_lighting=scene_lights)
+        scattering=scattering, scene_lighting=scene_lights, colour=bool(piv.colour_grid))

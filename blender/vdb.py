@@ -49,19 +49,6 @@ def scalar_grids(grids):
     return [(name, kind) for name, kind in grids if kind in SCALAR_GRID_TYPES]
 
 
-# Grids that glow in a fire simulation (Mantaflow, EmberGen): the default emission field when
-# the main grid is the smoke's density.
-EMISSION_GRIDS = ("flame",)
-
-
-def default_emission_grid(grids, main):
-    """The grid that glows when ``main`` is the smoke's ``density``, else None."""
-    scalar = [name for name, _kind in scalar_grids(grids)]
-    if main != "density":
-        return None
-    return next((name for name in EMISSION_GRIDS if name in scalar), None)
-
-
 def default_grid(grids):
     """``density`` if it is a scalar grid, else the first scalar grid, else None."""
     scalar = [name for name, _kind in scalar_grids(grids)]

@@ -46,6 +46,9 @@ class VolumeData:
     warnings: tuple = ()
     grid_matrix: np.ndarray = None
     emission: np.ndarray = None   # the emitting field in [0, 1], same box and shape as scalar
+    # The smoke's per-voxel colour, [x, y, z, 4] in the same box: RGB premultiplied by A
+    # (the colour grids x density, density), read as Cycles reads a domain's "color".
+    colour: np.ndarray = None
 
     def object_matrix(self, world):
         """Box space to world: what the renderer draws the box with."""
@@ -202,8 +205,9 @@ def load_volume_data(owner, path, domain=None, missing_hint=""):
         raise ValueError(f"{owner.name}: data maximum must be above the minimum")
     limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
     emission = _emission_settings(settings)
+    colour = _colour_settings(settings)
     key = (path, stamp, settings.grid_name, float(settings.value_min),
-           float(settings.value_max), limit, domain, emission)
+           float(settings.value_max), limit, domain, emission, colour)
     data = _cache.get(owner.name_full)
     if data is not None and data.key == key:
         return data
@@ -218,8 +222,11 @@ def load_volume_data(owner, path, domain=None, missing_hint=""):
     if emission is not None:
         emission_dense = _emission_dense(path, settings, dense.shape, origin, grid_matrix,
                                          owner.name)
+    colour_dense = None
+    if colour is not None:
+        colour_dense = _colour_dense(path, settings, dense, origin, grid_matrix, owner.name)
     data = _volume_data(dense, origin, matrix, settings, key, limit, owner.name,
-                        emission_dense)
+                        emission_dense, colour_dense)
     _cache[owner.name_full] = data
     return data
 
@@ -259,7 +266,67 @@ def _emission_dense(path, settings, shape, origin, main_matrix, name):
     return out
 
 
-def _volume_data(dense, origin, matrix, settings, key, limit, name, emission=None):
+# A smoke's colour grids (Mantaflow's names): what a fluid domain's ``color`` attribute reads.
+COLOUR_GRIDS = {"color": ("color_r", "color_g", "color_b")}
+
+
+def _colour_settings(settings):
+    """The colour grids' names, or None when the per-voxel colour is off."""
+    if not settings.colour_grid:
+        return None
+    grids = COLOUR_GRIDS.get(settings.colour_grid)
+    if grids is None:
+        raise ValueError(f"colour grids {settings.colour_grid!r} are not known; 'color' reads "
+                         "a fluid cache's color_r, color_g and color_b")
+    return grids
+
+
+def _placed_in_box(values, values_origin, shape, origin):
+    """``values`` (index origin ``values_origin``) in the dense box ``shape`` at ``origin``:
+    voxels of the box outside it are 0."""
+    out = np.zeros(shape, dtype=np.float32)
+    offset = np.asarray(values_origin) - np.asarray(origin)
+    dst_lo = np.maximum(offset, 0)
+    dst_hi = np.minimum(offset + np.asarray(values.shape), np.asarray(shape))
+    if np.all(dst_hi > dst_lo):
+        src_lo, src_hi = dst_lo - offset, dst_hi - offset
+        out[tuple(slice(a, b) for a, b in zip(dst_lo, dst_hi))] = \
+            values[tuple(slice(a, b) for a, b in zip(src_lo, src_hi))]
+    return out
+
+
+def _colour_dense(path, settings, dense, origin, main_matrix, name):
+    """The per-voxel colour in the main grid's dense box, [x, y, z, 4]: RGB = the colour
+    grids x the density, A = the density (the raw ``dense`` when the main grid is the
+    density). Cycles reads a domain's ``color`` attribute this way, Blender premultiplying
+    the grids by the density (``manta_smoke_get_rgba``) and Cycles dividing RGB by A after
+    interpolation; measured against Cycles on a coloured smoke (docs/design.md §5). A colour
+    grid with no active voxels (nothing coloured yet) is black."""
+    try:
+        density = dense
+        if settings.grid_name != "density":
+            values, density_origin, _matrix = vdb.read_dense(path, "density")
+            density = _placed_in_box(values, density_origin, dense.shape, origin)
+        rgba = np.empty(dense.shape + (4,), dtype=np.float32)
+        rgba[..., 3] = density
+        for channel, grid_name in enumerate(COLOUR_GRIDS[settings.colour_grid]):
+            if int(vdb.read_grid(path, grid_name).activeVoxelCount()) == 0:
+                rgba[..., channel] = 0.0
+                continue
+            values, grid_origin, matrix = vdb.read_dense(path, grid_name)
+            if not np.allclose(matrix, main_matrix, rtol=1e-6, atol=1e-9):
+                raise ValueError(f"{name}: colour grid {grid_name!r} and grid "
+                                 f"{settings.grid_name!r} have different transforms; they "
+                                 "must share one voxel grid")
+            np.multiply(_placed_in_box(values, grid_origin, dense.shape, origin), density,
+                        out=rgba[..., channel])
+    except VolumeReadError as error:
+        raise MissingVolumeData(f"{name}: {error}") from None
+    return rgba
+
+
+def _volume_data(dense, origin, matrix, settings, key, limit, name, emission=None,
+                 colour=None):
     linear = matrix[:3, :3]
     voxel = np.linalg.norm(linear, axis=0)
     rotation = linear / voxel
@@ -281,6 +348,8 @@ def _volume_data(dense, origin, matrix, settings, key, limit, name, emission=Non
         dense = downsample(dense, factors)
         if emission is not None:
             emission = downsample(emission, factors)
+        if colour is not None:   # a box filter of premultiplied RGB and its A
+            colour = np.stack([downsample(colour[..., c], factors) for c in range(4)], axis=-1)
         voxel = box_size / np.asarray(dense.shape)
     if emission is not None:
         emission = np.ascontiguousarray(emission, dtype=np.float32)
@@ -288,7 +357,7 @@ def _volume_data(dense, origin, matrix, settings, key, limit, name, emission=Non
                                      settings.emission_value_max)
     return VolumeData(normalised_scalar(dense, settings.value_min, settings.value_max),
                       tuple(voxel), tuple(box_min), tuple(box_size), key, tuple(warnings),
-                      grid_matrix, emission)
+                      grid_matrix, emission, colour)
 
 
 def normalised_scalar(dense, value_min, value_max):

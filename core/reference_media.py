@@ -61,6 +61,13 @@ midpoint rule at ``shadow_step`` (default: the view step) from the sample to whe
 leaves the last box (a sun) or reaches the light. Cost: a shadow march per view sample and
 light, ``~(box / shadow_step)`` samples each.
 
+A per-voxel colour (``Medium.colour``, a smoke's colour grids): an RGBA array ``[x, y, z, 4]``
+on the medium's own voxels whose RGB is premultiplied by its A, read as Cycles reads a
+fluid domain's ``color`` attribute: both interpolated trilinearly, then ``rgb / a`` where
+``a > 1e-6`` (else ``rgb``). It multiplies the medium's source per channel: the scattering
+coefficient ``sigma_s`` of a scattering medium (Principled Volume's Color x Color Attribute),
+the emission of one that emits; extinction is unchanged (a black Absorption Color).
+
 Not covered: shading, isosurfaces and ``MIXED`` (``render_reference`` alone has them);
 fields of one volume are separate grids, each trilinearly sampled in its own index space.
 """
@@ -83,19 +90,41 @@ from .reference import (
     default_step,
     ray_box_interval,
 )
-from .volume import VolumeGrid
+from .volume import VolumeGrid, trilinear_clamped
 
-__all__ = ["Medium", "co_located", "media_pieces", "optical_depth_toward", "render_media"]
+__all__ = ["Medium", "colour_at", "co_located", "media_pieces", "optical_depth_toward", "render_media"]
 
 
 class Medium(NamedTuple):
     """One participating medium: a placed scalar field and its transfer function; with
     ``scattering`` (a ``core.scattering.ScatteringMedium``) it scatters the scene's lights
-    instead of emitting."""
+    instead of emitting; ``colour``: its per-voxel colour (RGBA ``[x, y, z, 4]`` on the
+    field's voxels, RGB premultiplied by A; see the module docstring), or None."""
 
     volume: VolumeGrid
     tf: EmissionAbsorptionTF
     scattering: object = None
+    colour: object = None
+
+
+def colour_at(colour, index):
+    """The per-voxel colour (..., 3) at voxel-index points ``index`` (..., 3): RGB and A
+    interpolated trilinearly, then RGB / A where A > 1e-6 (Cycles' rule for an RGBA volume
+    attribute)."""
+    rgba = trilinear_clamped(colour, index)
+    alpha = rgba[..., 3:4]
+    return np.where(alpha > 1e-6, rgba[..., :3] / np.maximum(alpha, 1e-6), rgba[..., :3])
+
+
+def _check_colour(medium):
+    if medium.colour is None:
+        return
+    colour = np.asarray(medium.colour)
+    if colour.shape != tuple(medium.volume.shape) + (4,):
+        raise ValueError(f"a medium's colour must be RGBA on its voxels "
+                         f"{tuple(medium.volume.shape) + (4,)}, got {colour.shape}")
+    if not np.all(np.isfinite(colour)):
+        raise ValueError("a medium's colour must be finite")
 
 
 def optical_depth_toward(media, points, light, step, chunk=1 << 15):
@@ -206,6 +235,7 @@ def render_media(
             raise TypeError(f"a medium's volume must be a VolumeGrid, got {type(medium.volume).__name__}")
         if medium.tf is None:
             raise ValueError("every medium needs a transfer function")
+        _check_colour(medium)
     cls_mode = _check_classification(classification)
     dt = min(default_step(m.volume) for m in media) if step is None else float(step)
     if not dt > 0.0:
@@ -237,11 +267,14 @@ def render_media(
                 sub = inside[active]
                 if not sub.any():
                     continue
-                tau_k, e_k = sample(marcher.index_points(active[sub, None], t_mid[sub]))
+                index = marcher.index_points(active[sub, None], t_mid[sub])
+                tau_k, e_k = sample(index)
                 tau[sub] += tau_k
                 if medium.scattering is not None:
                     e_k = _scattered(media, medium, marcher, active[sub], t_mid[sub], tau_k,
                                      e_k, lighting, shadow_dt)
+                if medium.colour is not None:
+                    e_k = e_k * colour_at(medium.colour, index)
                 emission[sub] += e_k
             return _segment_events(tau, emission, seg_len)
 

@@ -38,7 +38,8 @@ class VolumeSettings:
     (pre-integrated classification only, so it is False for the others); ``scattering``: a
     ``core.scattering.ScatteringMedium`` when the volume scatters the scene's lights
     (``scene_lighting``, a ``core.scattering.SceneLighting``), DVR mode only, in place of
-    Blinn-Phong shading."""
+    Blinn-Phong shading. ``colour``: a per-voxel colour (a smoke's colour grids) tints
+    the main field's colour, lit or not."""
 
     technique: str = "RAYCAST"
     classification: str = "PRE_INTEGRATED"
@@ -55,6 +56,7 @@ class VolumeSettings:
     emission: bool = False
     scattering: object = None
     scene_lighting: object = None
+    colour: bool = False
 
     def __post_init__(self):
         _one_of("technique", self.technique, TECHNIQUES)
@@ -72,6 +74,7 @@ class VolumeSettings:
         object.__setattr__(self, "jitter", bool(self.jitter))
         object.__setattr__(self, "shading", bool(self.shading))
         object.__setattr__(self, "split_segments", bool(self.split_segments))
+        object.__setattr__(self, "colour", bool(self.colour))
         object.__setattr__(self, "emission", bool(self.emission)
                            and self.classification == "PRE_INTEGRATED")
         if not isinstance(self.lighting, Lighting):

@@ -144,9 +144,3 @@ vec4 main_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
   return homogeneous_segment(mean.rgb, mean.a, length);
 #endif
 }
-
-/* The whole DVR part of a segment, unlit: the main field and the emission field. */
-vec4 dvr_segment(vec3 pf, vec3 pb, float sf, float sb, float length)
-{
-  return with_emission(main_segment(pf, pb, sf, sb, length), pf, pb, length);
-}

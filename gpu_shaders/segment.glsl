@@ -1,21 +1,37 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
 /* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the isosurfaces
  * crossed, front to back. Premultiplied colour. Requires: classification.glsl, lighting.glsl;
- * MODE, SHADING. */
+ * MODE, SHADING, COLOUR_FIELD. */
+
+/* The main field's colour tinted by the smoke's per-voxel colour (COLOUR_FIELD), taken at
+ * the segment's midpoint: RGB premultiplied by A, both interpolated, then divided, as
+ * Cycles reads a fluid domain's "color" attribute (core/reference_media.colour_at). Only
+ * the colour changes: the extinction is the smoke's own. */
+vec4 tinted(vec4 segment, vec3 pf, vec3 pb)
+{
+#if COLOUR_FIELD
+  vec4 c = texture(colour_volume, volume_axes(texture_coordinate(0.5 * (pf + pb))));
+  vec3 colour = (c.a > 1e-6) ? c.rgb / c.a : c.rgb;
+  return vec4(segment.rgb * colour, segment.a);
+#else
+  return segment;
+#endif
+}
 
 /* The DVR part, lit when shading is on or scattering its lights (scattering.glsl): only the
- * main field is lit, the emission field is added after (fire glows, it is not lit). */
+ * main field is lit (and tinted), the emission field is added after (fire glows, it is not
+ * lit). */
 vec4 shaded_dvr_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float length,
                         inout SampleGradient gf, inout SampleGradient gb)
 {
 #if SCATTERING
-  return with_emission(scattered_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb),
-                       pf, pb, length);
+  return with_emission(tinted(scattered_segment(main_segment(pf, pb, sf, sb, length), ray,
+                                                pf, pb), pf, pb), pf, pb, length);
 #elif SHADING
-  return with_emission(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb, gf, gb),
-                       pf, pb, length);
+  return with_emission(tinted(lit_segment(main_segment(pf, pb, sf, sb, length), ray, pf, pb,
+                                          gf, gb), pf, pb), pf, pb, length);
 #else
-  return dvr_segment(pf, pb, sf, sb, length);
+  return with_emission(tinted(main_segment(pf, pb, sf, sb, length), pf, pb), pf, pb, length);
 #endif
 }
 
@@ -54,8 +70,8 @@ vec4 integrate_segment(Ray ray, vec3 pf, vec3 pb, float sf, float sb, float leng
   front.rgb *= lighting_factor(0.5 * (gradient_front + gradient_iso), ray);
   back.rgb *= lighting_factor(0.5 * (gradient_iso + gradient_back), ray);
 #    endif
-  front = with_emission(front, pf, p_iso, weight * length);
-  back = with_emission(back, p_iso, pb, (1.0 - weight) * length);
+  front = with_emission(tinted(front, pf, p_iso), pf, p_iso, weight * length);
+  back = with_emission(tinted(back, p_iso, pb), p_iso, pb, (1.0 - weight) * length);
   vec4 result = front + (1.0 - front.a) * lit;
   return result + (1.0 - result.a) * back;
 #  else

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """What a volume shader variant is, in one place (docs/design.md §5).
 
-A :class:`VolumeVariant` (technique, classification, mode, shading, split, emission field)
-yields its GLSL
+A :class:`VolumeVariant` (technique, classification, mode, shading, split, emission field,
+scattering, per-voxel colour) yields its GLSL
 defines (the enum ordinals included, so GLSL never writes them), its samplers with their
 bindings, and the textures ``renderer.resources`` must build for it. Features are small
 pieces (``SAMPLERS`` says which variants need which texture), the way Blender's own
@@ -157,6 +157,7 @@ class VolumeVariant:
     emission: bool = False
     scattering: bool = False
     lights: int = 0
+    colour: bool = False
 
     def __post_init__(self):
         for name, value, allowed in (("technique", self.technique, TECHNIQUES),
@@ -175,6 +176,8 @@ class VolumeVariant:
         object.__setattr__(self, "scattering", scattering)
         if scattering:
             object.__setattr__(self, "shading", False)
+        # The per-voxel colour tints the DVR part; isosurfaces alone have none.
+        object.__setattr__(self, "colour", bool(self.colour) and self.mode != "ISOSURFACES")
         lights = int(self.lights) if scattering else 0
         if not 0 <= lights <= MAX_LIGHTS:
             raise ValueError(f"{lights} lights; at most {MAX_LIGHTS}")
@@ -185,7 +188,7 @@ class VolumeVariant:
         """The variant drawing ``settings`` (a VolumeSettings) with ``plan`` (a FramePlan)."""
         return cls(settings.technique, settings.classification, settings.drawn_mode,
                    settings.shaded, plan.split, settings.emission,
-                   settings.scattering is not None, len(settings.lights))
+                   settings.scattering is not None, len(settings.lights), settings.colour)
 
     def classifies(self, classification):
         """Whether the volume part is drawn with ``classification``."""
@@ -221,7 +224,7 @@ class VolumeVariant:
     @property
     def cache_key(self):
         return ("volume", self.fragment_body, self.classification, self.mode, self.shading,
-                self.split, self.emission, self.scattering, self.lights)
+                self.split, self.emission, self.scattering, self.lights, self.colour)
 
     def feature_defines(self):
         """The defines that differ between variants (suffixed per volume when interleaved)."""
@@ -230,6 +233,7 @@ class VolumeVariant:
                     SPLIT_SEGMENTS=str(int(self.split)),
                     EMISSION_FIELD=str(int(self.emission)),
                     SCATTERING=str(int(self.scattering)), LIGHT_COUNT=str(self.lights),
+                    COLOUR_FIELD=str(int(self.colour)),
                     USES_GRADIENT=str(int(self.uses_gradient)),
                     USES_SCALAR=str(int(self.uses_scalar)))
 
@@ -269,6 +273,7 @@ _SAMPLERS = (
     (Sampler(5, "FLOAT_2D", "iso_weight", "iso", 1), lambda v: v.mode != "DVR"),
     (Sampler(6, "FLOAT_3D", "emission_volume", "emission_scalar"), lambda v: v.emission),
     (Sampler(7, "FLOAT_2D_ARRAY", "emission_table", "emission_table"), lambda v: v.emission),
+    (Sampler(12, "FLOAT_3D", "colour_volume", "colour"), lambda v: v.colour),
 ) + tuple(
     (Sampler(8 + k, "FLOAT_3D", f"light_transmittance_{k}", "light_transmittance", k),
      lambda v, k=k: v.lights > k) for k in range(MAX_LIGHTS))

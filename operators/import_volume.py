@@ -36,7 +36,7 @@ from ..blender.ramp import ensure_ramp_node
 from ..core.readers import (VolumeReadError, data_range, downsample_factor_for, format_of,
                             read_volume)
 from ..core.file_sequence import display_name, frame_sequence, natural_key
-from ..blender import vdb
+from ..blender import look, vdb
 from ..blender.image_stack import (IMAGE_EXTENSIONS, STACK_EXTENSIONS, image_stack_paths,
                                    is_folder, read_image_stack)
 from ..blender.volume_source import MAX_TEXTURE_EDGE
@@ -430,6 +430,10 @@ class PIV_OT_import_volume(bpy.types.Operator, ImportHelper):
         volume.piv.enabled = True
         obj = bpy.data.objects.new(display, volume)
         context.collection.objects.link(obj)
+        # A simulation's frames get the look Use Pre-Integrated Display gives its domain.
+        summary = look.apply_look(obj, volume, files, name, (lo, hi))
+        if summary:
+            warnings.extend(f"{display}: {line}" for line in volume.piv.material_notes.splitlines())
         return obj
 
     def _place(self, context, objects):

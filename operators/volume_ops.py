@@ -8,9 +8,9 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..blender.ramp import RAMP_NODE, ensure_ramp_node, set_ramp_stops, volume_ramp
+from ..blender.ramp import ensure_ramp_node
 from ..blender.tables import bake_emission_table, bake_tables, store_tables
-from ..blender import grid_choice, volume_files, volume_source
+from ..blender import grid_choice, look, materials, volume_files, volume_source
 
 
 def active_volume(context):
@@ -32,7 +32,8 @@ class VolumeOperator:
 
 class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
     """Display this volume (for example a baked smoke or fire simulation) with pre-integrated
-    rendering: picks a grid, maps its value range to the ramp and gives it a ramp"""
+    rendering: picks a grid, maps its value range to the ramp and gives it a ramp; a
+    simulation gets the look of its own volume material (Quick Smoke's without one)"""
     bl_idname = "piv.volume_enable"
     bl_label = "Use Pre-Integrated Display"
 
@@ -40,48 +41,52 @@ class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
         obj, volume = active_volume(context)
         try:
             grid_name, value_range, files = grid_choice.choose(obj, volume.piv.grid_name)
+            piv = volume.piv
+            with grid_choice.quiet():
+                piv.grid_name = grid_name
+            piv.value_min, piv.value_max = value_range
+            ensure_ramp_node(volume)
+            summary = look.apply_look(obj, volume, files, grid_name, value_range)
         except ValueError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
-        piv = volume.piv
-        with grid_choice.quiet():
-            piv.grid_name = grid_name
-        piv.value_min, piv.value_max = value_range
-        ensure_ramp_node(volume)
-        # A fire (density and flame): the flame glows, as Principled Volume shows it.
-        emission = ""
-        if not piv.emission_grid and files:
-            from ..blender import vdb
-            found = vdb.default_emission_grid(vdb.list_grids(files[0]), grid_name)
-            if found:
-                piv.emission_grid = found          # reads its range, adds its ramp
-                emission = f"; {found!r} glows (Emission Field)"
-        smoke = ""
-        if volume_source.fluid_modifier(obj) is not None or emission:
-            smoke = principled_smoke(piv, value_range)
         piv.enabled = True
         frames = f" over {len(files)} frames" if len(files) > 1 else ""
-        self.report({"INFO"}, f"{volume.name}: grid {grid_name!r}, range "
-                              f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}{emission}"
-                              f"{smoke}")
+        self.report({"INFO"}, f"{obj.name}: grid {piv.grid_name!r}, range "
+                              f"{piv.value_min:.4g} … {piv.value_max:.4g}{frames}"
+                              + (f"; {summary}" if summary else ""))
         return {"FINISHED"}
 
 
-# What Blender's Quick Smoke / Quick Fire give a domain: Principled Volume at Density 5 and
-# its default grey Color, which scatters the scene's lights.
-PRINCIPLED_DENSITY = 5.0
-PRINCIPLED_COLOUR = (0.5, 0.5, 0.5)
+class PIV_OT_material_read(VolumeOperator, bpy.types.Operator):
+    """Read the object's volume material again (Density, Color, Absorption Color,
+    Anisotropy, the blackbody fire, Color Attribute) into the simulation's look; the
+    panel lists what cannot be followed"""
+    bl_idname = "piv.material_read"
+    bl_label = "Read Material"
 
+    @classmethod
+    def poll(cls, context):
+        obj, volume = active_volume(context)
+        return volume is not None and volume.piv.enabled
 
-def principled_smoke(piv, value_range):
-    """A simulation's smoke as Principled Volume draws it at Blender's defaults: extinction
-    Density x the grid's value (the default ramp's alpha is linear over the range) and
-    scattering with its Color as albedo, lit by the scene's lights and the world."""
-    low, high = value_range
-    piv.extinction = PRINCIPLED_DENSITY * max(high - low, 1e-6)
-    piv.scattering, piv.albedo_source, piv.albedo = True, "COLOUR", PRINCIPLED_COLOUR
-    piv.anisotropy, piv.world_ambient = 0.0, True
-    return f"; smoke as Principled Volume (Density {PRINCIPLED_DENSITY:g}, scattering)"
+    def execute(self, context):
+        obj, volume = active_volume(context)
+        piv = volume.piv
+        try:
+            files = grid_choice.animation_files(obj)
+            if not files:
+                raise ValueError(f"{obj.name}: no volume data found to read the look for")
+            summary = look.apply_look(obj, volume, files, piv.grid_name,
+                                      (piv.value_min, piv.value_max))
+        except ValueError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        if not summary:
+            self.report({"WARNING"}, f"{obj.name}: not a simulation; its look is its ramp")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"{obj.name}: {summary}")
+        return {"FINISHED"}
 
 
 class PIV_OT_range_read(VolumeOperator, bpy.types.Operator):
@@ -229,129 +234,19 @@ class PIV_OT_material_create(VolumeOperator, bpy.types.Operator):
     """Create a Cycles/EEVEE material driven by this volume's ramp, data range and
     extinction (emission + absorption, or scattering when the volume scatters, plus its
     emission field), and make its ColorRamp the volume's transfer function so the viewport
-    and the material share one ramp"""
+    and the material share one ramp. The object's own materials are kept: the new one is
+    added beside them"""
     bl_idname = "piv.material_create"
     bl_label = "Create Matching Material"
 
     def execute(self, context):
         obj, volume = active_volume(context)
-        material = build_matching_material(volume)
-        if obj.data.materials:
-            obj.data.materials[0] = material
-        else:
-            obj.data.materials.append(material)
+        material = materials.build_matching_material(volume)
+        where = materials.attach_matching_material(obj, material)
         volume.piv.ramp_source = "MATERIAL"
         volume.piv.ramp_material = material
-        self.report({"INFO"}, f"Material {material.name!r} shares the volume's ramp")
+        self.report({"INFO"}, f"Material {material.name!r} shares the volume's ramp; it {where}")
         return {"FINISHED"}
-
-
-def build_matching_material(volume):
-    """Emission-absorption with the same ramp: emission density tau·c (or extinction·rgb for
-    the associated model) and absorption tau = extinction·alpha, black absorption colour so
-    Cycles' coefficient is exactly tau."""
-    piv = volume.piv
-    material = bpy.data.materials.new(f"PIV {volume.name}")
-    tree = material.node_tree   # node-based since Blender 5.0 (use_nodes is deprecated)
-    if tree is None:            # Blender 5.1 still creates the tree on request
-        material.use_nodes = True
-        tree = material.node_tree
-    tree.nodes.clear()
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    attribute = tree.nodes.new("ShaderNodeAttribute")
-    attribute.attribute_name = piv.grid_name
-    attribute.attribute_type = "GEOMETRY"
-    mapping = tree.nodes.new("ShaderNodeMapRange")
-    mapping.clamp = True
-    mapping.inputs["From Min"].default_value = piv.value_min
-    mapping.inputs["From Max"].default_value = piv.value_max
-    ramp_node = tree.nodes.new("ShaderNodeValToRGB")
-    ramp_node.name = ramp_node.label = RAMP_NODE
-    source = volume_ramp(volume)
-    if source is not None:
-        copy_ramp(source, ramp_node.color_ramp)
-    extinction = tree.nodes.new("ShaderNodeMath")
-    extinction.operation = "MULTIPLY"
-    extinction.inputs[1].default_value = piv.extinction
-    emission = tree.nodes.new("ShaderNodeEmission")
-    absorption = tree.nodes.new("ShaderNodeVolumeAbsorption")
-    absorption.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
-    add = tree.nodes.new("ShaderNodeAddShader")
-    links = tree.links
-    links.new(attribute.outputs["Fac"], mapping.inputs["Value"])
-    links.new(mapping.outputs["Result"], ramp_node.inputs["Fac"])
-    links.new(ramp_node.outputs["Alpha"], extinction.inputs[0])
-    links.new(ramp_node.outputs["Color"], emission.inputs["Color"])
-    links.new(extinction.outputs["Value"], absorption.inputs["Density"])
-    if piv.colour_model == "tau_c":
-        links.new(extinction.outputs["Value"], emission.inputs["Strength"])
-    else:
-        emission.inputs["Strength"].default_value = piv.extinction
-    links.new(emission.outputs["Emission"], add.inputs[0])
-    links.new(absorption.outputs["Volume"], add.inputs[1])
-    links.new(add.outputs["Shader"], output.inputs["Volume"])
-    for index, node in enumerate((attribute, mapping, ramp_node, extinction, emission,
-                                  absorption, add, output)):
-        node.location = (index * 220 - 800, 0)
-    if piv.scattering:
-        _scattering_nodes(tree, piv, ramp_node, extinction, emission, absorption, add)
-    if piv.emission_grid:
-        _emission_field_nodes(tree, volume, add, output)
-    return material
-
-
-def _scattering_nodes(tree, piv, ramp_node, extinction, emission, absorption, add):
-    """A scattering volume: Volume Scatter with the albedo as its colour and a Volume
-    Absorption of the rest (colour = albedo: absorption density x (1 - albedo)), so the
-    extinction stays extinction x alpha and the ramp no longer emits."""
-    links = tree.links
-    scatter = tree.nodes.new("ShaderNodeVolumeScatter")
-    scatter.inputs["Anisotropy"].default_value = piv.anisotropy
-    links.new(extinction.outputs["Value"], scatter.inputs["Density"])
-    if piv.albedo_source == "RAMP":
-        links.new(ramp_node.outputs["Color"], scatter.inputs["Color"])
-        links.new(ramp_node.outputs["Color"], absorption.inputs["Color"])
-    else:
-        scatter.inputs["Color"].default_value = (*piv.albedo, 1.0)
-        absorption.inputs["Color"].default_value = (*piv.albedo, 1.0)
-    tree.nodes.remove(emission)
-    links.new(scatter.outputs["Volume"], add.inputs[0])
-    scatter.location = (80, 200)
-
-
-def _emission_field_nodes(tree, volume, add, output):
-    """The emission field: its grid mapped by its range through a copy of its ramp, emitted
-    with its strength (per unit, as the extension draws it), added to the main field."""
-    from ..blender.ramp import ensure_emission_ramp_node
-    piv, links = volume.piv, tree.links
-    attribute = tree.nodes.new("ShaderNodeAttribute")
-    attribute.attribute_name = piv.emission_grid
-    attribute.attribute_type = "GEOMETRY"
-    mapping = tree.nodes.new("ShaderNodeMapRange")
-    mapping.clamp = True
-    mapping.inputs["From Min"].default_value = piv.emission_value_min
-    mapping.inputs["From Max"].default_value = piv.emission_value_max
-    ramp = tree.nodes.new("ShaderNodeValToRGB")
-    ramp.label = "PIV Emission Ramp"
-    copy_ramp(ensure_emission_ramp_node(volume).color_ramp, ramp.color_ramp)
-    glow = tree.nodes.new("ShaderNodeEmission")
-    glow.inputs["Strength"].default_value = piv.emission_strength
-    total = tree.nodes.new("ShaderNodeAddShader")
-    links.new(attribute.outputs["Fac"], mapping.inputs["Value"])
-    links.new(mapping.outputs["Result"], ramp.inputs["Fac"])
-    links.new(ramp.outputs["Color"], glow.inputs["Color"])
-    links.new(add.outputs["Shader"], total.inputs[0])
-    links.new(glow.outputs["Emission"], total.inputs[1])
-    links.new(total.outputs["Shader"], output.inputs["Volume"])
-    for index, node in enumerate((attribute, mapping, ramp, glow, total)):
-        node.location = (index * 220 - 800, -300)
-
-
-def copy_ramp(source, target):
-    set_ramp_stops(target, [e.position for e in source.elements],
-                   [tuple(e.color) for e in source.elements], source.interpolation)
-    target.color_mode = source.color_mode
-    target.hue_interpolation = source.hue_interpolation
 
 
 class PIV_OT_volume_files_clean(bpy.types.Operator):
@@ -390,6 +285,6 @@ class PIV_OT_volume_files_clean(bpy.types.Operator):
 
 classes = (PIV_OT_volume_enable, PIV_OT_volume_files_clean, PIV_OT_range_read, PIV_OT_isosurface_add, PIV_OT_isosurface_remove,
            PIV_OT_isosurface_move, PIV_OT_table_bake, PIV_OT_table_export,
-           PIV_OT_material_create)
+           PIV_OT_material_create, PIV_OT_material_read)
 
 register, unregister = bpy.utils.register_classes_factory(classes)

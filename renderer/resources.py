@@ -103,6 +103,7 @@ class VolumeTextures:
     emission_table_size: int = 0
     emission_table_lengths: TableLengths = None
     emission_provisional: bool = False   # viewport: one fast layer until the stack is baked
+    colour: object = None                # the per-voxel colour (RGBA, RGB premultiplied)
     light_transmittance: tuple = ()      # scattering: one 3D texture per light
     light_keys: list = field(default_factory=list)
     light_bytes: dict = field(default_factory=dict)
@@ -265,6 +266,13 @@ class VolumeTextures:
                           lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
         if "emission_table" in needed:
             self._update_emission(data, emission_tf, settings, plan, owner, interactive)
+        if "colour" in needed:
+            if data.colour is None:
+                raise ValueError(f"{owner}: the colour grids have no data")
+            # half floats: RGB / A keeps 11 bits where the smoke is thin
+            self._refresh("colour", data.key, lambda: volume_texture(data.colour,
+                                                                     format="RGBA16F"),
+                          data.colour.size * 2)
         if "light_transmittance" in needed:
             self._update_light_transmittance(data, tf, settings, world, interactive)
         if started is not None:
@@ -344,7 +352,7 @@ class VolumeTextures:
 
     def free(self):
         for name in ("scalar", "classified", "table", "transfer_function", "iso",
-                     "emission_scalar", "emission_table"):
+                     "emission_scalar", "emission_table", "colour"):
             setattr(self, name, None)
         self.light_transmittance, self.light_keys = (), []
         self.light_self.clear()

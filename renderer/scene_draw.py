@@ -15,6 +15,7 @@ from ..core import render_plan
 from ..core.camera import Camera
 from ..core.table_cache import baker
 from ..blender import lights, ramp, volume_source
+from ..blender.materials import is_volume_only
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import snapshot
 from ..gpu_shaders import variants
@@ -248,27 +249,13 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     return tuple(missing)
 
 
-def _volume_only(material):
-    """A material whose output has a Volume input linked and no Surface: a fog box, not a
-    solid."""
-    tree = material.node_tree if material is not None else None
-    if tree is None:
-        return False
-    outputs = [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output]
-    outputs = outputs or [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL"]
-    if not outputs:
-        return False
-    output = outputs[0]
-    return output.inputs["Volume"].is_linked and not output.inputs["Surface"].is_linked
-
-
 def is_opaque_mesh(obj):
     """Meshes drawn as solids: not fluid domains (their box holds the simulation) and not
     meshes whose every material is volume-only."""
     if volume_source.fluid_modifier(obj) is not None:
         return False
     materials = [slot.material for slot in obj.material_slots if slot.material is not None]
-    return not (materials and all(_volume_only(m) for m in materials))
+    return not (materials and all(is_volume_only(m) for m in materials))
 
 
 def draw_meshes(depsgraph, camera):

@@ -149,7 +149,8 @@ def _media_of(obj):
                       object_matrix=data.centred_matrix(matrix))
     settings = snapshot(volume, bpy.context.evaluated_depsgraph_get(),
                         data.world_centre(matrix))
-    media = [Medium(grid, volume_transfer_function(volume), settings.scattering)]
+    media = [Medium(grid, volume_transfer_function(volume), settings.scattering,
+                    data.colour if settings.colour else None)]
     if settings.emission and data.emission is not None:
         media.append(Medium(co_located(grid, data.emission), emission_transfer_function(volume)))
     return grid, media, settings

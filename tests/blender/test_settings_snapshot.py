@@ -24,12 +24,13 @@ def test_snapshot_reads_every_drawing_setting(addon):
                    # the emission field's data and transfer function (its table's digest)
                    "emission_value_min", "emission_value_max", "emission_strength",
                    "emission_ramp_tree",
+                   "material_notes",                  # what the material's look left out
                    "active_isosurface", "name", "rna_type"}
     read = {"technique", "classification", "mode", "sampling_rate", "ray_samples", "jitter",
             "table_size", "table_method", "shading", "ambient", "diffuse", "specular",
             "shininess", "light_source", "light_object", "two_sided", "isosurfaces",
             "split_segments", "emission_grid", "scattering", "albedo_source", "albedo",
-            "anisotropy", "world_ambient"}
+            "anisotropy", "world_ambient", "colour_grid"}
     properties = set(bpy.types.Volume.bl_rna.properties["piv"].fixed_type.properties.keys())
     assert properties - not_drawing == read
     obj = rh.add_volume(np.zeros((4, 4, 4), np.float32), technique="VIEW_SLABS",

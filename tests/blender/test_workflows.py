@@ -492,13 +492,15 @@ def test_a_fluid_domain_gets_principled_volumes_smoke(addon, tmp_path):
     smoke is brighter where the sun reaches it than the unlit one, and matches the shadow-ray
     reference to RMSE 5e-3, measured 8.7e-4)."""
     from preintegrated_volumes.core import metrics
-    from preintegrated_volumes.operators.volume_ops import PRINCIPLED_DENSITY
+    from preintegrated_volumes.blender.look import QUICK_SMOKE
     shutil.copytree(CACHE, tmp_path / "cache")
     domain = _fluid_domain(tmp_path / "cache")
     bpy.context.view_layer.objects.active = domain
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
     piv = domain.data.piv
-    assert piv.extinction == pytest.approx(PRINCIPLED_DENSITY * (piv.value_max - piv.value_min))
+    density = QUICK_SMOKE.extinction[0]     # Quick Smoke's material: Density 5
+    assert density == pytest.approx(5.0)
+    assert piv.extinction == pytest.approx(density * (piv.value_max - piv.value_min))
     assert piv.scattering and piv.albedo_source == "COLOUR"
     assert tuple(piv.albedo) == pytest.approx((0.5, 0.5, 0.5))
     piv.emission_grid = ""                 # the smoke alone

@@ -145,3 +145,29 @@ def test_scattering_needs_lighting_and_continuous_samples():
         ScatteringMedium(albedo=(1.2, 0, 0))
     with pytest.raises(ValueError):
         ScatteringMedium(anisotropy=0.99)
+
+
+def test_a_per_voxel_colour_tints_the_scattering_as_cycles_reads_it():
+    """Medium.colour (a smoke's colour grids): RGB premultiplied by A, both interpolated,
+    then divided. A constant colour c is an albedo c (to 1e-6 of the albedo-c slab); a
+    colour whose RGB and A both scale with the density gives that colour wherever the
+    density is (the division undoes the premultiplication); extinction never changes."""
+    from preintegrated_volumes.core.reference_media import colour_at
+    sigma, strength = 1.6, 5.0
+    grid = _slab(sigma)
+    lighting = SceneLighting((Light("SUN", strength=strength, direction=(0, 0, -1)),))
+    tint = np.array([0.9, 0.5, 0.1])
+    density = np.linspace(0.2, 1.0, 4)[:, None, None] * np.ones((4, 4, 4))
+    rgba = np.concatenate([tint * density[..., None], density[..., None]], axis=-1)
+    index = np.random.default_rng(1).uniform(0.0, 3.0, (50, 3))
+    np.testing.assert_allclose(colour_at(rgba, index), np.broadcast_to(tint, (50, 3)),
+                               rtol=1e-6)
+    coloured = Medium(grid, ConstantTF(sigma, (0.2, 0.2, 0.2)), ScatteringMedium((1, 1, 1)),
+                      rgba.astype(np.float32))
+    plain = Medium(grid, ConstantTF(sigma, (0.2, 0.2, 0.2)), ScatteringMedium(tuple(tint)))
+    a = render_media([coloured], _camera(), lighting=lighting)
+    b = render_media([plain], _camera(), lighting=lighting)
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
+    with pytest.raises(ValueError, match="RGBA on its voxels"):
+        render_media([Medium(grid, ConstantTF(sigma, (1, 1, 1)), ScatteringMedium(),
+                             np.ones((4, 4, 4, 3)))], _camera(), lighting=lighting)
