@@ -14,8 +14,7 @@ from mathutils import Matrix
 from ..core import render_plan
 from ..core.camera import Camera
 from ..core.table_cache import baker
-from ..blender import lights, ramp, volume_source
-from ..blender.materials import is_volume_only
+from ..blender import lights, media_meshes, ramp, volume_source
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import snapshot
 from ..gpu_shaders import variants
@@ -80,15 +79,10 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
             settings = snapshot(volume, depsgraph, data.world_centre(world), scene)
             if settings.drawn_mode is None:
                 return None   # isosurface mode with no enabled surface: nothing to draw
-            matrix = data.object_matrix(world)
-            plan = render_plan.plan_frame(
-                settings.technique, camera, matrix, data.box_min, data.box_size,
-                data.voxel_size, settings.sampling_rate, settings.ray_samples,
-                settings.splits)
-            textures = resources.cache.textures_for(volume.name_full).update(
-                data, volume_transfer_function(volume), settings, plan, volume.name_full,
-                interactive, emission_transfer_function(volume) if settings.emission else None,
-                world=world)
+            tf = volume_transfer_function(volume)
+            emission_tf = emission_transfer_function(volume) if settings.emission else None
+            return _prepared(volume.name, volume.name_full, data, settings, tf, emission_tf,
+                             camera, world, interactive, warnings)
         except volume_source.MissingVolumeData as error:
             missing.append(str(error))
             return None
@@ -101,12 +95,52 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
                 return None
             warnings.append(f"{volume.name}: the GPU refused a {data.scalar.shape} texture "
                             f"({error}); drawn at half resolution")
+
+
+def _prepared(name, owner, data, settings, tf, emission_tf, camera, world, interactive,
+              warnings):
+    """Plan and textures of one volume's ``data`` drawn with ``settings`` (the part shared
+    by volumes and medium meshes); ``owner`` keys its GPU resources and table bakes."""
+    matrix = data.object_matrix(world)
+    plan = render_plan.plan_frame(
+        settings.technique, camera, matrix, data.box_min, data.box_size,
+        data.voxel_size, settings.sampling_rate, settings.ray_samples,
+        settings.splits)
+    textures = resources.cache.textures_for(owner).update(
+        data, tf, settings, plan, owner, interactive, emission_tf, world=world)
+    warnings.extend(data.warnings)
+    if textures.warning:
+        warnings.append(f"{name}: {textures.warning}")
+    return PreparedVolume(name, textures, matrix, settings, data, world, tf)
+
+
+def visible_media(depsgraph, viewport_view_layer=None):
+    """(evaluated object, world matrix) of each mesh drawn as a medium (a fog box:
+    ``blender.media_meshes``)."""
+    for instance in depsgraph.object_instances:
+        obj = instance.object
+        if obj.type != "MESH" or not media_meshes.is_medium_mesh(obj.original):
             continue
-        warnings.extend(data.warnings)
-        if textures.warning:
-            warnings.append(f"{volume.name}: {textures.warning}")
-        return PreparedVolume(volume.name, textures, matrix, settings, data, world,
-                              volume_transfer_function(volume))
+        if viewport_view_layer is not None and not obj.original.visible_get(
+                view_layer=viewport_view_layer):
+            continue
+        yield obj, numpy_matrix(instance.matrix_world)
+
+
+def _prepare_medium(obj, world, camera, depsgraph, interactive, warnings, scene):
+    """The :class:`PreparedVolume` of a medium mesh, or None (the reason in ``warnings``);
+    what its material's medium cannot follow is a warning of the frame too."""
+    try:
+        medium, reason = media_meshes.medium_of(obj, depsgraph, scene)
+        if medium is None:
+            warnings.append(reason)
+            return None
+        warnings.extend(medium.notes)
+        return _prepared(medium.name, medium.owner, medium.data, medium.settings, medium.tf,
+                         medium.emission_tf, camera, world, interactive, warnings)
+    except (ValueError, resources.TextureAllocationError) as error:
+        warnings.append(f"{obj.name}: its volume material is not drawn ({error})")
+        return None
 
 
 @dataclass
@@ -197,9 +231,11 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
                  interactive=False):
     """Draw every visible volume for ``camera`` into the bound target: groups of
     overlapping volumes farthest first, each group interleaved where its technique allows.
-    ``interactive``: the viewport, where tables may be provisional while a ramp is edited."""
-    items = sorted(visible_volumes(depsgraph, view_layer),
-                   key=lambda item: -_distance(camera, item[2]))
+    ``interactive``: the viewport, where tables may be provisional while a ramp is edited.
+    Final renders also draw meshes whose material is a volume (fog boxes) as the media they
+    are; the viewport leaves them to EEVEE, which shows them itself."""
+    items = list(visible_volumes(depsgraph, view_layer))
+    media = [] if interactive else list(visible_media(depsgraph, view_layer))
     warnings, missing = [], []
     gpu_bytes = 0
     bake_ms = 0.0
@@ -207,11 +243,19 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     progress = []
     prepared = []
     # the scene's lights, read once for every scattering volume of the frame
-    scene = (lights.read_scene(depsgraph) if any(volume.piv.scattering
-                                                 for _obj, volume, _world in items) else None)
-    for obj, volume, world in items:
-        member = _prepare(obj, volume, camera, world, depsgraph, interactive, warnings,
-                          missing, scene)
+    scene = (lights.read_scene(depsgraph) if media or any(volume.piv.scattering
+                                                          for _obj, volume, _world in items)
+             else None)
+    # volumes and media far to near by origin distance (apart groups composite in order)
+    candidates = sorted([(item[2], item) for item in items] + [(m[1], m) for m in media],
+                        key=lambda pair: -_distance(camera, pair[0]))
+    for _world, item in candidates:
+        if len(item) == 3:
+            member = _prepare(*item[:2], camera, item[2], depsgraph, interactive, warnings,
+                              missing, scene)
+        else:
+            member = _prepare_medium(item[0], item[1], camera, depsgraph, interactive,
+                                     warnings, scene)
         if member is None:
             continue
         prepared.append(member)
@@ -239,7 +283,8 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
                                     warnings, getattr(depsgraph.scene, "piv_overlap",
                                                       "EXACT") == "FAST")
     FrameStats.whole_object = tuple(whole_object)
-    FrameStats.volumes, FrameStats.gpu_bytes, FrameStats.table_bake_ms = len(items), gpu_bytes, bake_ms
+    FrameStats.volumes = len(items) + len(media)
+    FrameStats.gpu_bytes, FrameStats.table_bake_ms = gpu_bytes, bake_ms
     FrameStats.warnings = tuple(missing + warnings)
     FrameStats.missing = tuple(missing)
     FrameStats.bake_progress = min(progress) if progress else None
@@ -251,11 +296,8 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
 
 def is_opaque_mesh(obj):
     """Meshes drawn as solids: not fluid domains (their box holds the simulation) and not
-    meshes whose every material is volume-only."""
-    if volume_source.fluid_modifier(obj) is not None:
-        return False
-    materials = [slot.material for slot in obj.material_slots if slot.material is not None]
-    return not (materials and all(is_volume_only(m) for m in materials))
+    meshes whose every material is volume-only (media: ``blender.media_meshes``)."""
+    return volume_source.fluid_modifier(obj) is None and not media_meshes.is_medium_mesh(obj)
 
 
 def draw_meshes(depsgraph, camera):
@@ -329,5 +371,6 @@ def forget_deleted(live_names):
     """Free GPU and CPU caches of volumes that were deleted."""
     resources.cache.prune(live_names)
     volume_source.forget(live_names)
+    media_meshes.forget(live_names)
     ramp.forget(live_names)
     baker.prune(live_names)

@@ -4,6 +4,7 @@ works: source, transfer function, rendering, isosurfaces, lighting, tables, stat
 
 import bpy
 
+from ..blender.materials import object_volume_material
 from ..blender.ramp import RAMP_NODE, material_ramp_node
 from ..blender.volume_source import fluid_modifier, settings_owner
 
@@ -61,6 +62,24 @@ class PIV_PT_volume(VolumePanel, bpy.types.Panel):
         row.operator("piv.range_read", text="", icon="FILE_REFRESH")
         if not piv.enabled or piv.ramp_tree is None:
             layout.operator("piv.volume_enable", icon="SHADING_RENDERED")
+        elif domain is not None or piv.material_notes or object_volume_material(
+                context.active_object) is not None:
+            draw_material_look(layout.box(), context.active_object, piv)
+
+
+def draw_material_look(box, obj, piv):
+    """Where a simulation's look comes from (its volume material, read by Use Pre-Integrated
+    Display), the button that reads it again, and each input it cannot follow."""
+    material = object_volume_material(obj)
+    row = box.row(align=True)
+    row.label(text=f"Look: {material.name if material else 'Quick Smoke defaults'}",
+              icon="MATERIAL")
+    row.operator("piv.material_read", text="Read Material", icon="FILE_REFRESH")
+    notes = piv.material_notes.splitlines()
+    if notes:
+        box.label(text=f"Not followed ({len(notes)}):", icon="ERROR")
+        for note in notes:
+            box.label(text=note)
 
 
 class PIV_PT_transfer_function(VolumePanel, bpy.types.Panel):
@@ -262,6 +281,7 @@ class PIV_PT_scattering(VolumePanel, bpy.types.Panel):
         row.active = piv.albedo_source == "COLOUR"
         row.prop(piv, "albedo")
         column.prop(piv, "anisotropy")
+        column.prop(piv, "colour_grid")
         column.prop(piv, "world_ambient")
         if piv.mode != "DVR":
             column.label(text="Scattering lights Direct Volume Rendering only", icon="INFO")

@@ -433,3 +433,22 @@ def test_scattering_panel_shows_its_settings_and_the_lights_that_reach(addon):
     assert {"scattering", "albedo_source", "albedo", "anisotropy", "world_ambient"} <= drawn
     assert ("label", "4 scene light(s) reach it (the first 4 by name; 1 left out)") in log
     assert ("label", "Scattering lights this volume (see Scattering)") in log
+
+
+def test_panel_shows_the_look_from_the_material_and_what_it_cannot_follow(addon):
+    """A volume with a volume material of its own: the panel names the material, offers
+    Read Material, and lists each note of ``piv.material_notes`` (one line each)."""
+    obj = _volume()
+    material = bpy.data.materials.new("Smoky")
+    tree = material.node_tree
+    tree.nodes.clear()
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    node = tree.nodes.new("ShaderNodeVolumePrincipled")
+    tree.links.new(node.outputs["Volume"], output.inputs["Volume"])
+    obj.data.materials.append(material)
+    obj.data.piv.material_notes = "Smoky: first thing\nSmoky: second thing"
+    log = draw_all_panels(bpy.context)
+    assert ("operator", "piv.material_read") in log
+    assert ("label", "Look: Smoky") in log and ("label", "Not followed (2):") in log
+    assert ("label", "Smoky: second thing") in log
+    assert ("prop", "colour_grid") in log

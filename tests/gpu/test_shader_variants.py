@@ -222,3 +222,32 @@ def test_scattering_variants_compile(addon, gpu_run):
             _raycast(emission=True, split=True))))
         return count + 1
     assert gpu_run(compile_all) == 3 * 3 * 5 + 1
+
+
+@pytest.mark.gpu
+def test_per_voxel_colour_variants_compile_and_bind_their_texture(addon, gpu_run):
+    """COLOUR_FIELD (a smoke's colour grids): a sampler of its own, off where nothing is
+    tinted (isosurfaces alone), compiled with and without scattering, split, emission, the
+    other classifications and slabs, and in an interleaved pass."""
+    from preintegrated_volumes import gpu_shaders
+    smoke = VolumeVariant("RAYCAST", "PRE_INTEGRATED", "DVR", False, True, True, True, 2,
+                          colour=True)
+    assert "colour" in smoke.textures() and smoke.feature_defines()["COLOUR_FIELD"] == "1"
+    assert not VolumeVariant("RAYCAST", "PRE_INTEGRATED", "ISOSURFACES", colour=True).colour
+    assert VolumeVariant("RAYCAST", "PRE_INTEGRATED").cache_key != \
+        VolumeVariant("RAYCAST", "PRE_INTEGRATED", colour=True).cache_key
+    combos = [smoke,
+              VolumeVariant("RAYCAST", "PRE_INTEGRATED", "MIXED", True, True, colour=True),
+              VolumeVariant("RAYCAST", "POST_CLASSIFIED", "DVR", colour=True),
+              VolumeVariant("RAYCAST", "PRE_CLASSIFIED", "DVR", True, colour=True),
+              VolumeVariant("VIEW_SLABS", "PRE_INTEGRATED", "DVR", False, False, False, True, 1,
+                            colour=True)]
+    pair = variants.InterleavedVariant((smoke, VolumeVariant("RAYCAST", "PRE_INTEGRATED")))
+    assert "colour_volume_s0" in {b.sampler.name for b in pair.samplers()}
+
+    def compile_all():
+        for variant in combos:
+            gpu_shaders.volume_shader(variant)
+        gpu_shaders.interleaved_shader(pair)
+        return True
+    assert gpu_run(compile_all)
