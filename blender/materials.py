@@ -193,12 +193,6 @@ def read_volume_shader(material):
     return VolumeShader(**{**shader.__dict__, "notes": tuple(dict.fromkeys(notes))})
 
 
-def shader_digest(material):
-    """What a material's volume shader reads, as a hashable value (for caches)."""
-    shader = read_volume_shader(material)
-    return None if shader is None else tuple(sorted(shader.__dict__.items()))
-
-
 # ------------------------------------------------------------------------------------------
 # the matching material (Create Matching Material)
 

@@ -33,7 +33,7 @@ extinction is exactly ``d`` and the albedo exactly ``C``: Quick Smoke's material
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -158,9 +158,6 @@ class VolumeShader:
             blackbody.blackbody_tint, blackbody.temperature, notes=tuple(notes),
             absorption_colour=(self if sum(self.absorption) >= sum(other.absorption)
                                else other).absorption_colour, **attributes)
-
-    def with_notes(self, *notes):
-        return replace(self, notes=self.notes + tuple(notes))
 
     # -- what it is -------------------------------------------------------------------
 

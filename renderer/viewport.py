@@ -9,7 +9,7 @@ import gpu
 from ..core.camera import Camera
 from ..core.table_cache import baker
 from .. import gpu_shaders
-from ..blender import ramp, tables, volume_source
+from ..blender import media_meshes, ramp, tables, volume_source
 from . import resources, scene_draw
 
 _draw_handle = None
@@ -128,5 +128,6 @@ def unregister():
     baker.forget()
     resources.cache.clear()
     volume_source.forget()
+    media_meshes.forget()
     ramp.forget()
     gpu_shaders.clear_cache()

@@ -74,8 +74,7 @@ def _beside_cycles(name, **bounds):
 
 def test_cycles_noise_floor(addon, tmp_path):
     """What 64 samples leave: two Cycles seeds of the lit smoke differ by a relative RMSE
-    of about 0.035 (measured 0.036); the bounds below are this noise plus the model's own
-    error."""
+    of 0.044 (bound 0.06); the bounds below are this noise plus the model's own error."""
     _open("smoke_colour", tmp_path)
     scene = bpy.context.scene
     a = co.render_cycles(scene, SIZE, samples=SAMPLES, seed=0)
@@ -90,7 +89,7 @@ def test_coloured_smoke_renders_its_colour_grids_as_cycles(addon, tmp_path):
     domain's Color Attribute to 'color'. Use Pre-Integrated Display reads the material: the
     colour grids become the smoke's per-voxel colour (Cycles' reading: RGB premultiplied by
     density, divided after interpolation). Beside Cycles: the simulation bounds and relative
-    RMSE ≤ 0.10 (measured 0.07, of which Cycles' noise ≈ 0.04); the smoke is red, as
+    RMSE ≤ 0.10 (measured 0.075, of which Cycles' noise ≈ 0.044); the smoke is red, as
     Cycles' is (red over green ≥ 3 in both), where the grey default would be 1."""
     domain = _open("smoke_colour", tmp_path)
     _principled(domain).inputs["Color Attribute"].default_value = "color"
@@ -102,7 +101,7 @@ def test_coloured_smoke_renders_its_colour_grids_as_cycles(addon, tmp_path):
     for image in (ours, cycles):
         assert image[..., 0].sum() > 3.0 * image[..., 1].sum()
     # the GPU's per-segment colour against the CPU reference's per-sample one (colour grids
-    # in core.reference_media): RMSE ≤ 2e-3 (measured 5e-4)
+    # in core.reference_media): RMSE ≤ 2e-3 (measured 1.2e-3)
     from preintegrated_volumes.core import metrics
     from preintegrated_volumes.renderer.engine import LastRender
     reference = rh.reference(domain, LastRender.camera)
@@ -115,8 +114,8 @@ def test_changed_density_colour_and_blackbody_follow_the_material(addon, tmp_pat
     """The artist's fire: Density 10 (thicker smoke), Color (0.3, 0.5, 0.8) (a blue-grey
     scattering albedo), Blackbody Intensity 2.5 and Tint (1, 0.8, 0.6). The look follows
     each: extinction 10 × the density range, albedo the Color, the flame's emission strength
-    2.5 with the tinted ramp. Beside Cycles: the simulation bounds and relative RMSE ≤ 0.12
-    (measured 0.08). Re-reading after another edit (Density 3) follows it too."""
+    2.5 with the tinted ramp. Beside Cycles: the simulation bounds and relative RMSE ≤ 0.08
+    (measured 0.054). Re-reading after another edit (Density 3) follows it too (0.039)."""
     domain = _open("fire", tmp_path)
     node = _principled(domain)
     node.inputs["Density"].default_value = 10.0
@@ -128,11 +127,11 @@ def test_changed_density_colour_and_blackbody_follow_the_material(addon, tmp_pat
     assert piv.extinction == pytest.approx(10.0 * (piv.value_max - piv.value_min))
     assert tuple(piv.albedo) == pytest.approx((0.3, 0.5, 0.8))
     assert piv.emission_grid == "flame" and piv.emission_strength == pytest.approx(2.5)
-    _beside_cycles("changed_fire", relative_rmse=0.12)
+    _beside_cycles("changed_fire", relative_rmse=0.08)
     node.inputs["Density"].default_value = 3.0
     assert bpy.ops.piv.material_read() == {"FINISHED"}
     assert piv.extinction == pytest.approx(3.0 * (piv.value_max - piv.value_min))
-    _beside_cycles("changed_fire_reread", relative_rmse=0.12)
+    _beside_cycles("changed_fire_reread", relative_rmse=0.08)
 
 
 def test_what_the_material_cannot_follow_is_named(addon, tmp_path):
@@ -174,7 +173,8 @@ def test_imported_fire_frame_gets_the_domains_look(addon, tmp_path):
     domain: the same grid, range, extinction, scattering, emission field and ramp (one look
     function). Placed on the domain, it renders like the domain (RMSE ≤ 2e-3 between the
     two extension renders) and like Cycles' domain (the simulation bounds, relative RMSE
-    ≤ 0.10, measured 0.06); before, it was grey smoke with no glow."""
+    ≤ 0.07, measured 0.038; opacity 0.937 of Cycles': its fringe past the outer voxel
+    centres, design.md §8); before, it was grey smoke with no glow."""
     domain = _open("fire", tmp_path)
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
     frame = tmp_path / "fire" / "cache" / "data" / "fluid_data_0008.vdb"
@@ -201,7 +201,7 @@ def test_imported_fire_frame_gets_the_domains_look(addon, tmp_path):
     from preintegrated_volumes.core import metrics
     assert metrics.rmse(as_import, as_domain) < 2e-3
     ours.enabled, theirs.enabled = False, True
-    _beside_cycles("imported_fire", relative_rmse=0.10)
+    _beside_cycles("imported_fire", relative_rmse=0.07)
 
 
 def _fog_box(location, size, density, colour=(0.8, 0.8, 0.9)):
@@ -225,24 +225,25 @@ def test_a_fog_box_beside_a_domain_is_the_medium_cycles_renders(addon, tmp_path)
     """A fog box (Principled Volume, Density 1.5) overlapping the smoke, lit by the sun:
     PIV_RENDER draws it as the medium it is, interleaved with the domain (one depth order,
     optical depths added) and lit and shadowed like it. Beside Cycles: the simulation
-    bounds and relative RMSE ≤ 0.10 (measured 0.05); before, the fog was missing (opacity
-    ratio 0.3). The same box alone matches too."""
+    bounds and relative RMSE ≤ 0.07 (measured 0.038); the same box alone ≤ 0.08 (0.052).
+    Before, a mesh with a volume material was not drawn at all."""
     domain = _open("smoke_colour", tmp_path)
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
     fog, _node = _fog_box((0.35, 0.0, 0.45), 0.7, 1.5)
     bpy.context.view_layer.update()
-    _ours, _cycles, _figures = _beside_cycles("fog_box_and_domain", relative_rmse=0.10)
+    _ours, _cycles, _figures = _beside_cycles("fog_box_and_domain", relative_rmse=0.07)
     from preintegrated_volumes.renderer.scene_draw import FrameStats
     assert FrameStats.volumes == 2 and not FrameStats.whole_object
     domain.data.piv.enabled = False
     domain.hide_render = True
-    _beside_cycles("fog_box_alone", relative_rmse=0.10)
+    _beside_cycles("fog_box_alone", relative_rmse=0.08)
 
 
 def test_a_fog_shape_and_a_textured_fog_are_reported(addon, tmp_path):
-    """A sphere with a volume material is drawn from its occupancy (within the bounds of
-    Cycles, which fills the closed mesh); a Density driven by a texture is drawn with the
-    socket's value and named in the render's warnings."""
+    """A scaled sphere with a volume material is drawn from its occupancy, beside Cycles
+    (which fills the closed mesh) within the simulation bounds and relative RMSE ≤ 0.06
+    (measured 0.026; before: not drawn, opacity 0); a Density driven by a texture is drawn
+    with the socket's value and named in the render's warnings."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
@@ -260,7 +261,7 @@ def test_a_fog_shape_and_a_textured_fog_are_reported(addon, tmp_path):
     sphere = bpy.context.active_object
     sphere.scale = (1.2, 0.8, 1.0)
     sphere.data.materials.append(material)
-    _beside_cycles("fog_sphere", relative_rmse=0.10)
+    _beside_cycles("fog_sphere", relative_rmse=0.06)
     from preintegrated_volumes.renderer.scene_draw import FrameStats
     assert any("occupancy" in w for w in FrameStats.warnings), FrameStats.warnings
     node = material.node_tree.nodes["Principled Volume"]
@@ -302,3 +303,37 @@ def test_create_matching_material_keeps_the_domains_own_material(addon, tmp_path
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.piv.material_create() == {"FINISHED"}
     assert obj.data.materials[0] == mine and len(obj.data.materials) == 2
+
+
+def test_the_look_and_the_fog_travel_with_the_file_to_a_farm(addon, tmp_path, built_extension):
+    """The artist's coloured smoke (Color Attribute 'color', read into the look) and a fog
+    box beside it, saved; the project copied to a farm where a fresh process with the
+    installed extension and a fresh user folder renders frame 8 to a float EXR: the artist's
+    own render, to 1e-4 (the look, the colour grids and the fog are in the file)."""
+    from extension_tools import run_blender_python
+    from test_farm import _fresh_user, _png, _render_script
+    domain = _open("smoke_colour", tmp_path)
+    _principled(domain).inputs["Color Attribute"].default_value = "color"
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    _fog_box((0.35, 0.0, 0.45), 0.7, 1.5)
+    scene = bpy.context.scene
+    rh.png_output(scene, 48, "//frames/frame_####")
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_depth = "OPEN_EXR", "32"
+    scene.frame_start = scene.frame_end = 8
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "smoke_colour" / "scene.blend"))
+    ours = co.render_piv(scene, 48)
+    assert ours[..., 0].sum() > 1.2 * ours[..., 1].sum() and ours[..., 3].max() > 0.5
+    farm = tmp_path / "farm" / "shot"
+    shutil.copytree(tmp_path / "smoke_colour", farm)
+    shutil.rmtree(tmp_path / "smoke_colour")
+    script = _render_script(farm / "scene.blend", (8, 8)).replace(
+        'table = bpy.data.images["PIV Table fluid_data"]\n', "").replace(
+        'print("TABLE", float(np.array(table.pixels[:]).sum()))\n', "")
+    # A process that evaluated a fluid domain crashes at interpreter exit in this bpy
+    # wheel (its broken Mantaflow bindings' teardown, after the frame is written): leave
+    # without the teardown once the render is done.
+    script += "import os; os._exit(0)\n"
+    run_blender_python(script, _fresh_user(tmp_path, "worker", built_extension))
+    theirs = _png(farm / "frames" / "frame_0008.exr")
+    np.testing.assert_allclose(theirs, ours, atol=1e-4)
