@@ -128,10 +128,11 @@ def apply_shader_look(owner, files, grid_name, value_range, shader=None, materia
             notes.append(f"Color Attribute {colour!r}: only a fluid domain's 'color' (its "
                          "colour grids) is drawn")
 
-    # Emission: Emission Strength is even over the volume's bounds in Cycles.
-    if shader.emits:
-        notes.append("Emission Strength: Cycles emits it evenly wherever the volume's grids "
-                     "are active; not drawn")
+    # Emission Strength: Cycles emits it evenly through a domain's box, which final renders
+    # draw as a medium of its own (blender.media_meshes.domain_glows).
+    if shader.emits and domain is None:
+        notes.append("Emission Strength: Cycles emits it evenly through the volume's bounds; "
+                     "not drawn for a Volume object")
     # A domain's attributes are derived from its cache, and so are those of Quick Fire's
     # material when a cache comes without one; a Volume's own material names its grids.
     derived = domain is not None or not from_material

@@ -20,6 +20,13 @@ the scene's lights, shadowed and shadowing like them:
 
 What the medium cannot follow (a textured density, a coloured extinction, several
 materials) is noted; the render report names it.
+
+A fluid domain's material with Emission Strength: Cycles emits Strength × Emission Color
+evenly through the box of the frame's grid (its texture of the cache covers the active
+voxels' box and half a voxel beyond: measured, the glow is that box, not the smoke nor
+the domain), which is a
+medium of the same kind: a pure emitter over that box (:func:`domain_glows`), interleaved
+with the smoke that absorbs it.
 """
 
 from dataclasses import dataclass
@@ -32,13 +39,16 @@ from ..core.transfer import TransferFunction
 from ..core.volume_material import extension_look
 from ..core.volume_settings import VolumeSettings
 from . import materials
-from .volume_source import VolumeData, fluid_modifier
+from .volume_source import VolumeData, fluid_modifier, load_object_data
 
 OCCUPANCY_EDGE = 32          # voxels along the longest side of a non-box mesh's field
 # Voxels per axis of a box's (constant) field: only its light-transmittance volumes and the
 # ray caster's segments depend on it, so thin layers get as many as thick ones.
 BOX_EDGE = 32
 BOX_TOLERANCE = 1e-6         # relative to the box's size: vertices on its corners
+
+# Resources of a domain's glow are kept under its mesh's name with this suffix.
+GLOW_SUFFIX = "#glow"
 
 _cache = {}
 
@@ -49,6 +59,22 @@ def is_medium_mesh(obj):
         return False
     found = [slot.material for slot in obj.material_slots if slot.material is not None]
     return bool(found) and all(materials.is_volume_only(m) for m in found)
+
+
+def domain_glows(obj):
+    """A fluid domain drawn by the extension whose volume material has Emission Strength
+    (and a Density, without which Cycles draws no volume at all)."""
+    if obj is None or fluid_modifier(obj) is None or not obj.data.piv.enabled:
+        return False
+    material = materials.object_volume_material(obj)
+    shader = materials.read_volume_shader(material) if material is not None else None
+    return shader is not None and shader.emits and max(shader.extinction) > 0.0
+
+
+def drawn_as_medium(obj):
+    """Whether final renders draw ``obj`` (original) as a medium: a fog mesh, or a domain's
+    even glow."""
+    return is_medium_mesh(obj) or domain_glows(obj)
 
 
 @dataclass
@@ -146,6 +172,8 @@ def medium_of(obj, depsgraph=None, scene=None):
     it has nothing to draw (the reason as its only note: ``(None, note)``). ``scene``: the
     frame's lights (``blender.lights.read_scene``)."""
     original = getattr(obj, "original", obj)
+    if fluid_modifier(original) is not None:
+        return _domain_glow(original, depsgraph)
     found = [slot.material for slot in original.material_slots if slot.material is not None]
     shader = materials.read_volume_shader(found[0]) if found else None
     if shader is None:
@@ -193,6 +221,30 @@ def medium_of(obj, depsgraph=None, scene=None):
             colour_model="associated")
     return MeshMedium(original.data.name_full, original.name, data, settings, tf, emission_tf,
                       tuple(dict.fromkeys(notes))), None
+
+
+def _domain_glow(domain, depsgraph=None):
+    """The even glow of a domain's Emission Strength over the box of this frame's grid (what
+    Cycles fills: its texture of the cache covers the active voxels' box and half a voxel
+    beyond, measured against Cycles)."""
+    material = materials.object_volume_material(domain)
+    shader = materials.read_volume_shader(material)
+    smoke = load_object_data(domain, depsgraph)
+    if smoke is None:
+        return None, None                     # nothing due this frame
+    # Cycles' box of the texture reaches half a voxel past the outer voxels (measured)
+    voxel = np.asarray(smoke.voxel_size)
+    size = np.asarray(smoke.box_size) + voxel
+    field = np.ones((2, 2, 2), dtype=np.float32)     # constant: nothing to resolve
+    data = VolumeData(field, tuple(size / 2), tuple(np.asarray(smoke.box_min) - 0.5 * voxel),
+                      tuple(size), smoke.key + ("glow",), grid_matrix=smoke.grid_matrix,
+                      emission=field)
+    tf = TransferFunction.from_ramp([0.0, 1.0], [(0.0, 0.0, 0.0, 0.0)] * 2, extinction=0.0)
+    emission_tf = TransferFunction.from_ramp(
+        [0.0, 1.0], [(*shader.emission, 0.0)] * 2, extinction=1.0, colour_model="associated")
+    return MeshMedium(domain.data.name_full + GLOW_SUFFIX,
+                      f"{domain.name} (Emission Strength)", data,
+                      VolumeSettings(emission=True), tf, emission_tf, ()), None
 
 
 def forget(live_names=None):

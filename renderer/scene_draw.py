@@ -115,11 +115,11 @@ def _prepared(name, owner, data, settings, tf, emission_tf, camera, world, inter
 
 
 def visible_media(depsgraph, viewport_view_layer=None):
-    """(evaluated object, world matrix) of each mesh drawn as a medium (a fog box:
-    ``blender.media_meshes``)."""
+    """(evaluated object, world matrix) of each mesh drawn as a medium (a fog box, a domain's
+    even glow: ``blender.media_meshes``)."""
     for instance in depsgraph.object_instances:
         obj = instance.object
-        if obj.type != "MESH" or not media_meshes.is_medium_mesh(obj.original):
+        if obj.type != "MESH" or not media_meshes.drawn_as_medium(obj.original):
             continue
         if viewport_view_layer is not None and not obj.original.visible_get(
                 view_layer=viewport_view_layer):
@@ -133,14 +133,15 @@ def _prepare_medium(obj, world, camera, depsgraph, interactive, warnings, scene)
     try:
         medium, reason = media_meshes.medium_of(obj, depsgraph, scene)
         if medium is None:
-            warnings.append(reason)
+            if reason:
+                warnings.append(reason)
             return None
         warnings.extend(medium.notes)
         return _prepared(medium.name, medium.owner, medium.data, medium.settings, medium.tf,
                          medium.emission_tf, camera, world, interactive, warnings)
-    except (ValueError, resources.TextureAllocationError) as error:
-        warnings.append(f"{obj.name}: its volume material is not drawn ({error})")
-        return None
+    except (ValueError, resources.TextureAllocationError) as error:   # MissingVolumeData too:
+        warnings.append(f"{obj.name}: its volume material is not drawn ({error})")  # the
+        return None                                     # domain itself reports missing data
 
 
 @dataclass

@@ -135,8 +135,9 @@ def test_changed_density_colour_and_blackbody_follow_the_material(addon, tmp_pat
 
 
 def test_what_the_material_cannot_follow_is_named(addon, tmp_path):
-    """A texture plugged into Density, a coloured Absorption Color and Emission Strength:
-    each is named in ``piv.material_notes`` (the panel lists them); the rest is still read."""
+    """A texture plugged into Density and a coloured Absorption Color: each is named in
+    ``piv.material_notes`` (the panel lists them); the rest is still read (Emission
+    Strength on a domain is followed: ``test_emission_strength_glows_through_the_domain``)."""
     domain = _open("smoke_colour", tmp_path)
     material = domain.material_slots[0].material
     node = _principled(domain)
@@ -148,10 +149,31 @@ def test_what_the_material_cannot_follow_is_named(addon, tmp_path):
     notes = domain.data.piv.material_notes.splitlines()
     assert any("Density is driven by 'Noise Texture'" in n for n in notes), notes
     assert any("per channel" in n for n in notes), notes
-    assert any("Emission Strength" in n for n in notes), notes
+    assert not any("Emission Strength" in n for n in notes), notes
     assert domain.data.piv.extinction == pytest.approx(
         5.0 * (1.0 / 3.0) * (0.5 + 2 * (0.5 + 0.5 * (1.0 - np.sqrt(0.2))))
         * domain.data.piv.value_max, rel=1e-5)
+
+
+def test_emission_strength_glows_through_the_domain(addon, tmp_path):
+    """Emission Strength 0.6 × Emission Color (0.2, 1, 0.3) on the smoke's material: Cycles
+    emits it evenly through the box of the frame's grid (the active voxels' box and half a
+    voxel beyond; not only where the smoke is, nor the whole domain), absorbed by the smoke
+    in front. Final renders draw that glow as a pure-emitter medium over that box,
+    interleaved with the smoke. Beside Cycles: the simulation bounds and relative RMSE
+    ≤ 0.06 (measured 0.028; over the whole domain's box it was 0.28, over the grid's box
+    without the half voxel 0.081)."""
+    domain = _open("smoke_colour", tmp_path)
+    node = _principled(domain)
+    node.inputs["Emission Strength"].default_value = 0.6
+    node.inputs["Emission Color"].default_value = (0.2, 1.0, 0.3, 1.0)
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    assert domain.data.piv.material_notes == ""
+    rh.place_camera((0.0, -8.0, 0.3), target=(0.0, 0.0, 0.3), ortho_scale=2.8)
+    ours, _cycles, _figures = _beside_cycles("emission_strength", relative_rmse=0.06)
+    from preintegrated_volumes.renderer.scene_draw import FrameStats
+    assert FrameStats.volumes == 2 and not FrameStats.whole_object
+    assert ours[..., 1].max() > 1.0     # the glow through the box's depth (2.6 units × 0.6)
 
 
 def _align_with_domain(obj, domain, path):
