@@ -291,8 +291,10 @@ def test_fluid_domain_draws_its_cache(addon, tmp_path):
 
 
 def test_volume_only_material_mesh_is_not_an_opaque_box(addon):
-    """A fog box with a Principled Volume material does not hide what is behind it; a mesh
-    with a surface material still does."""
+    """A fog box with a Principled Volume material does not hide what is behind it: it is
+    drawn as the medium it is (the node's defaults: Density 1, Color 0.5, so extinction 1
+    per unit; 3 units deep, opacity 1 − e⁻³ to 1e-4 where nothing else is, more over the
+    volume inside it); a mesh with a surface material still is an opaque solid."""
     obj = rh.add_volume(np.full((4, 4, 4), 0.5, np.float32), ramp=rh.linear_ramp())
     rh.place_camera((0.0, 0.0, 5.0), ortho_scale=4.0)
     alone = rh.render(16, 16)[0]
@@ -308,7 +310,11 @@ def test_volume_only_material_mesh_is_not_an_opaque_box(addon):
     volume = tree.nodes.new("ShaderNodeVolumePrincipled")
     tree.links.new(volume.outputs["Volume"], output.inputs["Volume"])
     fog.data.materials.append(material)
-    np.testing.assert_allclose(rh.render(16, 16)[0], alone, atol=1e-6)
+    foggy = rh.render(16, 16)[0]
+    # pixel (2, 2): world (-1.25, -1.25), inside the fog's 3-unit box, outside the volume's
+    assert alone[2, 2, 3] == 0.0
+    assert foggy[2, 2, 3] == pytest.approx(-np.expm1(-3.0), abs=1e-4)
+    assert alone[8, 8, 3] < foggy[8, 8, 3] < 1.0 - 1e-3
     fog.data.materials[0] = bpy.data.materials.new("Solid")
     assert rh.render(16, 16)[0][8, 8, 3] == pytest.approx(1.0)
     del obj
