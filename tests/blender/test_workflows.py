@@ -291,8 +291,10 @@ def test_fluid_domain_draws_its_cache(addon, tmp_path):
 
 
 def test_volume_only_material_mesh_is_not_an_opaque_box(addon):
-    """A fog box with a Principled Volume material does not hide what is behind it; a mesh
-    with a surface material still does."""
+    """A fog box with a Principled Volume material does not hide what is behind it: it is
+    drawn as the medium it is (the node's defaults: Density 1, Color 0.5, so extinction 1
+    per unit; 3 units deep, opacity 1 − e⁻³ to 1e-4 where nothing else is, more over the
+    volume inside it); a mesh with a surface material still is an opaque solid."""
     obj = rh.add_volume(np.full((4, 4, 4), 0.5, np.float32), ramp=rh.linear_ramp())
     rh.place_camera((0.0, 0.0, 5.0), ortho_scale=4.0)
     alone = rh.render(16, 16)[0]
@@ -308,7 +310,11 @@ def test_volume_only_material_mesh_is_not_an_opaque_box(addon):
     volume = tree.nodes.new("ShaderNodeVolumePrincipled")
     tree.links.new(volume.outputs["Volume"], output.inputs["Volume"])
     fog.data.materials.append(material)
-    np.testing.assert_allclose(rh.render(16, 16)[0], alone, atol=1e-6)
+    foggy = rh.render(16, 16)[0]
+    # pixel (2, 2): world (-1.25, -1.25), inside the fog's 3-unit box, outside the volume's
+    assert alone[2, 2, 3] == 0.0
+    assert foggy[2, 2, 3] == pytest.approx(-np.expm1(-3.0), abs=1e-4)
+    assert alone[8, 8, 3] < foggy[8, 8, 3] < 1.0 - 1e-3
     fog.data.materials[0] = bpy.data.materials.new("Solid")
     assert rh.render(16, 16)[0][8, 8, 3] == pytest.approx(1.0)
     del obj
@@ -484,13 +490,15 @@ def test_a_fluid_domain_gets_principled_volumes_smoke(addon, tmp_path):
     smoke is brighter where the sun reaches it than the unlit one, and matches the shadow-ray
     reference to RMSE 5e-3, measured 8.7e-4)."""
     from preintegrated_volumes.core import metrics
-    from preintegrated_volumes.operators.volume_ops import PRINCIPLED_DENSITY
+    from preintegrated_volumes.blender.look import QUICK_SMOKE
     shutil.copytree(CACHE, tmp_path / "cache")
     domain = _fluid_domain(tmp_path / "cache")
     bpy.context.view_layer.objects.active = domain
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
     piv = domain.data.piv
-    assert piv.extinction == pytest.approx(PRINCIPLED_DENSITY * (piv.value_max - piv.value_min))
+    density = QUICK_SMOKE.extinction[0]     # Quick Smoke's material: Density 5
+    assert density == pytest.approx(5.0)
+    assert piv.extinction == pytest.approx(density * (piv.value_max - piv.value_min))
     assert piv.scattering and piv.albedo_source == "COLOUR"
     assert tuple(piv.albedo) == pytest.approx((0.5, 0.5, 0.5))
     piv.emission_grid = ""                 # the smoke alone
