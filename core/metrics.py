@@ -17,6 +17,8 @@ renderer outputs, row order irrelevant as long as both agree).
   alpha-centroid distance in pixels, total-opacity ratio and RMSE of the premultiplied RGB
   relative to the reference's peak. These are shape and placement measures, robust to a
   renderer's noise, for scenes whose pixels cannot agree exactly (a different model).
+- ``loop_seam``: how well a sequence of frames loops: the RMS difference of its seam (last
+  frame to first) beside the median RMS difference of its neighbouring frames.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import warnings
 import numpy as np
 
 __all__ = ["rmse", "max_abs", "ciede2000", "ciede2000_stats", "composite_rgb",
-           "coverage_overlap", "alpha_centroid", "like_figures"]
+           "coverage_overlap", "alpha_centroid", "like_figures", "loop_seam"]
 
 
 def composite_rgb(image, background=None) -> np.ndarray:
@@ -152,3 +154,18 @@ def like_figures(image, reference, threshold=0.05) -> dict:
         "opacity_ratio": float(image[..., 3].sum() / ref_alpha) if ref_alpha > 0 else float("nan"),
         "relative_rmse": rmse(image, reference) / peak if peak > 0 else float("nan"),
     }
+
+
+def loop_seam(frames):
+    """(seam, median step) of a sequence played in a loop: the RMS difference between the
+    last frame and the first, and the median of the RMS differences between neighbouring
+    frames (any arrays of one shape: grids or images). A seamless loop's seam is no larger
+    than a typical step."""
+    frames = [np.asarray(f, dtype=np.float64) for f in frames]
+    if len(frames) < 3:
+        raise ValueError(f"a loop needs at least 3 frames, got {len(frames)}")
+
+    def step(a, b):
+        return float(np.sqrt(np.mean((a - b) ** 2)))
+    steps = [step(a, b) for a, b in zip(frames, frames[1:])]
+    return step(frames[-1], frames[0]), float(np.median(steps))

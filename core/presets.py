@@ -19,11 +19,15 @@ A preset file is one JSON object (``SCHEMA_VERSION`` 1)::
                 "sampling_rate": 1.0},
      "isosurfaces": [{"value": 0.5, "colour": [r, g, b], "opacity": 0.5}],   (optional)
      "generator": {"name": "fireball", "parameters": {...}, "seed": 0,
-                   "resolution": "low" | "medium" | "high"}}                  (optional)
+                   "resolution": "low" | "medium" | "high",
+                   "loop": 2.0}}                                              (optional)
 
 Ramp colours are scene-linear Rec.709. ``extinction.optical_depth`` is scale-independent:
 the optical depth across the object's largest extent at ramp alpha 1 (so the effect looks
-the same at any size); ``per_unit`` is per Blender unit. Only what a look needs is given:
+the same at any size); ``per_unit`` is per Blender unit. ``generator.loop`` (seconds, within
+``core.effects.LOOP_RANGE``; absent or null: no loop) makes the effect periodic in time with
+that period, so its frames repeat seamlessly; one-shot generators (``effects.ONE_SHOT``: an
+explosion) cannot loop. Only what a look needs is given:
 no emission block, no emission; no scattering block, the ramp's colour is emitted.
 
 ``validate`` refuses anything else with the file and the key in the message (an unknown or
@@ -40,7 +44,7 @@ import math
 import re
 from pathlib import Path
 
-from .effects import RESOLUTIONS, check_parameters
+from .effects import RESOLUTIONS, check_loop, check_parameters
 
 __all__ = ["CATEGORIES", "PresetError", "SCHEMA_VERSION", "load_preset", "migrate",
            "scan_library", "to_json", "validate"]
@@ -267,12 +271,14 @@ def validate(data, source="preset"):
             "opacity": _number(source, f"{where}.opacity", surface["opacity"], 0.0, 1.0)})
     generator = data.get("generator")
     if generator is not None:
-        _keys(source, "generator", generator, ("name",), ("parameters", "seed", "resolution"))
+        _keys(source, "generator", generator, ("name",),
+              ("parameters", "seed", "resolution", "loop"))
         parameters = generator.get("parameters", {})
         if not isinstance(parameters, dict):
             _fail(source, "generator.parameters", "must be an object")
         try:
             check_parameters(generator["name"], parameters)
+            check_loop(generator["name"], generator.get("loop"))
         except ValueError as error:
             raise PresetError(f"{source}: {error}") from None
         preset["generator"] = {
@@ -280,7 +286,8 @@ def validate(data, source="preset"):
             "seed": _number(source, "generator.seed", generator.get("seed", 0), 0, 2 ** 31,
                             integer=True),
             "resolution": _choice(source, "generator.resolution",
-                                  generator.get("resolution", "medium"), tuple(RESOLUTIONS))}
+                                  generator.get("resolution", "medium"), tuple(RESOLUTIONS)),
+            "loop": None if generator.get("loop") is None else float(generator["loop"])}
     else:
         preset["generator"] = None
     return preset

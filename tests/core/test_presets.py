@@ -66,6 +66,14 @@ def _valid():
     (lambda d: d["look"]["emission"]["blackbody"].__setitem__("kelvin", [3000, 1000]),
      "look.emission.blackbody.kelvin", "increase"),
     (lambda d: d.__setitem__("category", "Explosions"), "category", "not one of"),
+    (lambda d: d["generator"].__setitem__("loop", 0.0), "generator.loop",
+     "not a loop period in seconds"),
+    (lambda d: d["generator"].__setitem__("loop", "2s"), "generator.loop",
+     "not a loop period in seconds"),
+    (lambda d: d["generator"].__setitem__("lop", 2.0), "generator.lop",
+     "unknown key (did you mean 'loop'?)"),
+    (lambda d: d["generator"].update(name="fireball", parameters={}, loop=2.0),
+     "generator.loop", "plays once over its duration and cannot loop"),
     (lambda d: d.__setitem__("schema_version", 99), "schema_version", "newer"),
     (lambda d: d.__setitem__("schema_version", "1"), "schema_version", "not a schema"),
 ])
@@ -112,6 +120,10 @@ def test_a_validated_preset_round_trips_through_json():
     preset = presets.validate(_valid(), "campfire")
     again = presets.validate(json.loads(presets.to_json(preset)), "round trip")
     assert again == preset
+    assert preset["generator"]["loop"] == 2.0
+    once = _valid()
+    del once["generator"]["loop"]
+    assert presets.validate(once, "no loop")["generator"]["loop"] is None
 
 
 def test_generators_are_deterministic_bounded_and_move_with_time():
@@ -135,14 +147,19 @@ def test_generators_are_deterministic_bounded_and_move_with_time():
 
 
 def test_every_factory_preset_has_a_current_small_thumbnail():
-    """`make thumbnails` renders each preset beside its file and records the preset file it
-    showed: a preset edited since has a stale thumbnail (rerun `make thumbnails`)."""
+    """`make thumbnails` renders each preset beside its file and records the preset file and
+    the generators' source it showed: a preset or a generator edited since has a stale
+    thumbnail and contact sheet (rerun `make thumbnails`)."""
     import hashlib
     record = json.loads((FACTORY / "_thumbnails.json").read_text())
+    generators = FACTORY.parent / "core" / "effects.py"
+    assert record.get("generators") == hashlib.sha256(generators.read_bytes()).hexdigest(), \
+        "core/effects.py changed since the thumbnails: run `make thumbnails`"
     for pid, (_preset, path, _index) in _factory().items():
         thumbnail = path.with_suffix(".png")
         assert thumbnail.exists(), f"{thumbnail} missing: run `make thumbnails`"
         assert thumbnail.stat().st_size < 32 * 1024, f"{thumbnail} is not small"
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
-        assert record.get(pid) == digest, f"{thumbnail} is stale: run `make thumbnails`"
+        assert record["presets"].get(pid) == digest, \
+            f"{thumbnail} is stale: run `make thumbnails`"
     assert (FACTORY.parent / "docs" / "effects_contact_sheet.png").exists()
