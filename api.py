@@ -146,20 +146,25 @@ def apply_preset(obj, preset_id, overrides=None):
     return owner
 
 
-def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None):
+def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None,
+               frame_start=None):
     """A new Volume object playing preset ``preset_id``'s procedural effect: its generator's
     grids (``resolution``: "low" | "medium" | "high" or voxels per edge; ``seed``; at
-    ``frame``, default the current one, time = frame / fps) written as a VDB next to the
-    .blend (``cache_directory``), in a 2-unit box at the 3D cursor, with the preset's look.
-    ``bake_effect`` writes it over a frame range so it plays on the timeline. No UI context
-    needed: ``blender --background --python`` scripts use it."""
+    ``frame``, default the current one) written as a VDB next to the .blend
+    (``cache_directory``), in a 2-unit box at the 3D cursor, with the preset's look and a
+    matching material, so Cycles and EEVEE render it too. The effect's time is 0 at
+    ``frame_start`` (default the scene's first frame): a one-shot (an explosion) starts
+    there, a looping preset repeats every loop from there. ``bake_effect`` writes it over its
+    frames so it plays on the timeline. No UI context needed: ``blender --background
+    --python`` scripts use it."""
     import json
     from .blender import presets
     preset, _path, _source = presets.find(PACKAGE, preset_id)
-    spec = presets.effect_spec(preset, resolution, seed)
     scene = bpy.context.scene
+    spec = presets.effect_spec(preset, resolution, seed,
+                               scene.frame_start if frame_start is None else frame_start)
     frame = scene.frame_current if frame is None else frame
-    grids = presets.effect_grids(spec, presets.frame_time(scene, frame))
+    grids = presets.effect_frame(spec, scene, frame)
     name = name or preset["name"]
     path = presets.write_effect_file(os.path.join(cache_directory(), _file_name(name)),
                                      grids, 2.0 / spec["voxels"])
@@ -176,29 +181,50 @@ def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None):
     presets.apply(volume, obj, preset)
     if volume.piv.emission_grid:              # generated grids are already 0 … 1
         volume.piv.emission_value_min, volume.piv.emission_value_max = 0.0, 1.0
+    _give_matching_material(obj, volume)
     return obj
 
 
+def _give_matching_material(obj, volume):
+    """The Cycles/EEVEE material of the volume's look, sharing its ramp (what Create
+    Matching Material makes)."""
+    from .operators.volume_ops import build_matching_material
+    material = build_matching_material(volume)
+    obj.data.materials.append(material)
+    volume.piv.ramp_source, volume.piv.ramp_material = "MATERIAL", material
+
+
 def bake_effect(obj, frame_start=None, frame_end=None):
-    """Write the effect volume ``obj`` (made by ``add_effect``) for every frame of the range
-    (default: the scene's) as a VDB sequence next to the .blend, and make it play that
-    sequence, looping: F12 animation and ``blender -b file.blend -a`` render the motion.
-    Returns the first file's path."""
+    """Write the effect volume ``obj`` (made by ``add_effect``) for every frame of a range as
+    a VDB sequence next to the .blend, and make it play that sequence: F12 animation and
+    ``blender -b file.blend -a`` render the motion. The default range is the effect's own:
+    one loop of a looping effect (the sequence then repeats seamlessly: the frame after the
+    last is the first), a one-shot's whole life (nothing shows outside it), or the scene's
+    range for an effect that goes on. A loop baked over another range is fitted to it
+    (``presets.fit_loop``). Returns the first file's path."""
+    import json
     from .blender import presets
     owner = _volume_of(obj)
     if not isinstance(owner, bpy.types.Volume):
         raise ValueError(f"{owner.name} is a simulation domain, not a generated effect")
+    if not owner.piv.effect_generator:
+        raise ValueError(f"{owner.name} is not a generated effect (api.add_effect makes one)")
     scene = bpy.context.scene
-    start = scene.frame_start if frame_start is None else int(frame_start)
-    end = scene.frame_end if frame_end is None else int(frame_end)
+    spec = json.loads(owner.piv.effect_generator)
+    default_start, default_end = presets.effect_range(spec, scene)
+    start = default_start if frame_start is None else int(frame_start)
+    end = (default_end if frame_start is None else start + default_end - default_start) \
+        if frame_end is None else int(frame_end)
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", owner.name).strip("_") or "effect"
     first = presets.bake_effect(owner, cache_directory(), f"{stem}_{uuid.uuid4().hex[:6]}",
                                 start, end, scene)
+    spec = json.loads(owner.piv.effect_generator)
     owner.filepath = link_path(first)
     owner.piv.effect_live = False              # the baked frames play
     owner.is_sequence = True
     owner.frame_start, owner.frame_duration = start, end - start + 1
-    owner.frame_offset, owner.sequence_mode = 0, "REPEAT"
+    owner.frame_offset = 0
+    owner.sequence_mode = "CLIP" if presets.plays_once(spec) else "REPEAT"
     bpy.context.view_layer.update()
     return first
 

@@ -2,9 +2,12 @@
 """Procedural effects: how long a frame of each generator takes (docs/design.md §11, issue
 14's targets on this 2-core machine: a 64³ frame within 0.3 s, a 128³ one within 2 s).
 
-``core.effects.generate`` for every generator at 64³ and 128³, the median of ``--repeats``
-runs after one warm-up (numpy only, no Blender needed). Writes ``effects.json`` and
-``effects.md`` into ``--out`` (default ``out/bench``); ``--quick``: 32³ and 64³, 1 repeat.
+``core.effects.generate`` for every generator at 64³ and 128³ (looping every 2 s where it
+can loop, as the factory presets do), the grids alone and with the ``velocity`` grid, the
+median of ``--repeats`` runs after one warm-up (numpy only, no Blender needed): wall-clock
+time and this process's CPU time (the machine is shared: the CPU time is what a frame costs
+when it has a core to itself). Writes ``effects.json`` and ``effects.md`` into ``--out``
+(default ``out/bench``); ``--quick``: 32³ and 64³, 1 repeat.
 """
 
 import argparse
@@ -41,28 +44,34 @@ def main(argv=None):
     effects = _core()
     rows = []
     for name in effects.GENERATORS:
+        loop = None if name in effects.ONE_SHOT else 2.0
         for n in sizes:
-            effects.generate(name, n, 0.0, 0)
-            times = []
-            for k in range(repeats):
-                start = time.perf_counter()
-                effects.generate(name, n, 0.1 * (k + 1), 0)
-                times.append(time.perf_counter() - start)
-            seconds = statistics.median(times)
-            target = TARGETS_S.get(n)
-            rows.append({"generator": name, "voxels": n, "seconds": seconds,
-                         "target_s": target, "within": None if target is None
-                         else seconds <= target})
-            print(f"  {name:<13} {n:>4}³ {seconds * 1000:8.1f} ms"
-                  + (f"  (target {target:g} s)" if target else ""), flush=True)
+            for velocity in (False, True):
+                effects.generate(name, n, 0.05, 0, None, loop, velocity)
+                walls, cpus = [], []
+                for k in range(repeats):
+                    start, cpu = time.perf_counter(), time.process_time()
+                    effects.generate(name, n, 0.1 * (k + 1) + 0.33, 0, None, loop, velocity)
+                    walls.append(time.perf_counter() - start)
+                    cpus.append(time.process_time() - cpu)
+                seconds, cpu = statistics.median(walls), statistics.median(cpus)
+                target = TARGETS_S.get(n)
+                rows.append({"generator": name, "voxels": n, "velocity": velocity,
+                             "seconds": seconds, "cpu_seconds": cpu, "target_s": target,
+                             "within": None if target is None else cpu <= target})
+                print(f"  {name:<13} {n:>4}³{' +velocity' if velocity else '          '} "
+                      f"{seconds * 1000:8.1f} ms wall {cpu * 1000:8.1f} ms CPU"
+                      + (f"  (target {target:g} s)" if target else ""), flush=True)
     out = Path(args.out) if args.out else REPO_ROOT / "out" / "bench"
     out.mkdir(parents=True, exist_ok=True)
     (out / "effects.json").write_text(json.dumps(rows, indent=1), encoding="utf-8")
     lines = ["# Procedural effects: time per frame", "",
              f"`{Path(sys.executable).name} {' '.join(sys.argv)}`; median of {repeats} "
-             "after a warm-up; numpy on this machine.", "",
-             "| generator | voxels | ms | target |", "|---|---:|---:|---|"]
-    lines += [f"| {r['generator']} | {r['voxels']}³ | {r['seconds'] * 1000:.1f} | "
+             "after a warm-up; numpy on this machine; the target is checked on CPU time.", "",
+             "| generator | voxels | velocity | wall ms | CPU ms | target |",
+             "|---|---:|---|---:|---:|---|"]
+    lines += [f"| {r['generator']} | {r['voxels']}³ | {'yes' if r['velocity'] else 'no'} | "
+              f"{r['seconds'] * 1000:.1f} | {r['cpu_seconds'] * 1000:.1f} | "
               + ("–" if r["target_s"] is None else
                  f"{r['target_s']:g} s {'met' if r['within'] else 'MISSED'}") + " |"
               for r in rows]

@@ -5,6 +5,7 @@ effect volume from a preset's generator (docs/design.md §11)."""
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from mathutils import Vector
 
 from ..core import presets as core_presets
 from ..core.blackbody import blackbody_rgb
-from ..core.effects import RESOLUTIONS, generate
+from ..core.effects import ONE_SHOT, RESOLUTIONS, duration, generate
 from .ramp import (BLACKBODY_SIGMA, ensure_emission_ramp_node, ensure_ramp_node,
                    set_ramp_stops, volume_ramp, working_space)
 
@@ -257,9 +258,11 @@ def write_effect_file(path, grids, voxel_size):
     return path
 
 
-def effect_spec(preset, resolution=None, seed=None):
+def effect_spec(preset, resolution=None, seed=None, frame_start=0):
     """The generator of ``preset`` resolved to voxels and a seed: what an effect volume
-    records (``piv.effect_generator``) to regenerate any frame."""
+    records (``piv.effect_generator``) to regenerate any frame. ``loop``: its loop period in
+    seconds (None: it does not loop); ``frame_start``: the frame at which its time is 0 (a
+    one-shot starts there, a loop's first frame is there)."""
     generator = preset["generator"]
     if generator is None:
         raise ValueError(f"preset {preset['id']!r} has no generator: apply it to a volume "
@@ -271,32 +274,89 @@ def effect_spec(preset, resolution=None, seed=None):
                              "number of voxels")
         tier = RESOLUTIONS[tier]
     return {"name": generator["name"], "parameters": dict(generator["parameters"]),
-            "seed": generator["seed"] if seed is None else int(seed), "voxels": int(tier)}
+            "seed": generator["seed"] if seed is None else int(seed), "voxels": int(tier),
+            "loop": generator.get("loop"), "frame_start": int(frame_start)}
 
 
-def effect_grids(spec, time=0.0):
-    """The grids of an effect ``spec`` (``effect_spec``) at ``time`` seconds."""
-    return generate(spec["name"], spec["voxels"], time, spec["seed"], spec["parameters"])
+def scene_fps(scene):
+    return scene.render.fps / scene.render.fps_base
 
 
-def frame_time(scene, frame):
-    return frame / (scene.render.fps / scene.render.fps_base)
+def loop_frames(spec, scene):
+    """How many frames one loop of the effect lasts at the scene's frame rate (a whole
+    number, at least 2), or None when it does not loop."""
+    loop = spec.get("loop")
+    return max(2, round(loop * scene_fps(scene))) if loop else None
+
+
+def effect_time(spec, scene, frame):
+    """(time in seconds, loop period in seconds or None) of the effect at ``frame``: frames
+    count from its ``frame_start``; a loop lasts a whole number of frames (``loop_frames``)
+    and its time wraps by whole frames, so frame start + loop_frames is frame start again,
+    bit for bit."""
+    fps = scene_fps(scene)
+    offset = frame - spec.get("frame_start", 0)
+    frames = loop_frames(spec, scene)
+    if frames is None:
+        return offset / fps, None
+    return (offset % frames) / fps, frames / fps
+
+
+def effect_frame(spec, scene, frame, velocity=False):
+    """The grids of an effect ``spec`` (``effect_spec``) at the scene's ``frame``."""
+    time, period = effect_time(spec, scene, frame)
+    return generate(spec["name"], spec["voxels"], time, spec["seed"], spec["parameters"],
+                    period, velocity)
+
+
+def plays_once(spec):
+    """Whether the effect is a one-shot (it shows only during its life, never repeats)."""
+    return spec["name"] in ONE_SHOT
+
+
+def effect_range(spec, scene):
+    """(first, last) frame a bake of the effect covers by default: one loop, or a one-shot's
+    whole life, from its ``frame_start``; an effect that goes on: the scene's range."""
+    first = spec.get("frame_start", 0)
+    frames = loop_frames(spec, scene)
+    if frames is None:
+        life = duration(spec["name"], spec["parameters"])
+        if life is None:
+            return scene.frame_start, scene.frame_end
+        frames = max(1, math.ceil(life * scene_fps(scene)))
+    return first, first + frames - 1
+
+
+def fit_loop(spec, scene, frames):
+    """``spec`` with its loop made to last a whole fraction of ``frames`` (the divisor of
+    ``frames`` nearest to its loop's length), so a sequence of ``frames`` frames repeats
+    seamlessly; unchanged when it does not loop."""
+    length = loop_frames(spec, scene)
+    if length is None or frames % length == 0:
+        return spec
+    divisors = [d for d in range(2, frames + 1) if frames % d == 0] or [frames]
+    best = min(divisors, key=lambda d: (abs(d - length), d))
+    return dict(spec, loop=best / scene_fps(scene))
 
 
 def bake_effect(owner, directory, name, frame_start, frame_end, scene):
     """Write the effect of ``owner`` (its ``piv.effect_generator``) for every frame from
     ``frame_start`` to ``frame_end`` as a numbered VDB sequence ``<name>_0001.vdb …`` in
     ``directory`` and make the volume play it from ``frame_start`` (F12 animation and
-    ``blender -b -a`` then render the motion). Returns the first file."""
+    ``blender -b -a`` then render the motion). A looping effect's loop is first fitted to the
+    range (``fit_loop``) and recorded, so the sequence repeats seamlessly and Regenerate Each
+    Frame plays the same frames. Returns the first file."""
     if not owner.piv.effect_generator:
         raise ValueError(f"{owner.name} is not a generated effect (api.add_effect makes one)")
     if frame_end < frame_start:
         raise ValueError(f"frame_end {frame_end} is before frame_start {frame_start}")
     spec = json.loads(owner.piv.effect_generator)
+    fitted = fit_loop(spec, scene, frame_end - frame_start + 1)
     first = None
     for number, frame in enumerate(range(frame_start, frame_end + 1), start=1):
         path = os.path.join(directory, f"{name}_{number:04d}.vdb")
-        write_effect_file(path, effect_grids(spec, frame_time(scene, frame)),
-                          2.0 / spec["voxels"])
+        write_effect_file(path, effect_frame(fitted, scene, frame), 2.0 / spec["voxels"])
         first = first or path
+    if fitted is not spec:
+        owner.piv.effect_generator = json.dumps(fitted, sort_keys=True)
     return first

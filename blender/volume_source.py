@@ -318,14 +318,15 @@ def load_object_data(obj, depsgraph=None):
 
 def live_effect_data(owner, depsgraph=None):
     """A generated effect regenerated for the current frame (``piv.effect_live``): its
-    generator (``piv.effect_generator``) at time frame / fps, in the same centred 2-unit box
-    its VDB files have, with no file read or written."""
+    generator (``piv.effect_generator``) at the frame's time (``presets.effect_time``: a loop
+    wraps by whole frames), in the same centred 2-unit box its VDB files have, with no file
+    read or written."""
     import json
-    from ..core.effects import generate
+    from .presets import effect_frame, effect_time
     settings = owner.piv
     scene = depsgraph.scene if depsgraph is not None else bpy.context.scene
-    frame = scene.frame_current
-    time = frame / (scene.render.fps / scene.render.fps_base)
+    spec = json.loads(settings.effect_generator)
+    time = effect_time(spec, scene, scene.frame_current)
     emission = _emission_settings(settings)
     limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
     key = ("live effect", settings.effect_generator, time, float(settings.value_min),
@@ -333,8 +334,7 @@ def live_effect_data(owner, depsgraph=None):
     data = _cache.get(owner.name_full)
     if data is not None and data.key == key:
         return data
-    spec = json.loads(settings.effect_generator)
-    grids = generate(spec["name"], spec["voxels"], time, spec["seed"], spec["parameters"])
+    grids = effect_frame(spec, scene, scene.frame_current)
     n = spec["voxels"]
     matrix = np.eye(4)
     matrix[:3, :3] *= 2.0 / n

@@ -311,18 +311,19 @@ def _flow_noise(box, time, seed, velocity, flow, frequency=2.0, octaves=4, gain=
              + min(limit, float(np.abs(shift[a]).max())) for a in range(3)]
     pad = [int(math.ceil(reach[a] / spacing[a])) + 1 for a in range(3)]
 
-    def padded_axes(extra):
-        return [u0[a] + (np.arange(box.shape[a] + 2 * (pad[a] + extra[a])) - pad[a] - extra[a])
-                * spacing[a] for a in range(3)]
-    axes = padded_axes((0, 0, 0))
+    axes = [u0[a] + (np.arange(box.shape[a] + 2 * pad[a]) - pad[a]) * spacing[a]
+            for a in range(3)]
     if warp is not None:
+        # the warped texture is drawn from a grid twice as coarse (it is soft; half the work)
         strength, warp_seed = warp
         push = [_fbm_on_axes(axes, warp_seed + k, 1.2, 3) * F32(strength) for k in (1, 2, 3)]
-        extra = [int(math.ceil(float(np.abs(push[a]).max()) / spacing[a])) + 1 for a in range(3)]
-        wide = padded_axes(extra)
-        pushed = [np.arange(len(axes[a]), dtype=F32).reshape(
-            [-1 if b == a else 1 for b in range(3)]) + F32(extra[a]) + push[a] / F32(spacing[a])
-            for a in range(3)]
+        coarse = [2.0 * spacing[a] for a in range(3)]
+        extra = [int(math.ceil(float(np.abs(push[a]).max()) / coarse[a])) + 1 for a in range(3)]
+        wide = [axes[a][0] + (np.arange(int(math.ceil(len(axes[a]) / 2.0)) + 1 + 2 * extra[a])
+                              - extra[a]) * coarse[a] for a in range(3)]
+        pushed = [(np.arange(len(axes[a]), dtype=F32).reshape(
+            [-1 if b == a else 1 for b in range(3)]) * F32(spacing[a]) + push[a])
+            / F32(coarse[a]) + F32(extra[a]) for a in range(3)]
     index = [np.arange(box.shape[a], dtype=F32).reshape([-1 if b == a else 1 for b in range(3)])
              + F32(pad[a]) for a in range(3)]
     total, weights = None, 0.0
@@ -432,8 +433,8 @@ def fireball(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.55,
         return _empty(n, with_velocity)
     g = 5.0
     grow = (1.0 - math.exp(-g * age)) / (1.0 - math.exp(-g))
-    size = radius * (0.15 + 0.85 * grow)
-    growth = radius * 0.85 * g * math.exp(-g * age) / (1.0 - math.exp(-g)) / duration
+    size = radius * (0.25 + 0.75 * grow)
+    growth = radius * 0.75 * g * math.exp(-g * age) / (1.0 - math.exp(-g)) / duration
     centre_z = rise * (age - 0.5)
     axes_scale = (1.0 + stretch, 1.0, 1.0)
     reach = [size * axes_scale[a] * (1.0 + turbulence) * 1.2 for a in range(3)]
@@ -457,7 +458,7 @@ def fireball(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.55,
         (the rolled noise then)."""
         texture, = textures
         later = (time + delta) / duration
-        size_then = radius * (0.15 + 0.85 * (1.0 - math.exp(-g * later)) / (1.0 - math.exp(-g)))
+        size_then = radius * (0.25 + 0.75 * (1.0 - math.exp(-g * later)) / (1.0 - math.exp(-g)))
         then_z = rise * (later - 0.5)
         ux = box.x / F32(size_then * axes_scale[0])
         uy = box.y / F32(size_then)
@@ -497,7 +498,7 @@ def _plume_density(box, noise, base, width, spread, wisps, dissipation, amount, 
     ridges = np.clip(1.0 - np.abs(noise), 0.0, 1.0) ** F32(1.0 + 7.0 * wisps)
     texture = (0.6 + 0.8 * noise) * F32(1.0 - wisps) + ridges * F32(wisps)
     decay = np.exp(-F32(3.0 * dissipation) * h) * _smoothstep(0.0, 0.08, h) \
-        * _smoothstep(1.0, 0.8, h) / (1.0 + F32(0.5 * spread) * h)
+        * _smoothstep(1.0, 0.55, h + 0.25 * noise) / (1.0 + F32(0.5 * spread) * h)
     return F32(amount) * np.clip(1.8 * envelope * np.clip(texture, 0.0, 1.0) * decay, 0.0, 1.0)
 
 
@@ -717,23 +718,22 @@ def nebula(n, time=0.0, seed=0, period=None, with_velocity=False, warp=0.8, dens
     """Domain-warped noise: a base fBm sampled where three other noises push each point
     (up to ``warp`` × a quarter of the box), which draws it out into filaments that drift
     (``drift``) and churn slowly, the filaments and their warp carried together; the densest
-    gas glows."""
+    knots glow."""
     box = _Box(n)
     curl = _curl(box, seed + 4, 0.8, 0.05 + drift)
     velocity = [F32(drift) + curl[0], curl[1], curl[2]]
     flow = _flow_period(3.0, period)
     warped = _flow_noise(box, time, seed, velocity, flow, 2.0, 5, warp=(warp * 0.5, seed))
-    glow = _flow_noise(box, time, seed + 1, velocity, flow, 1.2, 3)
     r = np.sqrt(box.x ** 2 + box.y ** 2 + box.z ** 2)
     falloff = _smoothstep(1.0, 0.3, r)
 
     def build(textures, _delta):
-        filaments, knots = textures
+        filaments, = textures
         density = F32(density_scale) * _smoothstep(0.15, 0.9, 1.0 - np.abs(filaments)) \
             * falloff
         return {"density": density,
-                "flame": _smoothstep(0.55, 1.0, density) * (0.5 + 0.5 * knots)}
-    return _result(box, with_velocity, build, [warped, glow], ZERO, velocity)
+                "flame": _smoothstep(0.5, 0.95, density) * (0.6 + 0.4 * falloff)}
+    return _result(box, with_velocity, build, [warped], ZERO, velocity)
 
 
 # name: (function, {parameter: (minimum, maximum)})

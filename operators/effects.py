@@ -118,8 +118,9 @@ class PIV_OT_preset_save(VolumeOperator, bpy.types.Operator):
 
 
 class PIV_OT_effect_bake(VolumeOperator, bpy.types.Operator):
-    """Write the active effect for every frame of the scene as a VDB sequence next to the
-    .blend, so it plays on the timeline and renders as an animation"""
+    """Write the active effect's frames as a VDB sequence next to the .blend, so it plays on
+    the timeline and renders as an animation: one loop of a looping effect (repeated
+    seamlessly), a one-shot's whole life, or else the scene's range"""
     bl_idname = "piv.effect_bake"
     bl_label = "Bake Effect Animation"
 
@@ -132,7 +133,6 @@ class PIV_OT_effect_bake(VolumeOperator, bpy.types.Operator):
     def execute(self, context):
         from .. import api
         obj, _volume = active_volume(context)
-        scene = context.scene
         window_manager = context.window_manager
         window_manager.progress_begin(0, 1)
         try:
@@ -142,8 +142,11 @@ class PIV_OT_effect_bake(VolumeOperator, bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             window_manager.progress_end()
-        self.report({"INFO"}, f"Baked frames {scene.frame_start}–{scene.frame_end} from "
-                              f"{os.path.basename(first)}")
+        volume = obj.data
+        self.report({"INFO"}, f"Baked frames {volume.frame_start}–"
+                              f"{volume.frame_start + volume.frame_duration - 1} "
+                              f"({'looping' if volume.sequence_mode == 'REPEAT' else 'once'}) "
+                              f"from {os.path.basename(first)}")
         return {"FINISHED"}
 
 

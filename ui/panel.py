@@ -125,6 +125,20 @@ def table_summary(volume):
     return text + (" (capped by bake time)" if choice.capped else "")
 
 
+def _effect_timing(record):
+    """How a generated effect plays over the timeline, in words."""
+    import json
+    from ..blender import presets
+    scene = bpy.context.scene
+    spec = json.loads(record)
+    first, last = presets.effect_range(spec, scene)
+    if presets.loop_frames(spec, scene):
+        return f"Loops every {last - first + 1} frames from frame {first}"
+    if presets.plays_once(spec):
+        return f"Plays once, frames {first}–{last}"
+    return "Plays on"
+
+
 def _draw_preset_row(layout, volume):
     """Which preset the look came from (and whether it was edited since), the library menu,
     saving, and for a generated effect its timeline bake and flipbook."""
@@ -141,6 +155,7 @@ def _draw_preset_row(layout, volume):
     row.menu("PIV_MT_presets", text="", icon="COLLAPSEMENU")
     if piv.effect_generator:
         layout.prop(piv, "effect_live")
+        layout.label(text=_effect_timing(piv.effect_generator), icon="TIME")
         row = layout.row(align=True)
         row.operator("piv.effect_bake", icon="RENDER_ANIMATION")
         row.operator("piv.flipbook_render", icon="IMAGE_DATA")
