@@ -5,18 +5,23 @@
 ``core.effects.generate`` for every generator at 64³ and 128³ (looping every 2 s where it
 can loop, as the factory presets do), the grids alone and with the ``velocity`` grid, the
 median of ``--repeats`` runs after one warm-up (numpy only, no Blender needed): wall-clock
-time and this process's CPU time (the machine is shared: the CPU time is what a frame costs
-when it has a core to itself). Writes ``effects.json`` and ``effects.md`` into ``--out``
+time and this process's CPU time, on one core: numpy's BLAS is held to one thread (unless
+``OPENBLAS_NUM_THREADS`` says otherwise), as the generators' matrix products are small and a
+threaded BLAS on a shared machine spins (a 160³ fBm measured 95 ms on one thread, 0.4–5 s
+on two beside other jobs); the CPU time is what a frame costs with a core to itself. Writes ``effects.json`` and ``effects.md`` into ``--out``
 (default ``out/bench``); ``--quick``: 32³ and 64³, 1 repeat.
 """
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
 import types
 from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")     # before numpy loads (see above)
 
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parent

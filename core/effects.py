@@ -4,8 +4,9 @@
 ``generate(name, n, time, seed, parameters, loop=None, velocity=False)`` returns
 ``{grid name: float32 array (n, n, n) in [0, 1]}`` over the cube [-1, 1]³ (x, y, z; z up):
 ``density`` (what absorbs or scatters) and, for fire and magic, ``flame`` (what glows). The
-same arguments give the same arrays, bit for bit (numpy's PCG64 lattices, float32 arithmetic
-in a fixed order).
+same arguments give the same arrays (numpy's PCG64 lattices, float32 arithmetic in a fixed
+order: bit for bit on one machine; CPUs whose matrix kernels differ may differ in the last
+bit).
 
 **Time.** ``time`` is in seconds. The effects' media move: a smooth noise texture is carried
 by a velocity field (the effect's own flow: rising for flames, smoke and steam, expanding and
@@ -14,45 +15,62 @@ divergence-free, for turbulence). Advection uses two phases of a *flow map*: eac
 samples a noise texture at ``x - v(x)·(τ - T/2)``, ``τ`` the time since the texture was last
 renewed (every flow period ``T``), and fades in and out (weights sin²(πτ/T), which sum to 1
 with the phases half a period apart and change slowest at a renewal); their blend is
-rescaled to keep the noise's contrast. Each
-renewal takes a new texture, so nothing repeats unless asked to.
+rescaled to keep the noise's contrast. Each renewal takes a new texture, so nothing repeats
+unless asked to. A flame's sway and stretch move its shape and texture together; its
+height flickers and its tip pinches off a few times a second, gaps rising with the gas.
+The noise is value noise on a periodic 64³ lattice, interpolated separably (three small
+matrix products per octave over the lattice cells in reach) and summed as fBm; the flow map
+samples it with one trilinear gather per phase, inside the box that holds the medium.
 
 **One-shot effects** (``ONE_SHOT``: the fireball, which also makes the muzzle flash and the
 dust burst) play once over their ``duration`` parameter: nothing before time 0 or after the
 end. **Loops**: any other generator given ``loop=P`` (seconds) is periodic in time with
 period P exactly: the flow period is P divided by a whole number, the texture renewals are
-counted modulo it, and every other rate (a flicker, a pulse, a turn) is rounded to a whole
-number of cycles per P. ``duration(name, parameters, loop)`` says how long an effect lasts.
+counted modulo it, and every other rate (a flicker, a pinch-off, a pulse, a turn) is rounded
+to a whole number of cycles per P. ``duration(name, parameters, loop)`` says how long an
+effect lasts (blender/presets.py turns it into frames: ``loop_frames``, ``effect_range``).
 
 **Velocity** (``velocity=True`` adds the grid ``velocity``, float32 (n, n, n, 3)): the
-medium's velocity at time ``time`` at the voxel centres, in box units per second (the box is
-[-1, 1]³; an effect volume is that box at object scale, so multiply by the object's scale
-for Blender units per second), components along the grid's x, y, z (z up). It is the field
-that carries the medium: ``density(x, t + dt) ≈ density(x - velocity(x)·dt, t)`` (Eulerian,
-backward), tested against the generated frames. Where the effect has no medium it is 0.
+velocity at which the effect is seen to move at time ``time``, at the voxel centres, in box
+units per second (the box is [-1, 1]³; an effect volume is that box at object scale, so
+multiply by the object's scale for Blender units per second; the object's own motion is not
+in it), components along the grid's x, y, z (z up): what a motion-vector pass projects by the
+camera. It is the flow that carries the medium's texture plus the motion of the effect's
+shape (a flame's sway, a fireball's growth and rise, a portal's turn), the flow scaled down
+where the shape holds still while its medium streams through it (a flame's steady base, a
+fog bank's edge): there the picture does not move although the gas does. The scale is the
+least-squares one (over 5³ voxels) that makes advecting the frame by the velocity reproduce
+how the frame changes (``_seen_velocity``), so ``grids(x, t + dt) ≈ grids(x - velocity(x)·dt,
+t)`` (Eulerian, backward), tested against the generated frames. Outside the box that holds
+the medium it is 0.
 
-**What each effect must show over its frames** (each has a measure in tests/core/
-test_effects.py):
+**What each effect must show over its frames** (each has a measure, stated in
+tests/core/test_effects.py, that the box-sided, constant-size effects before it failed):
 
-- ``fireball`` (explosion): expands fast then slows (radius grows monotonically over the
-  first two thirds of its life), rolls (rim rising and curling over, curl noise), cools
-  (the flame falls from white-yellow heat to nothing), turns to dark smoke and fades (its
-  density mass falls to under a tenth of its peak by the end). Muzzle flash: the same,
-  brief, white-hot, stretched along x, hardly any smoke. Dust burst: no flame, a brown cloud
-  that bursts out, settles and thins.
-- ``cone_flame`` (candle, torch, blue gas flame, campfire): flickers (its silhouette changes
-  between frames and its height pulses), licks (tongues rise up its sides, the tip sways: the
-  silhouette is not left-right symmetric) and separates (pieces break off its tip and rise
-  away); soot above for campfire and torch.
-- ``plume`` (steam, smoke plume): rises (its texture moves up at the flow's speed), spreads
-  with height and dissipates (coverage falls with height); steam is thin, bright wisps
-  (ridged sheets), the smoke plume a billowing, widening column.
-- ``height_fog`` (ground fog, poison gas): lies on the ground (most of its mass in the lowest
-  third), thins upward, has soft, ragged edges that taper down (no vertical sides: the
-  density falls over a wide margin inside the box) and drifts and churns.
-- ``billow_cloud`` (cumulus): keeps its shape and flat base while its billows churn slowly.
-- ``orb``: shells travel outward and the glow pulses; ``portal``: the arms turn steadily;
-  ``nebula``: filaments evolve slowly.
+- ``fireball`` (explosion): bursts out fast then slows (its radius grows every frame over
+  the first 60 % of its life, to over twice the first's), rolls (its texture carried round a
+  ring vortex: up the middle, over the top, down the sides), cools (its flame-weighted
+  temperature falls every frame from white heat, the top of its blackbody ramp, to under a
+  tenth), turns to smoke (the smoke's share of the medium rises) and fades (its mass ends
+  under a tenth of its peak). Muzzle flash: the same in under 0.3 s, white-hot, stretched
+  along x (the barrel), little smoke while it burns. Dust burst: no flame, a brown cloud
+  that bursts out (radius × 1.8) and settles away (mass under a fifth of its peak).
+- ``cone_flame`` (candle, torch, blue gas flame, campfire of five flames): flickers (its
+  silhouette changes between frames, its tip's height varies), licks (tongues up its
+  sides, its tip sways: the silhouette is not left-right symmetric) and separates (pieces
+  pinch off its tip and rise away); soot rises above the campfire and the torch.
+- ``plume`` (steam, smoke plume): rises (a frame 1/6 s later matches best shifted up),
+  spreads with height; steam is thin, bright, ridged wisps (a small share of the box's face,
+  little of it dense, unlike a cumulus) whose coverage falls with height; the smoke plume a
+  billowing column that widens 1.5 × from its foot to its middle.
+- ``height_fog`` (ground fog, poison gas): lies on the ground (85 % of its mass in the lowest
+  30 %), its footprint round (no box corners), its edges soft (column density falling over
+  a margin, nothing at the box's faces) and thinning toward the edge (a bank, no vertical
+  sides); it drifts and churns.
+- ``billow_cloud`` (cumulus): keeps its extent (coverage within 10 %) and flat base while its
+  billows churn.
+- ``orb``: its shells travel outward and its glow beats; ``portal``: its arms turn at its
+  speed; ``nebula``: its filaments drift and evolve slowly, keeping its extent.
 
 ``GENERATORS`` lists them with their parameters' allowed ranges (the preset schema checks
 presets against it).
@@ -626,7 +644,7 @@ def height_fog(n, time=0.0, seed=0, period=None, with_velocity=False, falloff=0.
     def build(textures, _delta):
         texture, = textures
         edge = _smoothstep(1.0, 0.35, rho + 0.25 * texture)
-        thickness = F32(falloff) * (0.15 + 0.85 * _smoothstep(0.0, 1.0, edge))
+        thickness = F32(falloff) * (0.12 + 0.88 * _smoothstep(0.1, 1.0, edge))
         density = F32(base) * np.exp(-above / thickness) \
             * _smoothstep(3.5 * thickness, 1.5 * thickness, above) * edge \
             * (1.0 - F32(patchiness) * (0.5 - 0.5 * texture)) * _smoothstep(1.0, 0.75, box.z)

@@ -249,9 +249,9 @@ def test_a_smoke_plume_rises_and_widens():
 @pytest.mark.parametrize("preset_id", ("atmosphere.ground_fog", "smoke.poison_gas"))
 def test_fog_hugs_the_ground_with_soft_round_tapering_edges(preset_id):
     """Over five frames: ≥ 85 % of the mass in the lowest 30 % of the box; the column density
-    along x falls from 90 % to 10 % of its middle over ≥ 0.15 units on each side (a hard box
-    side: 0) and is under 2 % of it at the box's faces; the footprint is round (its reach
-    along the diagonal within 15 % of that along x; a box's is 41 % more); and the bank thins
+    (averaged round the middle) falls from 90 % to 10 % of the middle's over ≥ 0.15 units (a
+    hard box side: 0) and is under 2 % of it at the box's faces; the footprint is round (its mean
+    reach along the four diagonals within 15 % of that along the axes; a box's is 41 % more); and the bank thins
     toward its edge (the height holding 90 % of a column, averaged over the ring at 70–90 %
     of the footprint's reach, under 0.8 × the middle's): no vertical sides. The box-sided
     fog these presets had: diagonal 1.41 ×, edge thickness 0.94–1.04 ×."""
@@ -265,16 +265,23 @@ def test_fog_hugs_the_ground_with_soft_round_tapering_edges(preset_id):
         assert low >= 0.85, low
         columns = density.sum(axis=2)
         middle = columns[n // 2 - 2:n // 2 + 2, n // 2 - 2:n // 2 + 2].mean()
-        profile = columns[:, n // 2 - 1:n // 2 + 1].mean(axis=1) / middle
-        for side in (profile[n // 2:], profile[:n // 2][::-1]):
-            inside = x[n // 2:][np.argmax(side < 0.9)]
-            outside = x[n // 2:][np.argmax(side < 0.1)]
-            assert outside - inside >= 0.15, (inside, outside)
+        rings = np.minimum((radial / (2.0 / n)).astype(int), n // 2)
+        profile = np.bincount(rings.ravel(), columns.ravel(), n // 2 + 1) \
+            / np.maximum(np.bincount(rings.ravel(), None, n // 2 + 1), 1) / middle
+        inside, outside = np.argmax(profile < 0.9), np.argmax(profile < 0.1)
+        assert (outside - inside) * (2.0 / n) >= 0.15, profile
         faces = np.concatenate([columns[0], columns[-1], columns[:, 0], columns[:, -1]])
         assert faces.max() < 0.02 * middle
-        reach_x = np.abs(x[profile > 0.1]).max()
-        diagonal = np.array([columns[i, i] for i in range(n)]) / middle
-        reach_diagonal = np.abs(x[diagonal > 0.1]).max() * math.sqrt(2.0)
+        def reach(dx, dy):
+            """How far from the middle along (dx, dy) the column density stays above 10 %."""
+            steps = np.arange(n // 2)
+            i, j = n // 2 + dx * steps, n // 2 + dy * steps
+            inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+            above = columns[i[inside], j[inside]] > 0.1 * middle
+            last = np.argmin(above) if not above.all() else len(above)
+            return last * (2.0 / n) * math.hypot(dx, dy)
+        reach_x = np.mean([reach(*d) for d in ((1, 0), (-1, 0), (0, 1), (0, -1))])
+        reach_diagonal = np.mean([reach(*d) for d in ((1, 1), (1, -1), (-1, 1), (-1, -1))])
         assert reach_diagonal <= 1.15 * reach_x, (reach_diagonal, reach_x)
         heights = z[np.argmax(np.cumsum(density, axis=2) >= 0.9 * density.sum(axis=2,
                                                                            keepdims=True),
