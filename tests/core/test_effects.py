@@ -414,8 +414,8 @@ def test_the_velocity_grid_carries_the_medium_to_its_next_frame(preset_id):
     """One preset per generator: the medium (density + flame) of a frame advected by its
     ``velocity`` (box units per second) for 1/24 s is closer (RMS) to the next frame than the
     frame itself is (≤ 0.96 ×) and than the frame advected the wrong way (≤ 0.9 ×); the grid
-    is (n, n, n, 3) float32. Measured: fireball 0.54, torch 0.83, steam 0.81, ground fog
-    0.88, cumulus 0.95, orb 0.77, portal 0.50, nebula 0.95 of the still frame's error."""
+    is (n, n, n, 3) float32. Measured: fireball 0.51, torch 0.87, steam 0.59, ground fog
+    0.75, cumulus 0.89, orb 0.81, portal 0.53, nebula 0.93 of the still frame's error."""
     n = 48
     t = 0.3 * (life(preset_id) or 2.0)
     grids = frames(preset_id, [t, t + 1.0 / FPS], n=n, velocity=True)
