@@ -15,7 +15,7 @@ from mathutils import Vector
 
 from ..core import presets as core_presets
 from ..core.blackbody import blackbody_rgb
-from ..core.effects import ONE_SHOT, RESOLUTIONS, duration, generate
+from ..core.effects import LOOP_RANGE, ONE_SHOT, RESOLUTIONS, duration, generate
 from .ramp import (BLACKBODY_SIGMA, ensure_emission_ramp_node, ensure_ramp_node,
                    set_ramp_stops, volume_ramp, working_space)
 
@@ -329,14 +329,19 @@ def effect_range(spec, scene):
 
 def fit_loop(spec, scene, frames):
     """``spec`` with its loop made to last a whole fraction of ``frames`` (the divisor of
-    ``frames`` nearest to its loop's length), so a sequence of ``frames`` frames repeats
-    seamlessly; unchanged when it does not loop."""
+    ``frames`` nearest to its loop's length, within ``LOOP_RANGE``), so a sequence of
+    ``frames`` frames repeats seamlessly; unchanged when it does not loop, or when no
+    divisor of ``frames`` makes a loop (a range shorter than the shortest loop)."""
     length = loop_frames(spec, scene)
     if length is None or frames % length == 0:
         return spec
-    divisors = [d for d in range(2, frames + 1) if frames % d == 0] or [frames]
+    fps = scene_fps(scene)
+    lo, hi = LOOP_RANGE
+    divisors = [d for d in range(2, frames + 1) if frames % d == 0 and lo <= d / fps <= hi]
+    if not divisors:
+        return spec
     best = min(divisors, key=lambda d: (abs(d - length), d))
-    return dict(spec, loop=best / scene_fps(scene))
+    return dict(spec, loop=best / fps)
 
 
 def bake_effect(owner, directory, name, frame_start, frame_end, scene):

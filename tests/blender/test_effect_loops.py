@@ -91,7 +91,8 @@ def test_a_baked_loop_repeats_seamlessly_and_matches_regenerate_each_frame(addon
     no larger than 1.2 × the median of four neighbouring pairs, and frame 1 is what
     Regenerate Each Frame draws at frames 49 and 1 (bound 1e-4: the files hold the active
     voxels only). Baked over 1–30 instead, the loop is fitted to 30 frames (so 31 is 1 again)
-    and the fitted loop is recorded, so the live effect plays the same frames."""
+    and the fitted loop is recorded, so the live effect plays the same frames; a range too
+    short for any loop (1–4: 1/6 s) is baked as it is."""
     from preintegrated_volumes import api
     from preintegrated_volumes.blender import presets
     scene = _stage()
@@ -115,6 +116,10 @@ def test_a_baked_loop_repeats_seamlessly_and_matches_regenerate_each_frame(addon
     assert np.array_equal(refit[31], refit[1])
     obj.data.piv.effect_live = True
     assert np.abs(_render_at(scene, 31) - refit[1]).max() < 1e-4
+    obj.data.piv.effect_live = False
+    api.bake_effect(obj, 1, 4)          # shorter than the shortest loop: baked as it is
+    assert obj.data.frame_duration == 4
+    assert presets.loop_frames(json.loads(obj.data.piv.effect_generator), scene) == 30
 
 
 def test_a_one_shot_bakes_its_life_and_shows_only_during_it(addon, user_presets):
