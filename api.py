@@ -249,9 +249,9 @@ def add_effect(preset_id, *, resolution=None, seed=0, frame=None, name=None,
 def _give_matching_material(obj, volume):
     """The Cycles/EEVEE material of the volume's look, sharing its ramp (what Create
     Matching Material makes)."""
-    from .operators.volume_ops import build_matching_material
+    from .blender.materials import attach_matching_material, build_matching_material
     material = build_matching_material(volume)
-    obj.data.materials.append(material)
+    attach_matching_material(obj, material)
     volume.piv.ramp_source, volume.piv.ramp_material = "MATERIAL", material
 
 
