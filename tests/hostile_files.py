@@ -15,6 +15,8 @@ FACTORY = Path(__file__).resolve().parents[1] / "presets"
 def valid_preset(preset_id="user.fine"):
     data = json.loads((FACTORY / "smoke" / "smoke.steam.json").read_text())
     data["id"], data["name"] = preset_id, "Fine"
+    # pinned, so the malformed variants below can replace it whatever the factory look is
+    data["look"]["extinction"] = {"optical_depth": 3.0}
     return data
 
 
