@@ -257,7 +257,7 @@ PACK_SCENE = ENABLE + RENDER_HELPERS + textwrap.dedent("""
     scene.frame_start, scene.frame_end = 1, 3
     torch = api.add_effect("fire.torch", resolution="low")
     torch.location = (-1.2, 0.0, 0.6)
-    api.bake_effect(torch)
+    api.bake_effect(torch, 1, 3)
     # The artist's own simulation, outside the project, linked by an absolute path.
     x = np.linspace(-1.0, 1.0, 12)
     r = np.sqrt(x[:, None, None] ** 2 + x[None, :, None] ** 2 + x[None, None, :] ** 2)

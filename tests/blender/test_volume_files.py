@@ -80,7 +80,7 @@ def _torch(frames=FRAMES):
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, frames
     torch = api.add_effect("fire.torch", resolution=12, name="Torch")
-    api.bake_effect(torch)
+    api.bake_effect(torch, 1, frames)     # the scene's range (by default: one whole loop)
     return torch
 
 
@@ -609,7 +609,7 @@ ARTIST = textwrap.dedent("""
     # unsaved: the torch is baked into the session's temporary folder
     torch = api.add_effect("fire.torch", resolution=12, name="Torch")
     torch.location = (-1.5, 0.0, 0.0)
-    api.bake_effect(torch)
+    api.bake_effect(torch, 1, 5)
     assert bpy.ops.piv.import_volume(filepath=os.path.join(PROJECT, "piv_volumes",
                                                            "my_sim_0001.vdb")) == {"FINISHED"}
     sim = bpy.context.view_layer.objects.active
