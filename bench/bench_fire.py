@@ -161,12 +161,14 @@ def _objects_with(data):
     return [o for o in bpy.data.objects if o.data == data]
 
 
-def domain_cell_matrix(domain, grid_matrix):
+def domain_cell_matrix(domain, frame, grid_matrix):
     """World matrix of a Volume object whose VDB grids have ``grid_matrix`` (index to the
-    file's space) so that voxel i lands on the domain's cell i, as the add-on (and Blender)
-    map a domain: domain world × (domain index matrix) × grid_matrix⁻¹."""
+    file's space) so that voxel i lands on the domain's cell i of cache frame ``frame``, as
+    the add-on (and Blender) map a domain: domain world × (domain index matrix) ×
+    grid_matrix⁻¹."""
     from preintegrated_volumes.blender import volume_source
-    index = volume_source.domain_index_matrix(volume_source.domain_bounds(domain), grid_matrix)
+    fluid = volume_source.fluid_frame(domain, frame)
+    index = fluid.index_matrix(fluid.data, "density")
     world = np.array(domain.matrix_world, dtype=np.float64)
     return world @ index @ np.linalg.inv(grid_matrix)
 
@@ -306,7 +308,7 @@ class FireScene:
             path = self.folder / f"twin_{'padded_' if padded else ''}{frame:04d}.vdb"
             matrix = write_cycles_file(source, path, self.settings.flame_ignition,
                                        self.settings.flame_max_temp, pad=padded)
-            self.files[key] = (path, domain_cell_matrix(self.domain, matrix))
+            self.files[key] = (path, domain_cell_matrix(self.domain, frame, matrix))
         return self.files[key]
 
     def set_frame(self, frame):

@@ -10,21 +10,16 @@ import bpy
 
 from ..core.file_sequence import frame_span
 from . import vdb
-from .volume_source import fluid_modifier, frame_file, settings_owner
+from .volume_source import (fluid_cache_frames, fluid_data_file, fluid_frame, fluid_modifier,
+                            frame_file, settings_owner)
 
 _quiet = False
 
 
 def animation_files(obj):
     """Every existing file ``obj`` draws over its animation, in frame order."""
-    modifier = fluid_modifier(obj)
-    if modifier is not None:
-        settings = modifier.domain_settings
-        directory = os.path.join(bpy.path.abspath(settings.cache_directory,
-                                                  library=obj.library), "data")
-        files = [os.path.join(directory, f"fluid_data_{f:04d}.vdb")
-                 for f in range(settings.cache_frame_start, settings.cache_frame_end + 1)]
-        return [f for f in files if os.path.isfile(f)]
+    if fluid_modifier(obj) is not None:
+        return [fluid_data_file(obj, f) for f in fluid_cache_frames(obj)]
     volume = obj.data
     path = bpy.path.abspath(volume.filepath, library=volume.library) if volume.filepath else ""
     if not volume.is_sequence:
@@ -58,8 +53,36 @@ def choose(obj, wanted=None, strict=False):
     reference = _reference_file(obj, files)
     name = vdb.choose_grid(reference, wanted, strict=strict)
     files = files or [reference]
-    value_range, _shape = vdb.sequence_value_range(files, name)
+    value_range, _shape = vdb.sources_value_range(_sources(obj, files, name))
     return name, value_range, files
+
+
+def _sources(obj, files, name):
+    """(file, grid name) of grid ``name`` in every file of the animation: a fluid domain
+    with Noise reads its refined grids from the noise files (what is drawn)."""
+    if fluid_modifier(obj) is None:
+        return [(f, name) for f in files]
+    return [fluid_frame(obj, f, placed=False).grid(name) for f in fluid_cache_frames(obj)] \
+        or [(f, name) for f in files]
+
+
+def domain_burns(obj, scene=None):
+    """Whether a fluid domain's simulation makes fire, so that its flame is an Emission
+    Field: its flows say so (Flow Type Fire, or Smoke + Fire; the domain's Flow collection,
+    else the scene's objects, as Mantaflow finds them). A domain whose flows are gone (deleted
+    after the bake) asks its cache: a flame grid with voxels in some frame. The flame grid is
+    in every gas cache, a smoke-only one too, so its presence says nothing."""
+    settings = fluid_modifier(obj).domain_settings
+    scene = scene or bpy.context.scene
+    group = settings.fluid_group
+    candidates = group.all_objects if group is not None else scene.objects
+    flows = [m.flow_settings for o in candidates if o is not obj for m in o.modifiers
+             if m.type == "FLUID" and m.fluid_type == "FLOW" and m.flow_settings is not None
+             and m.flow_settings.flow_type != "LIQUID"]
+    if flows:
+        return any(f.flow_type in ("FIRE", "BOTH") for f in flows)
+    return any(vdb.has_voxels(*fluid_frame(obj, frame, placed=False).grid("flame"))
+               for frame in fluid_cache_frames(obj))
 
 
 def read_range(obj, grid_name):

@@ -116,9 +116,52 @@ def dense_box(grid):
     return tuple(int(v) for v in lo), tuple(int(h) - int(l) + 1 for l, h in zip(lo, hi))
 
 
+def is_empty(grid):
+    """A grid with no active voxels (and no recorded shape): nothing in it. In a simulation
+    frame that is normal (nothing burns yet, the smoke has not started): nothing to draw,
+    not missing data."""
+    return SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0
+
+
 def _check_not_empty(path, name, grid):
-    if SHAPE_METADATA not in grid.metadata and int(grid.activeVoxelCount()) == 0:
+    if is_empty(grid):
         raise VolumeReadError(path, f"grid {name!r} has no active voxels (empty grid)")
+
+
+def has_voxels(path, name):
+    """Whether ``path`` has a grid ``name`` with active voxels, from the file's metadata
+    (OpenVDB records each grid's voxel count) where it says, else from the grid itself."""
+    try:
+        metas = openvdb_module().readAllGridMetadata(path)
+    except Exception as error:
+        raise VolumeReadError(path, f"not a readable OpenVDB file ({error})") from None
+    meta = next((m for m in metas if str(m.name) == name), None)
+    if meta is None:
+        return False
+    if "file_voxel_count" in meta.metadata:
+        return int(meta["file_voxel_count"]) > 0
+    return not is_empty(read_grid(path, name))
+
+
+# Mantaflow's record of a grid's dense size (the simulation's resolution at that frame).
+BASE_RESOLUTION_METADATA = "file_base_resolution"
+
+
+def baked_resolution(path, name):
+    """The grid's dense resolution as Mantaflow recorded it (``file_base_resolution``), or
+    None when the file does not say. Reads the metadata only."""
+    try:
+        metas = openvdb_module().readAllGridMetadata(path)
+    except Exception as error:
+        raise VolumeReadError(path, f"not a readable OpenVDB file ({error})") from None
+    for meta in metas:
+        if str(meta.name) == name and BASE_RESOLUTION_METADATA in meta.metadata:
+            value = tuple(int(v) for v in meta[BASE_RESOLUTION_METADATA])
+            if len(value) == 3 and all(0 < v <= 1 << 14 for v in value):
+                return value
+            raise VolumeReadError(path, f"grid {name!r} records an impossible resolution "
+                                        f"{value}")
+    return None
 
 
 def _z_slabs(grid, origin, shape, stride=1):
@@ -132,9 +175,11 @@ def _z_slabs(grid, origin, shape, stride=1):
 
 
 def _grid_range(grid, path, mode, low, high):
-    """(lo, hi) over the dense box, possibly equal (constant), plus the box shape."""
+    """(lo, hi) over the dense box, possibly equal (constant), plus the box shape; None for
+    an empty grid (no values to range over)."""
     name = grid.name
-    _check_not_empty(path, name, grid)
+    if is_empty(grid):
+        return None
     lo, hi = (float(v) for v in grid.evalMinMax())
     origin, shape = dense_box(grid)
     if int(grid.activeVoxelCount()) < math.prod(shape):
@@ -155,7 +200,8 @@ def check_finite(path, name):
     """Raise when grid ``name`` holds NaN or inf (``evalMinMax`` skips them), reading the
     dense box one z slice at a time."""
     grid = read_grid(path, name)
-    _check_not_empty(path, name, grid)
+    if is_empty(grid):
+        return                      # nothing in it to be non-finite
     origin, shape = dense_box(grid)
     for _k, plane in _z_slabs(grid, origin, shape):
         if not np.isfinite(plane).all():
@@ -166,14 +212,30 @@ def check_finite(path, name):
 def sequence_value_range(paths, name, mode="minmax", low=0.5, high=99.5, progress=None):
     """The union of every file's range: one mapping for the whole animation, so the ramp
     does not shift from frame to frame; a constant union follows :func:`constant_range`.
+    Empty frames (nothing in them yet) add nothing; all of them empty is an error.
     Returns ((lo, hi), largest shape)."""
+    return sources_value_range([(path, name) for path in paths], mode, low, high, progress)
+
+
+def sources_value_range(sources, mode="minmax", low=0.5, high=99.5, progress=None):
+    """:func:`sequence_value_range` over ``(path, grid name)`` pairs (a fluid domain with
+    Noise reads each frame's grid from another file, under another name)."""
     lo, hi, shape = math.inf, -math.inf, (0, 0, 0)
-    for index, path in enumerate(paths):
-        (a, b), shape_i = _grid_range(read_grid(path, name), path, mode, low, high)
-        lo, hi = min(lo, a), max(hi, b)
-        shape = tuple(max(s, t) for s, t in zip(shape, shape_i))
+    for index, (path, name) in enumerate(sources):
+        found = _grid_range(read_grid(path, name), path, mode, low, high)
+        if found is not None:
+            (a, b), shape_i = found
+            lo, hi = min(lo, a), max(hi, b)
+            shape = tuple(max(s, t) for s, t in zip(shape, shape_i))
         if progress is not None:
-            progress(index + 1, len(paths))
+            progress(index + 1, len(sources))
+    if lo > hi:
+        if not sources:
+            raise VolumeReadError("(no file)", "no files to read a range from")
+        path, name = sources[0]
+        where = f" in any of the {len(sources)} files" if len(sources) > 1 else ""
+        raise VolumeReadError(path, f"grid {name!r} has no active voxels{where} (empty grid"
+                                    f"{'s' if where else ''})")
     return (constant_range(lo) if not lo < hi else (lo, hi)), shape
 
 
@@ -196,9 +258,12 @@ def index_to_object(grid, path=""):
     return matrix
 
 
-def read_dense(path, name):
-    """(values[x, y, z] float32, index origin, index-to-object matrix) of a scalar grid."""
+def read_dense(path, name, allow_empty=False):
+    """(values[x, y, z] float32, index origin, index-to-object matrix) of a scalar grid.
+    An empty grid raises, or with ``allow_empty`` (a simulation frame) returns None."""
     grid = read_grid(path, name)
+    if allow_empty and is_empty(grid):
+        return None
     _check_not_empty(path, name, grid)
     origin, shape = dense_box(grid)
     matrix = index_to_object(grid, path)

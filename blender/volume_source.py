@@ -6,9 +6,11 @@ cache), turned into a scalar field in [0, 1] with its box. bpy + openvdb, no GPU
 Which file a frame uses follows Blender: a Volume's evaluated datablock has the frame's file
 (``grids.frame_filepath``, the original datablock's is empty), so sequences, offsets and the
 clip/repeat/ping-pong modes are Blender's own; a fluid domain reads
-``<cache>/data/fluid_data_####.vdb`` inside its cache frame range. Nothing to draw this
-frame (a clipped sequence, a frame outside the cache range) is ``None``; data that should
-be there and cannot be read raises :class:`MissingVolumeData`.
+``<cache>/data/fluid_data_####.vdb`` (with Noise, ``noise/fluid_noise_####.vdb``) of the
+cache frame Blender shows (Cache > Offset applied) and places its cells as Blender does
+(:func:`fluid_frame`). Nothing to draw this frame (a clipped sequence, a frame outside the
+cache range, a frame whose grids are empty) is ``None``; data that should be there and cannot
+be read raises :class:`MissingVolumeData`.
 """
 
 from dataclasses import dataclass
@@ -18,6 +20,7 @@ import numpy as np
 import bpy
 
 from ..core.file_sequence import numbered_path
+from ..core.mantaflow_config import read_config
 from ..core.readers import VolumeReadError, downsample, downsample_factors
 from . import vdb
 
@@ -91,19 +94,156 @@ def settings_owner(obj):
     return None
 
 
-def _fluid_cache_file(obj, frame):
+# What Cache > Format Volumes offers, as the user reads it in the menu.
+_FORMAT_LABELS = {"OPENVDB": "OpenVDB", "UNI": "Uni Cache", "RAW": "Raw Cache"}
+
+
+def _check_formats(obj, settings):
+    """The extension reads OpenVDB caches; Mantaflow's own .uni/.raw files are refused with
+    the reason and the way out."""
+    wanted = [("Format Volumes", settings.cache_data_format)]
+    if settings.use_noise:
+        wanted.append(("Noise format", settings.cache_noise_format))
+    for what, kind in wanted:
+        if kind != "OPENVDB":
+            label = _FORMAT_LABELS.get(kind, kind)
+            raise MissingVolumeData(
+                f"{obj.name}: its fluid cache is in Mantaflow's {label} format ({what} in the "
+                "domain's Cache panel), which the extension cannot read: it reads OpenVDB "
+                f"caches. Set {what} to OpenVDB and bake again")
+
+
+def fluid_cache_frame(obj, scene_frame):
+    """The cache frame a domain shows at ``scene_frame``, or None outside its cache. As
+    Blender's fluid modifier reads it: an All or Modular cache plays frame ``scene frame -
+    Cache > Offset``; a Replay cache has no offset; frames outside ``cache_frame_start ..
+    cache_frame_end`` hold nothing."""
     settings = fluid_modifier(obj).domain_settings
-    if settings.cache_data_format != "OPENVDB":
-        raise MissingVolumeData(
-            f"{obj.name}: fluid cache format {settings.cache_data_format} cannot be read; "
-            "set the domain's Cache > Format Volumes to OpenVDB and bake again")
-    if settings.use_adaptive_domain:
-        raise MissingVolumeData(f"{obj.name}: adaptive fluid domains are not supported; turn "
-                                "off Adaptive Domain and bake again")
+    _check_formats(obj, settings)
+    frame = int(scene_frame)
+    if settings.cache_type != "REPLAY":
+        frame -= settings.cache_frame_offset
     if not settings.cache_frame_start <= frame <= settings.cache_frame_end:
         return None
-    directory = bpy.path.abspath(settings.cache_directory, library=obj.library)
-    return os.path.join(directory, "data", f"fluid_data_{frame:04d}.vdb")
+    return frame
+
+
+def _cache_directory(obj):
+    settings = fluid_modifier(obj).domain_settings
+    return bpy.path.abspath(settings.cache_directory, library=obj.library)
+
+
+def fluid_data_file(obj, cache_frame):
+    """``<cache>/data/fluid_data_####.vdb`` of a cache frame."""
+    return os.path.join(_cache_directory(obj), "data", f"fluid_data_{cache_frame:04d}.vdb")
+
+
+def _fluid_cache_file(obj, frame):
+    cache_frame = fluid_cache_frame(obj, frame)
+    return None if cache_frame is None else fluid_data_file(obj, cache_frame)
+
+
+# Grids Mantaflow also writes at the noise resolution, as ``<name>_noise`` in
+# noise/fluid_noise_####.vdb: Blender and Cycles draw those when the domain has Noise
+# (temperature, heat and velocity stay at the base resolution).
+NOISE_GRIDS = ("density", "flame", "fuel", "react", "color_r", "color_g", "color_b")
+
+
+@dataclass(frozen=True)
+class FluidFrame:
+    """One cache frame of a fluid domain: its files and where its cells sit. ``box`` is the
+    object-space (low, high) corners the frame's grids are stretched over, as Blender maps
+    them (:func:`fluid_frame`); None when only the files are wanted."""
+    name: str
+    data: str
+    noise: str
+    config: str
+    noise_scale: int = 1
+    box: tuple = None
+
+    def grid(self, name, like=None):
+        """(file, grid name in it) of the domain's grid ``name``: with Noise, the noise grid
+        for the grids Mantaflow refines. ``like``: the grid name (in its file) of the main
+        field, so that an emission grid is read at the main field's resolution."""
+        refined = self.noise is not None and name in NOISE_GRIDS
+        if like is not None:
+            refined = refined and like.endswith("_noise")
+        return (self.noise, name + "_noise") if refined else (self.data, name)
+
+    def index_matrix(self, path, name):
+        """Index-to-object matrix of grid ``name`` of ``path``: its dense resolution (as
+        Mantaflow recorded it, else the frame's configuration) stretched over ``box``, cell
+        i spanning low + i·cell .. low + (i+1)·cell, whatever the VDB transform says."""
+        resolution = vdb.baked_resolution(path, name)
+        if resolution is None:
+            config = read_config(self.config)
+            resolution = config.resolution
+            if name.endswith("_noise"):
+                resolution = tuple(r * self.noise_scale for r in resolution)
+        low, high = (np.asarray(v, dtype=np.float64) for v in self.box)
+        cell = (high - low) / np.asarray(resolution, dtype=np.float64)
+        matrix = np.diag([*cell, 1.0])
+        matrix[:3, 3] = low + 0.5 * cell
+        return matrix
+
+
+def fluid_frame(obj, cache_frame, placed=True):
+    """The :class:`FluidFrame` of ``obj`` (a gas domain) at ``cache_frame``. ``placed``: also
+    the box its cells fill, from the domain as it is now. Blender stretches the baked grid
+    over the domain's mesh bounds (texture space), so moving, turning or scaling the domain
+    after the bake carries the simulation with it; an adaptive domain's frame fills the box
+    its configuration records, shifted back to where the domain was at the bake when it has
+    been moved since (what Blender's fluid modifier gives Cycles)."""
+    settings = fluid_modifier(obj).domain_settings
+    directory = _cache_directory(obj)
+    number = f"{cache_frame:04d}"
+    noise = (os.path.join(directory, "noise", f"fluid_noise_{number}.vdb")
+             if settings.use_noise else None)
+    config = os.path.join(directory, "config", f"config_{number}.uni")
+    box = None
+    if placed:
+        if settings.use_adaptive_domain:
+            box = _adaptive_box(obj, config)
+        else:
+            box = _texture_space(obj.data)
+    return FluidFrame(obj.name, fluid_data_file(obj, cache_frame), noise, config,
+                      int(settings.noise_scale), box)
+
+
+def _texture_space(mesh):
+    """(low, high) of a mesh's texture space, what Cycles maps a domain's grids onto: the
+    vertices' bounds, or the user's own texture space."""
+    if not mesh.use_auto_texspace:
+        centre = np.asarray(mesh.texspace_location, dtype=np.float64)
+        half = np.asarray(mesh.texspace_size, dtype=np.float64)
+        return tuple(centre - half), tuple(centre + half)
+    count = len(mesh.vertices)
+    if count == 0:
+        return (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)
+    positions = np.empty(count * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", positions)
+    positions = positions.reshape(-1, 3).astype(np.float64)
+    return tuple(positions.min(axis=0)), tuple(positions.max(axis=0))
+
+
+def _adaptive_box(obj, config_path):
+    try:
+        config = read_config(config_path)
+    except VolumeReadError as error:
+        raise MissingVolumeData(f"{obj.name}: adaptive domain: {error} (bake the domain "
+                                "again, with its config folder)") from None
+    low, high = config.adaptive_box()
+    world = np.array(obj.matrix_world, dtype=np.float64)
+    moved = config.object_matrix[:3, 3] - world[:3, 3]
+    shift = np.linalg.solve(world[:3, :3], moved)
+    return tuple(low + shift), tuple(high + shift)
+
+
+def fluid_cache_frames(obj):
+    """Every cache frame of ``obj``'s cache range whose data file exists, in order."""
+    settings = fluid_modifier(obj).domain_settings
+    frames = range(settings.cache_frame_start, settings.cache_frame_end + 1)
+    return [f for f in frames if os.path.isfile(fluid_data_file(obj, f))]
 
 
 def sequence_frame(volume, scene_frame):
@@ -154,28 +294,6 @@ def frame_file(obj, depsgraph=None, frame=None):
     return bpy.path.abspath(path, library=volume.library) if path else ""
 
 
-def domain_bounds(obj):
-    """(bounds min, bounds max, |scale|) of a fluid domain: what its cell mapping depends on
-    besides the cache's cell size."""
-    corners = np.array([tuple(v) for v in obj.bound_box], dtype=np.float64)
-    scale = np.abs(np.asarray(obj.matrix_world.to_scale(), dtype=np.float64))
-    return tuple(corners.min(axis=0)), tuple(corners.max(axis=0)), tuple(scale)
-
-
-def domain_index_matrix(bounds, grid_matrix):
-    """Index-to-object matrix of a Mantaflow grid: Blender maps the domain's cells onto its
-    mesh bounds (cell i spans bounds_min + i·cell .. + (i+1)·cell in object space), whatever
-    translation the VDB transform carries. The resolution per axis is the world size over
-    Mantaflow's (uniform) cell size, the length of the grid transform's first axis."""
-    low, high, scale = (np.asarray(v, dtype=np.float64) for v in bounds)
-    dx = float(np.linalg.norm(grid_matrix[:3, 0]))
-    resolution = np.maximum(np.floor((high - low) * scale / dx + 0.5), 1.0)
-    cell = (high - low) / resolution
-    matrix = np.diag([*cell, 1.0])
-    matrix[:3, 3] = low + 0.5 * cell
-    return matrix
-
-
 # ------------------------------------------------------------------------------------------
 # voxels
 
@@ -188,40 +306,79 @@ def _file_stamp(path):
     return (st.st_mtime_ns, st.st_size)
 
 
-def load_volume_data(owner, path, domain=None, missing_hint=""):
+@dataclass(frozen=True)
+class _Nothing:
+    """A cached frame whose grids are empty: nothing to draw, and nothing to read again."""
+    key: tuple
+
+
+def load_volume_data(owner, path, fluid=None, label=None):
     """:class:`VolumeData` of ``owner`` (a datablock with ``piv``) from the VDB ``path``,
-    from cache when nothing changed. ``domain`` (:func:`domain_bounds`) places the grid as
-    a fluid domain's cells instead of by its own transform. Raises
-    :class:`MissingVolumeData` naming the owner and the file when the data cannot be read."""
+    from cache when nothing changed; None when the frame's grids are empty (a simulation
+    before its smoke starts: nothing to draw). ``fluid`` (:class:`FluidFrame`) reads a
+    domain's grids (the noise grids with Noise) and places them on the domain's cells
+    instead of by their own transform. An empty emission grid is no emission. Raises
+    :class:`MissingVolumeData` naming ``label`` (the object the user knows; default the
+    owner) and the file when the data cannot be read."""
     settings = owner.piv
-    stamp = _file_stamp(path) if path else None
-    if stamp is None:
-        raise MissingVolumeData(f"{owner.name}: volume file not found: {path or '(none)'}"
-                                + missing_hint)
-    if not settings.value_max > settings.value_min:
-        raise ValueError(f"{owner.name}: data maximum must be above the minimum")
-    limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
+    label = label or owner.name
     emission = _emission_settings(settings)
-    key = (path, stamp, settings.grid_name, float(settings.value_min),
-           float(settings.value_max), limit, domain, emission)
+    main = (path, settings.grid_name) if fluid is None else fluid.grid(settings.grid_name)
+    glow = None
+    if emission is not None:
+        glow = (path, emission[0]) if fluid is None else fluid.grid(emission[0], like=main[1])
+    files = sorted({main[0]} | ({glow[0]} if glow else set()))
+    stamps = tuple(_file_stamp(f) if f else None for f in files)
+    for file, stamp in zip(files, stamps):
+        if stamp is None:
+            raise MissingVolumeData(f"{label}: volume file not found: {file or '(none)'}"
+                                    + _missing_hint(fluid, file))
+    if not settings.value_max > settings.value_min:
+        raise ValueError(f"{label}: data maximum must be above the minimum")
+    limit = min(MAX_TEXTURE_EDGE, _edge_limits.get(owner.name_full, MAX_TEXTURE_EDGE))
+    key = (main, glow, stamps, float(settings.value_min), float(settings.value_max), limit,
+           fluid, emission)
     data = _cache.get(owner.name_full)
     if data is not None and data.key == key:
-        return data
-    try:
-        dense, origin, matrix = vdb.read_dense(path, settings.grid_name)
-    except VolumeReadError as error:
-        raise MissingVolumeData(f"{owner.name}: {error}") from None
-    grid_matrix = matrix
-    if domain is not None:
-        matrix = domain_index_matrix(domain, matrix)
+        return None if isinstance(data, _Nothing) else data
+    found = _read(label, *main)
+    lit = _read(label, *glow) if glow is not None else None
+    if found is None and lit is None:
+        _cache[owner.name_full] = _Nothing(key)
+        return None
+    source = main
+    if found is None:     # a flame with no smoke yet: the main field is empty in its box
+        found, source = (np.zeros_like(lit[0]),) + lit[1:], glow
+    dense, origin, matrix = found
     emission_dense = None
-    if emission is not None:
-        emission_dense = _emission_dense(path, settings, dense.shape, origin, grid_matrix,
-                                         owner.name)
-    data = _volume_data(dense, origin, matrix, settings, key, limit, owner.name,
-                        emission_dense)
+    if glow is not None:
+        emission_dense = _emission_dense(lit, dense.shape, origin, matrix, label,
+                                         emission[0], settings.grid_name)
+    if fluid is not None:
+        try:
+            matrix = fluid.index_matrix(*source)
+        except VolumeReadError as error:
+            raise MissingVolumeData(f"{label}: {error}") from None
+    data = _volume_data(dense, origin, matrix, settings, key, limit, label, emission_dense)
     _cache[owner.name_full] = data
     return data
+
+
+def _read(label, path, name):
+    """(values, origin, matrix) of a grid, None when it is empty; unreadable data raises
+    :class:`MissingVolumeData`."""
+    try:
+        return vdb.read_dense(path, name, allow_empty=True)
+    except VolumeReadError as error:
+        raise MissingVolumeData(f"{label}: {error}") from None
+
+
+def _missing_hint(fluid, file):
+    if fluid is None:
+        return ""
+    if file == fluid.noise:
+        return " (the domain has Noise: bake its noise, or turn Noise off)"
+    return " (bake the domain, or check its cache folder)"
 
 
 def _emission_settings(settings):
@@ -235,19 +392,19 @@ def _emission_settings(settings):
             float(settings.emission_value_max))
 
 
-def _emission_dense(path, settings, shape, origin, main_matrix, name):
-    """The emission grid of the same file in the main grid's dense box (by index offsets;
-    voxels of that box outside the emission grid's own dense box are 0). Both grids must
-    share one index-to-object transform (``main_matrix``, the main grid's)."""
-    try:
-        values, emission_origin, matrix = vdb.read_dense(path, settings.emission_grid)
-    except VolumeReadError as error:
-        raise MissingVolumeData(f"{name}: {error}") from None
-    if not np.allclose(matrix, main_matrix, rtol=1e-6, atol=1e-9):
-        raise ValueError(f"{name}: emission grid {settings.emission_grid!r} and grid "
-                         f"{settings.grid_name!r} have different transforms; they must share "
-                         "one voxel grid")
+def _emission_dense(lit, shape, origin, main_matrix, name, emission_grid, main_grid):
+    """The emission grid (``lit``: its values, origin and matrix, None when it is empty) in
+    the main grid's dense box (by index offsets; voxels of that box outside the emission
+    grid's own dense box are 0). Both grids must share one index-to-object transform
+    (``main_matrix``, the main grid's)."""
     out = np.zeros(shape, dtype=np.float32)
+    if lit is None:
+        return out                  # nothing burns this frame
+    values, emission_origin, matrix = lit
+    if not np.allclose(matrix, main_matrix, rtol=1e-6, atol=1e-9):
+        raise ValueError(f"{name}: emission grid {emission_grid!r} and grid "
+                         f"{main_grid!r} have different transforms; they must share "
+                         "one voxel grid")
     offset = np.asarray(emission_origin) - np.asarray(origin)
     dst_lo = np.maximum(offset, 0)
     dst_hi = np.minimum(offset + np.asarray(values.shape), np.asarray(shape))
@@ -307,13 +464,15 @@ def load_object_data(obj, depsgraph=None):
     if (original.type == "VOLUME" and original.data.piv.effect_live
             and original.data.piv.effect_generator):
         return live_effect_data(original.data, depsgraph)
-    path = frame_file(original, depsgraph)
-    if path is None:
-        return None
     if fluid_modifier(original) is None:
-        return load_volume_data(original.data, path)
-    return load_volume_data(original.data, path, domain_bounds(original),
-                            " (bake the domain, or check its cache folder)")
+        path = frame_file(original, depsgraph)
+        return None if path is None else load_volume_data(original.data, path)
+    scene = depsgraph.scene if depsgraph is not None else bpy.context.scene
+    cache_frame = fluid_cache_frame(original, scene.frame_current)
+    if cache_frame is None:
+        return None
+    fluid = fluid_frame(original, cache_frame)
+    return load_volume_data(original.data, fluid.data, fluid, label=original.name)
 
 
 def live_effect_data(owner, depsgraph=None):

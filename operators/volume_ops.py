@@ -48,20 +48,22 @@ class PIV_OT_volume_enable(VolumeOperator, bpy.types.Operator):
             piv.grid_name = grid_name
         piv.value_min, piv.value_max = value_range
         ensure_ramp_node(volume)
-        # A fire (density and flame): the flame glows, as Principled Volume shows it.
+        # A fire (density and flame): the flame glows, as Principled Volume shows it. Every
+        # gas cache has a flame grid; a domain's flame glows only when its simulation burns.
         emission = ""
+        domain = volume_source.fluid_modifier(obj) is not None
         if not piv.emission_grid and files:
             from ..blender import vdb
             found = vdb.default_emission_grid(vdb.list_grids(files[0]), grid_name)
-            if found:
+            if found and (not domain or grid_choice.domain_burns(obj, context.scene)):
                 piv.emission_grid = found          # reads its range, adds its ramp
                 emission = f"; {found!r} glows (Emission Field)"
         smoke = ""
-        if volume_source.fluid_modifier(obj) is not None or emission:
+        if domain or emission:
             smoke = principled_smoke(piv, value_range)
         piv.enabled = True
         frames = f" over {len(files)} frames" if len(files) > 1 else ""
-        self.report({"INFO"}, f"{volume.name}: grid {grid_name!r}, range "
+        self.report({"INFO"}, f"{obj.name}: grid {grid_name!r}, range "
                               f"{value_range[0]:.4g} … {value_range[1]:.4g}{frames}{emission}"
                               f"{smoke}")
         return {"FINISHED"}

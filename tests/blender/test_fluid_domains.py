@@ -1,0 +1,214 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Mantaflow domains as artists bake them (tests/data/i20_fluid: real caches and the .blend
+each was baked in): which domains Use Pre-Integrated Display takes, which grids glow, what a
+frame with nothing in it draws (nothing, not an error), what is refused and how. The domain is
+opened from its own file, as the artist has it; the render is PIV_RENDER's.
+
+Cycles beside each of these kinds: tests/blender/test_fluid_cycles.py."""
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import bpy
+
+import render_helpers as rh
+
+pytestmark = pytest.mark.gpu
+
+CASES = Path(__file__).parents[1] / "data" / "i20_fluid"
+
+
+def open_case(kind, tmp_path):
+    """The baked scene of ``kind`` opened from a copy (Blender may free a domain's cache when
+    its settings change, which deletes the files), its emitters hidden from renders (the
+    Quick Smoke emitter is a solid cube in both engines); returns the domain."""
+    work = tmp_path / kind
+    shutil.copytree(CASES / kind, work)
+    bpy.ops.wm.open_mainfile(filepath=str(work / "scene.blend"))
+    domain = bpy.data.objects["Smoke Domain"]
+    for obj in bpy.context.scene.objects:
+        if obj.type == "MESH" and obj is not domain:
+            obj.hide_render = True
+    bpy.context.view_layer.objects.active = domain
+    return domain
+
+
+def frame_plume(domain, local_box=((-1.0, 1.0), (-1.0, 1.0), (-1.0, 0.1))):
+    """An orthographic camera looking along +y at the part of the domain the plume fills
+    (``local_box``, domain-local), wherever the domain has been moved, turned or scaled."""
+    import itertools
+    from mathutils import Vector
+    corners = np.array([tuple(domain.matrix_world @ Vector(c))
+                        for c in itertools.product(*local_box)])
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    centre = 0.5 * (low + high)
+    extent = 1.05 * max(high[0] - low[0], high[2] - low[2])
+    return rh.place_camera((centre[0], low[1] - 10.0, centre[2]), target=tuple(centre),
+                           ortho_scale=extent, clip=(0.1, 100.0))
+
+
+def render(size=32):
+    return rh.render(size, size)[0]
+
+
+def enable(domain):
+    result = bpy.ops.piv.volume_enable()
+    assert result == {"FINISHED"}, result
+    return domain.data.piv
+
+
+# ------------------------------------------------------------------------------------------
+# empty grids: no emission, nothing to draw
+
+
+def test_default_quick_smoke_renders_as_smoke_without_an_emission_field(addon, tmp_path):
+    """Object > Quick Effects > Quick Smoke (style Smoke, the menu's default): the cache has a
+    'flame' grid with no voxels in any frame. The flow makes no fire, so there is no Emission
+    Field, and every frame renders."""
+    domain = open_case("smoke", tmp_path)
+    piv = enable(domain)
+    assert piv.grid_name == "density" and piv.emission_grid == ""
+    frame_plume(domain)
+    for frame in (1, 5, 10):
+        bpy.context.scene.frame_set(frame)
+        pixels = render()
+        assert pixels[..., 3].max() > 0.2, frame
+
+
+@pytest.mark.parametrize("kind", ["fire", "smoke_fire"])
+def test_a_flow_that_burns_makes_the_flame_glow(addon, tmp_path, kind):
+    """Fire and Smoke + Fire flows: the flame is the Emission Field, with its range."""
+    domain = open_case(kind, tmp_path)
+    piv = enable(domain)
+    assert piv.grid_name == "density" and piv.emission_grid == "flame"
+    assert piv.emission_value_max > piv.emission_value_min >= 0.0
+    frame_plume(domain)
+    bpy.context.scene.frame_set(8)
+    pixels = render()
+    assert pixels[..., :3].max() > 0.2
+
+
+def test_emission_follows_the_cache_when_the_emitter_is_gone(addon, tmp_path):
+    """A domain whose emitter was deleted after the bake: the cache says whether it burns
+    (a flame grid with voxels in some frame), not the grid's mere presence."""
+    for kind, glows in (("smoke", False), ("smoke_fire", True)):
+        domain = open_case(kind, tmp_path / kind)
+        for obj in [o for o in bpy.data.objects if o is not domain and o.type == "MESH"]:
+            bpy.data.objects.remove(obj)
+        piv = enable(domain)
+        assert (piv.emission_grid == "flame") is glows, kind
+
+
+def test_an_emitter_that_starts_late_draws_nothing_until_it_starts(addon, tmp_path):
+    """The flow is keyed on at frame 4: frames 1-3 hold empty grids. The domain is enabled at
+    frame 1 (its range read from the frames that have smoke), frames 1-3 render nothing
+    without failing, and frame 6 renders the smoke."""
+    domain = open_case("late", tmp_path)
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    piv = enable(domain)
+    assert piv.grid_name == "density" and piv.value_max > piv.value_min
+    frame_plume(domain)
+    for frame in (1, 2, 3):
+        scene.frame_set(frame)
+        assert render()[..., 3].max() == 0.0, frame
+    scene.frame_set(6)
+    assert render()[..., 3].max() > 0.2
+
+
+def test_a_replay_cache_played_to_a_frame_is_enabled_and_drawn(addon, tmp_path):
+    """Blender's default cache type: the timeline simulated frames 1-8 of a 1-250 range.
+    The domain is enabled over the frames that exist, frame 8 draws; frame 9, never
+    simulated, fails the render naming the domain and the file."""
+    domain = open_case("replay", tmp_path)
+    settings = domain.modifiers["Fluid"].domain_settings
+    assert settings.cache_type == "REPLAY" and settings.cache_frame_end == 250
+    scene = bpy.context.scene
+    assert scene.frame_current == 8
+    piv = enable(domain)
+    assert piv.value_max > piv.value_min
+    frame_plume(domain)
+    assert render()[..., 3].max() > 0.2
+    scene.frame_set(9)
+    with pytest.raises(RuntimeError) as info:
+        render()
+    assert "Smoke Domain" in str(info.value) and "fluid_data_0009.vdb" in str(info.value)
+
+
+def test_a_sequence_with_empty_frames_imports_and_plays(addon, tmp_path):
+    """File > Import of the late emitter's fluid_data_0001.vdb (empty): the sequence is
+    imported, its range read from the frames with smoke; empty frames render nothing."""
+    work = tmp_path / "late"
+    shutil.copytree(CASES / "late" / "cache", work)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert bpy.ops.piv.import_volume(
+        filepath=str(work / "data" / "fluid_data_0001.vdb")) == {"FINISHED"}
+    obj = bpy.context.view_layer.objects.active
+    assert obj.data.is_sequence and obj.data.frame_duration == 10
+    piv = obj.data.piv
+    assert piv.grid_name == "density" and piv.value_max > 0.5
+    obj.location = (0.0, 0.0, 0.0)
+    piv.extinction = 6.0
+    rh.place_camera((1.3, -10.0, 1.3), target=(1.3, 0.0, 1.3), ortho_scale=3.0)
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    assert render()[..., 3].max() == 0.0
+    scene.frame_set(6)
+    assert render()[..., 3].max() > 0.2
+
+
+def test_a_sequence_with_nothing_in_any_frame_is_refused(addon, tmp_path):
+    """Every frame empty: there is no range to read; refused, nothing imported."""
+    work = tmp_path / "late"
+    (work / "data").mkdir(parents=True)
+    for frame in (1, 2, 3):
+        name = f"fluid_data_{frame:04d}.vdb"
+        shutil.copy(CASES / "late" / "cache" / "data" / name, work / "data" / name)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    with pytest.raises(RuntimeError, match="no active voxels in any of the 3 files"):
+        bpy.ops.piv.import_volume(filepath=str(work / "data" / "fluid_data_0001.vdb"))
+    assert not bpy.data.volumes and not bpy.data.objects
+
+
+# ------------------------------------------------------------------------------------------
+# missing data still fails loudly; what is refused says why
+
+
+def test_a_missing_or_corrupt_frame_of_a_domain_fails_the_render(addon, tmp_path):
+    domain = open_case("smoke", tmp_path)
+    enable(domain)
+    frame_plume(domain)
+    data = tmp_path / "smoke" / "cache" / "data"
+    os.remove(data / "fluid_data_0005.vdb")
+    broken = data / "fluid_data_0006.vdb"
+    broken.write_bytes(broken.read_bytes()[:int(broken.stat().st_size * 0.6)])
+    for frame, name in ((5, "fluid_data_0005.vdb"), (6, "fluid_data_0006.vdb")):
+        bpy.context.scene.frame_set(frame)
+        with pytest.raises(RuntimeError) as info:
+            render()
+        message = str(info.value)
+        assert "Smoke Domain" in message and name in message, message
+
+
+def test_a_uni_cache_is_refused_with_the_reason(addon, tmp_path):
+    """Cache > Format Volumes = Uni Cache: Mantaflow's own format, not OpenVDB. Use
+    Pre-Integrated Display refuses the domain, says why and what to do, and changes
+    nothing; a render that asks for it fails saying the same."""
+    domain = open_case("uni", tmp_path)
+    assert domain.modifiers["Fluid"].domain_settings.cache_data_format == "UNI"
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.piv.volume_enable()
+    message = str(info.value)
+    assert "Smoke Domain" in message and "Uni" in message and "OpenVDB" in message, message
+    piv = domain.data.piv
+    assert not piv.enabled and piv.grid_name in ("", "density")
+    domain.data.piv.enabled = True          # enabled by a script regardless
+    frame_plume(domain)
+    bpy.context.scene.frame_set(2)
+    with pytest.raises(RuntimeError) as info:
+        render()
+    message = str(info.value)
+    assert "Smoke Domain" in message and "Uni" in message and "OpenVDB" in message, message
