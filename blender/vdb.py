@@ -258,14 +258,21 @@ def index_to_object(grid, path=""):
     return matrix
 
 
-def read_dense(path, name, allow_empty=False):
+def read_dense(path, name, allow_empty=False, margin=0):
     """(values[x, y, z] float32, index origin, index-to-object matrix) of a scalar grid.
-    An empty grid raises, or with ``allow_empty`` (a simulation frame) returns None."""
+    An empty grid raises, or with ``allow_empty`` (a simulation frame) returns None.
+    ``margin``: voxels of the grid's background kept around its active box (not around a
+    recorded shape, which is the whole box), so that a renderer interpolating in the dense
+    box fades to the background past the outer active voxels as Blender and Cycles do,
+    instead of holding the edge value up to the box's face."""
     grid = read_grid(path, name)
     if allow_empty and is_empty(grid):
         return None
     _check_not_empty(path, name, grid)
     origin, shape = dense_box(grid)
+    if margin and SHAPE_METADATA not in grid.metadata:
+        origin = tuple(o - margin for o in origin)
+        shape = tuple(n + 2 * margin for n in shape)
     matrix = index_to_object(grid, path)
     dense = np.full(shape, float(grid.background), dtype=np.float32)
     try:

@@ -20,7 +20,7 @@ import numpy as np
 import bpy
 
 from ..core.file_sequence import numbered_path
-from ..core.mantaflow_config import read_config
+from ..core.mantaflow_config import domain_cell_size, read_config
 from ..core.readers import VolumeReadError, downsample, downsample_factors
 from . import vdb
 
@@ -217,6 +217,10 @@ def _texture_space(mesh):
         centre = np.asarray(mesh.texspace_location, dtype=np.float64)
         half = np.asarray(mesh.texspace_size, dtype=np.float64)
         return tuple(centre - half), tuple(centre + half)
+    return _vertex_bounds(mesh)
+
+
+def _vertex_bounds(mesh):
     count = len(mesh.vertices)
     if count == 0:
         return (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)
@@ -227,12 +231,19 @@ def _texture_space(mesh):
 
 
 def _adaptive_box(obj, config_path):
+    """The box an adaptive frame fills, as Blender's fluid modifier builds the domain's
+    mesh for Cycles (``create_smoke_geometry``): the frame's cells from its configuration at
+    the cell size Blender derives from the domain as it is now, shifted back by the domain's
+    move since the bake."""
     try:
         config = read_config(config_path)
     except VolumeReadError as error:
         raise MissingVolumeData(f"{obj.name}: adaptive domain: {error} (bake the domain "
                                 "again, with its config folder)") from None
-    low, high = config.adaptive_box()
+    low, high = _vertex_bounds(obj.data)
+    settings = fluid_modifier(obj).domain_settings
+    cell = domain_cell_size(np.subtract(high, low), tuple(obj.scale), settings.resolution_max)
+    low, high = config.adaptive_box(cell)
     world = np.array(obj.matrix_world, dtype=np.float64)
     moved = config.object_matrix[:3, 3] - world[:3, 3]
     shift = np.linalg.solve(world[:3, :3], moved)
@@ -341,8 +352,9 @@ def load_volume_data(owner, path, fluid=None, label=None):
     data = _cache.get(owner.name_full)
     if data is not None and data.key == key:
         return None if isinstance(data, _Nothing) else data
-    found = _read(label, *main)
-    lit = _read(label, *glow) if glow is not None else None
+    margin = 0 if fluid is None else FLUID_MARGIN
+    found = _read(label, *main, margin)
+    lit = _read(label, *glow, margin) if glow is not None else None
     if found is None and lit is None:
         _cache[owner.name_full] = _Nothing(key)
         return None
@@ -364,11 +376,19 @@ def load_volume_data(owner, path, fluid=None, label=None):
     return data
 
 
-def _read(label, path, name):
-    """(values, origin, matrix) of a grid, None when it is empty; unreadable data raises
-    :class:`MissingVolumeData`."""
+# Voxels of background kept around a fluid domain's grids: Mantaflow's cells outside the
+# active voxels hold 0 (where the range starts), and Cycles interpolates towards it past the
+# outer active voxels, so a sharp emitter face fades over a voxel instead of ending at the
+# box's face. (A Volume object's box stays its active box: a file's background may lie below
+# its range, where the ramp's start could be opaque.)
+FLUID_MARGIN = 1
+
+
+def _read(label, path, name, margin=0):
+    """(values, origin, matrix) of a grid (``margin``: voxels of background around its
+    active box), None when it is empty; unreadable data raises :class:`MissingVolumeData`."""
     try:
-        return vdb.read_dense(path, name, allow_empty=True)
+        return vdb.read_dense(path, name, allow_empty=True, margin=margin)
     except VolumeReadError as error:
         raise MissingVolumeData(f"{label}: {error}") from None
 

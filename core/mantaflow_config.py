@@ -45,11 +45,36 @@ class MantaConfig:
     p1: tuple
     object_matrix: np.ndarray   # 4x4, the domain's world matrix at the bake
 
-    def adaptive_box(self):
-        """(low, high) object-space box of this frame's cells."""
+    def adaptive_box(self, cell=None):
+        """(low, high) object-space box of this frame's cells: cells ``res_min … res_max``
+        from ``p0``. ``cell``: the cell size Blender uses now (:func:`domain_cell_size`),
+        by default the bake's, ``(p1 - p0) / base_res``."""
         p0, p1 = np.asarray(self.p0), np.asarray(self.p1)
-        cell = (p1 - p0) / np.asarray(self.base_resolution, dtype=np.float64)
+        if cell is None:
+            cell = (p1 - p0) / np.asarray(self.base_resolution, dtype=np.float64)
+        cell = np.asarray(cell, dtype=np.float64)
         return (p0 + cell * np.asarray(self.res_min), p0 + cell * np.asarray(self.res_max))
+
+
+def domain_base_resolution(mesh_size, object_scale, resolution_max):
+    """The base grid Blender derives from a domain as it is now (``fluid.cc``,
+    ``manta_set_domain_from_mesh``): ``resolution_max`` cells along the longest side of the
+    scaled mesh, the others in proportion (rounded, at least 4)."""
+    size = np.abs(np.asarray(mesh_size, dtype=np.float64) * np.asarray(object_scale))
+    longest = int(np.argmax(size))        # the first of equal sides, as Blender tests them
+    scale = resolution_max / size[longest] if size[longest] > 0 else 0.0
+    base = [max(int(side * scale + 0.5), 4) for side in size]
+    base[longest] = int(resolution_max)
+    return tuple(base)
+
+
+def domain_cell_size(mesh_size, object_scale, resolution_max):
+    """The object-space cell size Blender places an adaptive domain's cells with: the mesh
+    size over :func:`domain_base_resolution` of the domain as it is *now*. After a
+    non-uniform scale that is not the bake's cell size (Blender re-derives it from the scaled
+    domain but keeps the baked cell indices), and Cycles draws the frame there."""
+    base = np.asarray(domain_base_resolution(mesh_size, object_scale, resolution_max))
+    return np.asarray(mesh_size, dtype=np.float64) / base
 
 
 def read_config(path):
