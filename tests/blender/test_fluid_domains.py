@@ -24,7 +24,12 @@ CASES = Path(__file__).parents[1] / "data" / "i20_fluid"
 def open_case(kind, tmp_path):
     """The baked scene of ``kind`` opened from a copy (Blender may free a domain's cache when
     its settings change, which deletes the files), its emitters hidden from renders (the
-    Quick Smoke emitter is a solid cube in both engines); returns the domain."""
+    Quick Smoke emitter is a solid cube in both engines); returns the domain. This wheel's
+    Mantaflow bindings are repaired first: Blender's own evaluation of an adaptive domain
+    aborts the process without it. The extension reads the cache itself and needs no repair
+    (test_a_fresh_blender_without_the_repair_renders_the_same)."""
+    from cycles_oracle import repair_mantaflow
+    repair_mantaflow()
     work = tmp_path / kind
     shutil.copytree(CASES / kind, work)
     bpy.ops.wm.open_mainfile(filepath=str(work / "scene.blend"))
@@ -121,8 +126,9 @@ def test_an_emitter_that_starts_late_draws_nothing_until_it_starts(addon, tmp_pa
 
 def test_a_replay_cache_played_to_a_frame_is_enabled_and_drawn(addon, tmp_path):
     """Blender's default cache type: the timeline simulated frames 1-8 of a 1-250 range.
-    The domain is enabled over the frames that exist, frame 8 draws; frame 9, never
-    simulated, fails the render naming the domain and the file."""
+    The domain is enabled over the frames that exist, frame 8 draws; frame 20, which Blender
+    does not simulate when jumped to (frame 19 is not there either), fails the render
+    naming the domain and the file."""
     domain = open_case("replay", tmp_path)
     settings = domain.modifiers["Fluid"].domain_settings
     assert settings.cache_type == "REPLAY" and settings.cache_frame_end == 250
@@ -132,10 +138,10 @@ def test_a_replay_cache_played_to_a_frame_is_enabled_and_drawn(addon, tmp_path):
     assert piv.value_max > piv.value_min
     frame_plume(domain)
     assert render()[..., 3].max() > 0.2
-    scene.frame_set(9)
+    scene.frame_set(20)
     with pytest.raises(RuntimeError) as info:
         render()
-    assert "Smoke Domain" in str(info.value) and "fluid_data_0009.vdb" in str(info.value)
+    assert "Smoke Domain" in str(info.value) and "fluid_data_0020.vdb" in str(info.value)
 
 
 def test_a_sequence_with_empty_frames_imports_and_plays(addon, tmp_path):
@@ -212,3 +218,123 @@ def test_a_uni_cache_is_refused_with_the_reason(addon, tmp_path):
         render()
     message = str(info.value)
     assert "Smoke Domain" in message and "Uni" in message and "OpenVDB" in message, message
+
+
+# ------------------------------------------------------------------------------------------
+# which frame, which file, which resolution
+
+
+def test_cache_offset_plays_the_simulation_later_and_replay_ignores_it(addon, tmp_path):
+    """Cache > Offset 3 on an All cache: scene frame f draws cache frame f - 3 (what
+    Blender's fluid modifier reads), nothing before the cache's first frame; a Replay cache
+    has no offset. The frame drawn is the same voxels as the cache frame without offset."""
+    from preintegrated_volumes.blender.volume_source import load_object_data
+    domain = open_case("smoke", tmp_path)
+    enable(domain)
+    scene = bpy.context.scene
+    settings = domain.modifiers["Fluid"].domain_settings
+    scene.frame_set(6)
+    plain = load_object_data(domain).scalar.copy()
+    settings.cache_frame_offset = 3
+    scene.frame_set(9)
+    shifted = load_object_data(domain)
+    np.testing.assert_array_equal(shifted.scalar, plain)
+    scene.frame_set(3)
+    assert load_object_data(domain) is None                   # cache frame 0: nothing yet
+    scene.frame_set(13)
+    assert load_object_data(domain) is not None               # cache frame 10, the last
+    scene.frame_set(14)
+    assert load_object_data(domain) is None
+    replay = open_case("replay", tmp_path / "replay")
+    enable(replay)
+    replay.modifiers["Fluid"].domain_settings.cache_frame_offset = 3
+    scene = bpy.context.scene
+    scene.frame_set(6)
+    a = load_object_data(replay).scalar.copy()
+    replay.modifiers["Fluid"].domain_settings.cache_frame_offset = 0
+    assert np.array_equal(load_object_data(replay).scalar, a)
+
+
+def test_a_domain_with_noise_draws_its_noise_grids(addon, tmp_path):
+    """Noise 2 on a 14 x 14 x 24 domain: the drawn density is density_noise at 28 x 28 x 48
+    cells over the same box (half the cell size), its range read from the noise grids."""
+    from preintegrated_volumes.blender import vdb
+    from preintegrated_volumes.blender.volume_source import MissingVolumeData, load_object_data
+    domain = open_case("noise", tmp_path)
+    bpy.context.scene.frame_set(8)
+    piv = enable(domain)
+    noise = tmp_path / "noise" / "cache" / "noise" / "fluid_noise_0008.vdb"
+    values = vdb.read_dense(str(noise), "density_noise")[0]
+    assert piv.value_max == pytest.approx(
+        max(vdb.read_dense(str(tmp_path / "noise" / "cache" / "noise" / f"fluid_noise_{f:04d}.vdb"),
+                           "density_noise")[0].max() for f in range(1, 11)))
+    data = load_object_data(domain)
+    cell = np.array([2.0, 2.0, 2.0]) / np.array([28, 28, 48])     # the mesh is the unit cube
+    np.testing.assert_allclose(data.voxel_size, cell, rtol=1e-6)
+    assert data.scalar.shape == tuple(n + 2 for n in values.shape)  # and a voxel of margin
+    os.remove(noise)                          # Noise on, its bake gone
+    with pytest.raises(MissingVolumeData) as info:
+        load_object_data(domain)
+    message = str(info.value)
+    assert "Smoke Domain" in message and "fluid_noise_0008.vdb" in message, message
+    assert "bake its noise, or turn Noise off" in message
+
+
+def test_an_adaptive_frame_without_its_config_fails_naming_it(addon, tmp_path):
+    from preintegrated_volumes.blender.volume_source import MissingVolumeData, load_object_data
+    domain = open_case("adaptive", tmp_path)
+    enable(domain)
+    bpy.context.scene.frame_set(8)
+    assert load_object_data(domain).scalar.max() > 0.2
+    os.remove(tmp_path / "adaptive" / "cache" / "config" / "config_0007.uni")
+    bpy.context.scene.frame_set(7)
+    with pytest.raises(MissingVolumeData, match="Smoke Domain: adaptive domain.*config_0007"):
+        load_object_data(domain)
+
+
+FRESH = """
+import sys, os
+sys.path.insert(0, {tools!r})
+import numpy as np
+import bpy
+from addon_loader import load_addon
+load_addon().register()
+import render_helpers as rh
+bpy.ops.wm.open_mainfile(filepath={blend!r})
+domain = bpy.data.objects["Smoke Domain"]
+bpy.context.view_layer.objects.active = domain
+if {enable!r}:
+    assert bpy.ops.piv.volume_enable() == {{"FINISHED"}}
+    bpy.ops.wm.save_mainfile()
+bpy.context.scene.frame_set(8)
+assert "manta_fix" not in sys.modules       # Blender's own bindings as the wheel ships them
+np.save({out!r}, rh.render(32, 32)[0])
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+@pytest.mark.slow
+def test_a_fresh_blender_without_the_repair_renders_the_same(addon, tmp_path):
+    """The artist's default Quick Smoke, enabled and saved in a fresh Blender whose Mantaflow
+    bindings are not repaired (the extension reads the cache itself), then reopened in
+    another: frame 8 renders the same pixels as here."""
+    import subprocess
+    import sys
+    from addon_loader import REPO_ROOT
+    domain = open_case("smoke", tmp_path / "here")
+    frame_plume(domain)
+    bpy.ops.wm.save_mainfile()              # the artist's file with a camera, not enabled
+    fresh = tmp_path / "fresh"
+    shutil.copytree(tmp_path / "here" / "smoke", fresh)
+    enable(domain)
+    bpy.context.scene.frame_set(8)
+    here = render()
+    for enable_it, out in ((True, tmp_path / "enabled.npy"), (False, tmp_path / "reopened.npy")):
+        script = FRESH.format(tools=str(REPO_ROOT / "tools"), blend=str(fresh / "scene.blend"),
+                              enable=enable_it, out=str(out))
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              timeout=300, cwd=str(tmp_path))
+        assert out.exists(), done.stdout[-2000:] + done.stderr[-2000:]
+        np.testing.assert_allclose(np.load(out), here, atol=2e-6)
+    assert here[..., 3].max() > 0.2
