@@ -338,3 +338,41 @@ def test_a_fresh_blender_without_the_repair_renders_the_same(addon, tmp_path):
         assert out.exists(), done.stdout[-2000:] + done.stderr[-2000:]
         np.testing.assert_allclose(np.load(out), here, atol=2e-6)
     assert here[..., 3].max() > 0.2
+
+
+def test_a_flame_without_smoke_glows_and_a_frame_without_flame_does_not(addon, tmp_path):
+    """A fire whose flow makes no smoke (Flame Smoke 0): the density grid is empty and the
+    flame glows alone; a frame whose flame is empty draws the smoke without emission."""
+    from preintegrated_volumes.blender import vdb
+    from preintegrated_volumes.blender.grid_choice import quiet
+    openvdb = vdb.openvdb_module()
+    flame = np.zeros((8, 8, 8), np.float32)
+    flame[2:6, 2:6, 2:6] = 0.8
+
+    def write(path, density, flame):
+        grids = []
+        for name, values in (("density", density), ("flame", flame)):
+            grid = openvdb.FloatGrid()
+            grid.copyFromArray(values)
+            grid.transform = openvdb.createLinearTransform(0.25)
+            grid.name = name
+            grids.append(grid)
+        openvdb.write(str(path), grids=grids)
+    write(tmp_path / "fire_0001.vdb", np.zeros_like(flame), flame)   # flame, no smoke
+    write(tmp_path / "fire_0002.vdb", flame, np.zeros_like(flame))   # smoke, no flame
+    assert bpy.ops.piv.import_volume(filepath=str(tmp_path / "fire_0001.vdb")) == {"FINISHED"}
+    obj = bpy.context.view_layer.objects.active
+    obj.location = (0.0, 0.0, 0.0)
+    piv = obj.data.piv
+    with quiet():
+        piv.emission_grid = "flame"
+    piv.emission_value_min, piv.emission_value_max = 0.0, 0.8
+    piv.extinction = 4.0
+    rh.place_camera((1.0, 1.0, 10.0), target=(1.0, 1.0, 0.0), ortho_scale=3.0)
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    glow = render()
+    assert glow[..., :3].max() > 0.1 and glow[..., 3].max() == 0.0   # emits, absorbs nothing
+    scene.frame_set(2)
+    smoke = render()
+    assert smoke[..., 3].max() > 0.5
