@@ -38,7 +38,8 @@ derived per voxel as above (float32, as the RNA getter), placed on the domain's 
 mapping (cell i spans bounds_min + i·cell in the domain's object space, as Blender and the
 add-on map a domain), with the domain's own material. That placement is checked by
 rendering the Volume object with the add-on too (``placement_rmse``: the domain and the
-Volume object through the same renderer).
+Volume object through the same renderer; the twin padded by a voxel of ≈ 0, since the add-on
+keeps a voxel of background around a domain's grids, as Cycles interpolates them).
 
 **The add-on's side**: *Use Pre-Integrated Display* gives density's range over the
 animation, the Emission Field ``flame`` with its range, its default emission ramp and
@@ -435,11 +436,9 @@ def measure_frame(fire, frame, args, log):
 
     if args.diagnose:
         # Where the difference comes from, one cause at a time.
-        fire.show("TWIN_PIV")
-        twin, _s, _c = render_piv(scene, res)
-        row["placement_rmse"] = _rmse(twin, ours)
         fire.show("TWIN_PIV_PADDED")
         padded, _s, _c = render_piv(scene, res)
+        row["placement_rmse"] = _rmse(padded, ours)
         row["padded_vs_cycles_rmse"] = _rmse(padded, cycles)
         if args.reference:
             # Cycles' model: its Principled Volume reads grids by stochastic trilinear

@@ -12,8 +12,10 @@ Field emits what Cycles' Principled Volume emits on a Mantaflow domain.
   1.4e-3 at 800 K (the Blackbody fit), tolerance 3e-3; Principled Volume leaves negative
   channels unclamped (blue below ~1900 K), the ramp clamps them.
 - The benchmark's core on frame 16 at 24² (Cycles 16 samples at half-voxel steps):
-  RMSE against Cycles 1.4e-2 measured (5e-2 with the old 1000–2500 K ramp), bound 3e-2;
-  the Cycles twin sits on the domain's cells (placement RMSE 2e-7, bound 1e-5); Cycles'
+  RMSE against Cycles 1.50e-2 measured (1.41e-2 before the domain kept a voxel of
+  background around its grids, 5e-2 with the old 1000–2500 K ramp), bound 3e-2; the Cycles
+  twin (padded by that voxel) sits on the domain's cells (placement RMSE 2e-7, bound
+  1e-5); Cycles'
   model (the add-on's media, pre-classified, on padded grids: 5.7e-3, Cycles' noise at 16
   samples) is closer to Cycles than the add-on is. About 1 s.
 """
