@@ -38,7 +38,8 @@ derived per voxel as above (float32, as the RNA getter), placed on the domain's 
 mapping (cell i spans bounds_min + i·cell in the domain's object space, as Blender and the
 add-on map a domain), with the domain's own material. That placement is checked by
 rendering the Volume object with the add-on too (``placement_rmse``: the domain and the
-Volume object through the same renderer).
+Volume object through the same renderer; the twin padded by a voxel of ≈ 0, since the add-on
+keeps a voxel of background around a domain's grids, as Cycles interpolates them).
 
 **The add-on's side**: *Use Pre-Integrated Display* gives density's range over the
 animation, the Emission Field ``flame`` with its range, its default emission ramp and
@@ -161,12 +162,14 @@ def _objects_with(data):
     return [o for o in bpy.data.objects if o.data == data]
 
 
-def domain_cell_matrix(domain, grid_matrix):
+def domain_cell_matrix(domain, frame, grid_matrix):
     """World matrix of a Volume object whose VDB grids have ``grid_matrix`` (index to the
-    file's space) so that voxel i lands on the domain's cell i, as the add-on (and Blender)
-    map a domain: domain world × (domain index matrix) × grid_matrix⁻¹."""
+    file's space) so that voxel i lands on the domain's cell i of cache frame ``frame``, as
+    the add-on (and Blender) map a domain: domain world × (domain index matrix) ×
+    grid_matrix⁻¹."""
     from preintegrated_volumes.blender import volume_source
-    index = volume_source.domain_index_matrix(volume_source.domain_bounds(domain), grid_matrix)
+    fluid = volume_source.fluid_frame(domain, frame)
+    index = fluid.index_matrix(fluid.data, "density")
     world = np.array(domain.matrix_world, dtype=np.float64)
     return world @ index @ np.linalg.inv(grid_matrix)
 
@@ -306,7 +309,7 @@ class FireScene:
             path = self.folder / f"twin_{'padded_' if padded else ''}{frame:04d}.vdb"
             matrix = write_cycles_file(source, path, self.settings.flame_ignition,
                                        self.settings.flame_max_temp, pad=padded)
-            self.files[key] = (path, domain_cell_matrix(self.domain, matrix))
+            self.files[key] = (path, domain_cell_matrix(self.domain, frame, matrix))
         return self.files[key]
 
     def set_frame(self, frame):
@@ -433,11 +436,9 @@ def measure_frame(fire, frame, args, log):
 
     if args.diagnose:
         # Where the difference comes from, one cause at a time.
-        fire.show("TWIN_PIV")
-        twin, _s, _c = render_piv(scene, res)
-        row["placement_rmse"] = _rmse(twin, ours)
         fire.show("TWIN_PIV_PADDED")
         padded, _s, _c = render_piv(scene, res)
+        row["placement_rmse"] = _rmse(padded, ours)
         row["padded_vs_cycles_rmse"] = _rmse(padded, cycles)
         if args.reference:
             # Cycles' model: its Principled Volume reads grids by stochastic trilinear

@@ -181,10 +181,10 @@ def _align_with_domain(obj, domain, path):
     imports a fluid VDB on its own index transform, at the origin: an artist moves it)."""
     from mathutils import Matrix
     from preintegrated_volumes.blender import vdb
-    from preintegrated_volumes.blender.volume_source import domain_bounds, domain_index_matrix
+    from preintegrated_volumes.blender.volume_source import fluid_frame
     grid = vdb.read_grid(path, "density")
     own = vdb.index_to_object(grid, path)
-    cells = domain_index_matrix(domain_bounds(domain), own)
+    cells = fluid_frame(domain, int(Path(path).stem[-4:])).index_matrix(path, "density")
     world = np.array(domain.matrix_world, dtype=np.float64) @ cells @ np.linalg.inv(own)
     obj.matrix_world = Matrix(world.tolist())
     bpy.context.view_layer.update()
