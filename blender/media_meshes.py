@@ -39,7 +39,7 @@ from ..core.transfer import TransferFunction
 from ..core.volume_material import extension_look
 from ..core.volume_settings import VolumeSettings
 from . import materials
-from .volume_source import VolumeData, fluid_modifier, load_object_data
+from .volume_source import FLUID_MARGIN, VolumeData, fluid_modifier, load_object_data
 
 OCCUPANCY_EDGE = 32          # voxels along the longest side of a non-box mesh's field
 # Voxels per axis of a box's (constant) field: only its light-transmittance volumes and the
@@ -232,11 +232,13 @@ def _domain_glow(domain, depsgraph=None):
     smoke = load_object_data(domain, depsgraph)
     if smoke is None:
         return None, None                     # nothing due this frame
-    # Cycles' box of the texture reaches half a voxel past the outer voxels (measured)
+    # Cycles' box of the texture reaches half a voxel past the outer voxels (measured); the
+    # smoke's box already holds FLUID_MARGIN voxels of background past them
     voxel = np.asarray(smoke.voxel_size)
-    size = np.asarray(smoke.box_size) + voxel
+    beyond = (0.5 - FLUID_MARGIN) * voxel
+    size = np.asarray(smoke.box_size) + 2.0 * beyond
     field = np.ones((2, 2, 2), dtype=np.float32)     # constant: nothing to resolve
-    data = VolumeData(field, tuple(size / 2), tuple(np.asarray(smoke.box_min) - 0.5 * voxel),
+    data = VolumeData(field, tuple(size / 2), tuple(np.asarray(smoke.box_min) - beyond),
                       tuple(size), smoke.key + ("glow",), grid_matrix=smoke.grid_matrix,
                       emission=field)
     tf = TransferFunction.from_ramp([0.0, 1.0], [(0.0, 0.0, 0.0, 0.0)] * 2, extinction=0.0)

@@ -161,8 +161,9 @@ def test_emission_strength_glows_through_the_domain(addon, tmp_path):
     voxel beyond; not only where the smoke is, nor the whole domain), absorbed by the smoke
     in front. Final renders draw that glow as a pure-emitter medium over that box,
     interleaved with the smoke. Beside Cycles: the simulation bounds and relative RMSE
-    ≤ 0.06 (measured 0.028; over the whole domain's box it was 0.28, over the grid's box
-    without the half voxel 0.081)."""
+    ≤ 0.06 (measured 0.026; over the whole domain's box it was 0.28, over the grid's box
+    without the half voxel 0.081, over the smoke's box with its voxel of background
+    0.296)."""
     domain = _open("smoke_colour", tmp_path)
     node = _principled(domain)
     node.inputs["Emission Strength"].default_value = 0.6
