@@ -91,6 +91,15 @@ def domain_burns(obj, scene=None):
                for frame in fluid_cache_frames(obj))
 
 
+def simulation_burns(obj, files):
+    """Whether the simulation ``obj`` draws makes fire: a fluid domain's
+    :func:`domain_burns`; a Volume's frames (``files``) burn when their flame grid has voxels
+    in some file (an imported smoke-only cache keeps its empty flame grid)."""
+    if fluid_modifier(obj) is not None:
+        return domain_burns(obj)
+    return any(vdb.has_voxels(path, "flame") for path in files)
+
+
 def read_range(obj, grid_name):
     """The range of ``grid_name`` (which must be a scalar grid) over the animation."""
     return choose(obj, grid_name, strict=True)[1]

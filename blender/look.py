@@ -14,7 +14,7 @@ the extension models is mapped; what it cannot follow is kept as notes, shown in
 from ..core.readers import VolumeReadError
 from ..core.volume_material import VolumeShader, extension_look
 from . import vdb
-from .grid_choice import domain_burns, quiet, value_range_of
+from .grid_choice import quiet, simulation_burns, value_range_of
 from .volume_source import COLOUR_GRIDS
 from .ramp import (DEFAULT_RAMP, FLAME_IGNITION, FLAME_MAX_TEMP, default_emission_stops,
                    ensure_emission_ramp_node, ensure_ramp_node, set_ramp_stops)
@@ -40,9 +40,8 @@ def is_simulation(grid_names, main):
 
 
 def default_shader(grid_names, burns=True):
-    """Blender's Quick Fire material for a cache with a flame grid (a fluid domain's only
-    when its simulation burns: ``burns``, every gas cache has a flame grid), else Quick
-    Smoke's."""
+    """Blender's Quick Fire material for a cache whose simulation burns (``burns``: every
+    gas cache has a flame grid, a smoke-only one empty), else Quick Smoke's."""
     return QUICK_FIRE if "flame" in grid_names and burns else QUICK_SMOKE
 
 
@@ -63,7 +62,7 @@ def apply_look(obj, owner, files, grid_name, value_range):
                              material.name if shader is not None else "",
                              modifier.domain_settings if modifier is not None else None,
                              range_of=lambda name: value_range_of(obj, files, name),
-                             burns=modifier is None or domain_burns(obj))
+                             burns=simulation_burns(obj, files))
 
 
 def apply_shader_look(owner, files, grid_name, value_range, shader=None, material_name="",
@@ -75,8 +74,9 @@ def apply_shader_look(owner, files, grid_name, value_range, shader=None, materia
     Volume (a domain's ``temperature`` and ``color`` attributes are derived from its cache;
     a Volume's attributes are its grids). ``range_of``: a grid's (lo, hi) over the frames,
     read where it is drawn (a domain with Noise: its noise grids; default over ``files``);
-    ``burns``: whether a domain's simulation makes fire (``grid_choice.domain_burns``), else
-    its flame is no Emission Field whatever the material says. Returns a summary for the
+    ``burns``: whether the simulation makes fire (``grid_choice.simulation_burns``): without
+    it there is no Quick Fire look, and a domain's flame is no Emission Field whatever its
+    material says. Returns a summary for the
     report; the notes are stored in ``piv.material_notes``."""
     piv = owner.piv
     if range_of is None:

@@ -107,6 +107,46 @@ def test_emission_follows_the_cache_when_the_emitter_is_gone(addon, tmp_path):
         assert (piv.emission_grid == "flame") is glows, kind
 
 
+def test_the_material_says_whether_a_fire_glows_the_simulation_whether_there_is_one(
+        addon, tmp_path):
+    """Quick Fire's material (Blackbody Intensity 1) left on the default smoke-only Quick
+    Smoke: the cache's flame grid is empty in every frame, Cycles' temperature is 0: no
+    Emission Field and nothing noted as unfollowed. Without a material, a smoke-only domain
+    gets Quick Smoke's look and a burning one Quick Fire's. A fire whose material has
+    Blackbody Intensity 0 does not glow."""
+    domain = open_case("smoke", tmp_path / "smoke")
+    node = domain.active_material.node_tree.nodes["Principled Volume"]
+    node.inputs["Blackbody Intensity"].default_value = 1.0
+    piv = enable(domain)
+    assert piv.emission_grid == "" and piv.material_notes == "", piv.material_notes
+    domain.data.materials.clear()
+    piv = enable(domain)
+    assert piv.emission_grid == "" and piv.material_notes == "", piv.material_notes
+    fire = open_case("fire", tmp_path / "fire")
+    fire.data.materials.clear()
+    piv = enable(fire)
+    assert piv.emission_grid == "flame" and piv.emission_strength == pytest.approx(1.0)
+    fire = open_case("fire", tmp_path / "fire_off")
+    fire.active_material.node_tree.nodes["Principled Volume"].inputs[
+        "Blackbody Intensity"].default_value = 0.0
+    assert enable(fire).emission_grid == ""
+
+
+def test_an_imported_smoke_only_frame_gets_the_smoke_look(addon, tmp_path):
+    """File > Import of the smoke-only cache's frames: their flame grid is empty in every
+    file, so there is no fire: Quick Smoke's look, nothing noted; the fire's frames get
+    Quick Fire's."""
+    for kind, glows in (("smoke", False), ("fire", True)):
+        work = tmp_path / kind
+        shutil.copytree(CASES / kind / "cache", work)
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        assert bpy.ops.piv.import_volume(
+            filepath=str(work / "data" / "fluid_data_0001.vdb")) == {"FINISHED"}
+        piv = bpy.context.view_layer.objects.active.data.piv
+        assert (piv.emission_grid == "flame") is glows, kind
+        assert piv.material_notes == "", (kind, piv.material_notes)
+
+
 def test_an_emitter_that_starts_late_draws_nothing_until_it_starts(addon, tmp_path):
     """The flow is keyed on at frame 4: frames 1-3 hold empty grids. The domain is enabled at
     frame 1 (its range read from the frames that have smoke), frames 1-3 render nothing
