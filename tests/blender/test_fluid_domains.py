@@ -332,6 +332,34 @@ def test_an_adaptive_frame_without_its_config_fails_naming_it(addon, tmp_path):
         load_object_data(domain)
 
 
+def test_the_files_a_domain_plays_are_its_data_noise_and_config(addon, tmp_path):
+    """played_files (what Pack for Farm, Remove Unused and the first save ask) of a domain
+    with Noise and Cache > Offset 3: every cache frame's data, noise and config file, all
+    present; each frame drawn at any scene frame reads only files among them; Pack for Farm
+    names none missing, and names the noise file once it is gone."""
+    from preintegrated_volumes.blender import farm_pack
+    from preintegrated_volumes.blender.volume_source import (fluid_cache_frame, fluid_frame,
+                                                             played_files)
+    domain = open_case("noise", tmp_path)
+    domain.modifiers["Fluid"].domain_settings.cache_frame_offset = 3
+    bpy.ops.wm.save_mainfile()
+    cache = tmp_path / "noise" / "cache"
+    played = played_files(domain)
+    expected = [str(cache / kind / f"{stem}_{f:04d}.{ext}") for f in range(1, 11)
+                for kind, stem, ext in (("data", "fluid_data", "vdb"),
+                                        ("noise", "fluid_noise", "vdb"),
+                                        ("config", "config", "uni"))]
+    assert [os.path.normpath(p) for p in played] == expected
+    for scene_frame in range(1, 20):
+        cache_frame = fluid_cache_frame(domain, scene_frame)
+        if cache_frame is not None:
+            frame = fluid_frame(domain, cache_frame, placed=False)
+            assert {frame.data, frame.noise, frame.config} <= set(played), scene_frame
+    assert farm_pack.plan()[1] == []
+    os.remove(cache / "noise" / "fluid_noise_0004.vdb")
+    assert [os.path.basename(p) for p in farm_pack.plan()[1]] == ["fluid_noise_0004.vdb"]
+
+
 FRESH = """
 import sys, os
 sys.path.insert(0, {tools!r})
