@@ -56,6 +56,12 @@ def _moved_scaled(domain):
     _scaled((1.3, 0.8, 1.1))(domain)
 
 
+def _colour_attribute(domain):
+    """The material reads the smoke's colour (Quick Smoke's leaves Color Attribute empty)."""
+    domain.active_material.node_tree.nodes["Principled Volume"].inputs[
+        "Color Attribute"].default_value = "color"
+
+
 # case: (baked kind, scene frame, change made after the bake, relative RMSE bound)
 CASES = {
     "smoke": ("smoke", 8, None, 0.10),                       # the menu's default Quick Smoke
@@ -70,6 +76,7 @@ CASES = {
     "cache_offset": ("smoke", 9, _offset, 0.10),             # plays cache frame 6
     "late_emitter": ("late", 6, None, 0.10),                 # flow keyed on at frame 4
     "replay": ("replay", 8, None, 0.10),                     # played to frame 8 of 1-250
+    "noise_colour": ("noise_colour", 5, _colour_attribute, 0.13),  # color_*_noise
 }
 
 

@@ -320,6 +320,36 @@ def test_a_domain_with_noise_draws_its_noise_grids(addon, tmp_path):
     assert "bake its noise, or turn Noise off" in message
 
 
+def test_a_coloured_domain_with_noise_colours_its_noise_density(addon, tmp_path):
+    """A coloured smoke (0.9, 0.2, 0.1) with Noise 2, its material's Color Attribute
+    'color': the per-voxel colour is read from color_*_noise over density_noise at the noise
+    resolution, in the drawn box (its voxel of margin included): A is the noise density and
+    RGB / A the noise colour grids' values, voxel for voxel."""
+    from preintegrated_volumes.blender import vdb
+    from preintegrated_volumes.blender.volume_source import load_object_data
+    domain = open_case("noise_colour", tmp_path)
+    domain.active_material.node_tree.nodes["Principled Volume"].inputs[
+        "Color Attribute"].default_value = "color"
+    bpy.context.scene.frame_set(5)
+    piv = enable(domain)
+    assert piv.colour_grid == "color" and piv.material_notes == "", piv.material_notes
+    data = load_object_data(domain)
+    noise = str(tmp_path / "noise_colour" / "cache" / "noise" / "fluid_noise_0005.vdb")
+    density, origin, _matrix = vdb.read_dense(noise, "density_noise", margin=1)
+    assert data.colour.shape == density.shape + (4,) == data.scalar.shape + (4,)
+    np.testing.assert_allclose(data.colour[..., 3], density, rtol=1e-6)
+    inside = density > 0.05 * density.max()
+    for channel, name in enumerate(("color_r_noise", "color_g_noise", "color_b_noise")):
+        values, grid_origin, _m = vdb.read_dense(noise, name)
+        placed = np.zeros_like(density)
+        at = np.subtract(grid_origin, origin)
+        placed[tuple(slice(a, a + n) for a, n in zip(at, values.shape))] = values
+        np.testing.assert_allclose(data.colour[..., channel][inside] / density[inside],
+                                   placed[inside], rtol=1e-5, atol=1e-6)
+    hue = data.colour[..., 0][inside] / data.colour[..., 1][inside]
+    assert np.median(hue) == pytest.approx(0.9 / 0.2, rel=0.05)      # the flow's colour
+
+
 def test_an_adaptive_frame_without_its_config_fails_naming_it(addon, tmp_path):
     from preintegrated_volumes.blender.volume_source import MissingVolumeData, load_object_data
     domain = open_case("adaptive", tmp_path)
