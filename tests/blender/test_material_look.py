@@ -115,7 +115,8 @@ def test_changed_density_colour_and_blackbody_follow_the_material(addon, tmp_pat
     scattering albedo), Blackbody Intensity 2.5 and Tint (1, 0.8, 0.6). The look follows
     each: extinction 10 × the density range, albedo the Color, the flame's emission strength
     2.5 with the tinted ramp. Beside Cycles: the simulation bounds and relative RMSE ≤ 0.08
-    (measured 0.054). Re-reading after another edit (Density 3) follows it too (0.039)."""
+    (measured 0.050, 0.054 before the domain kept a voxel of background). Re-reading after
+    another edit (Density 3) follows it too (0.036)."""
     domain = _open("fire", tmp_path)
     node = _principled(domain)
     node.inputs["Density"].default_value = 10.0
@@ -257,7 +258,7 @@ def test_a_fog_box_beside_a_domain_is_the_medium_cycles_renders(addon, tmp_path)
     """A fog box (Principled Volume, Density 1.5) overlapping the smoke, lit by the sun:
     PIV_RENDER draws it as the medium it is, interleaved with the domain (one depth order,
     optical depths added) and lit and shadowed like it. Beside Cycles: the simulation
-    bounds and relative RMSE ≤ 0.07 (measured 0.038); the same box alone ≤ 0.08 (0.052).
+    bounds and relative RMSE ≤ 0.07 (measured 0.037); the same box alone ≤ 0.08 (0.051).
     Before, a mesh with a volume material was not drawn at all."""
     domain = _open("smoke_colour", tmp_path)
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
