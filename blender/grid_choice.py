@@ -74,10 +74,11 @@ def _sources(obj, files, name):
 
 def domain_burns(obj, scene=None):
     """Whether a fluid domain's simulation makes fire, so that its flame can be an Emission
-    Field (the domain's material says whether it glows, ``look._fire``): its flows say so (Flow Type Fire, or Smoke + Fire; the domain's Flow collection,
-    else the scene's objects, as Mantaflow finds them). A domain whose flows are gone (deleted
-    after the bake) asks its cache: a flame grid with voxels in some frame. The flame grid is
-    in every gas cache, a smoke-only one too, so its presence says nothing."""
+    Field (the domain's material says whether it glows, ``look._fire``): its flows say so
+    (Flow Type Fire, or Smoke + Fire; the domain's Flow collection, else the scene's
+    objects, as Mantaflow finds them). A domain whose flows are gone (deleted after the
+    bake) asks its cache: a flame grid with voxels in some frame. The flame grid is in every
+    gas cache, a smoke-only one too, so its presence says nothing."""
     settings = fluid_modifier(obj).domain_settings
     scene = scene or bpy.context.scene
     group = settings.fluid_group
