@@ -14,7 +14,7 @@ the extension models is mapped; what it cannot follow is kept as notes, shown in
 from ..core.readers import VolumeReadError
 from ..core.volume_material import VolumeShader, extension_look
 from . import vdb
-from .grid_choice import quiet
+from .grid_choice import quiet, simulation_burns, value_range_of
 from .volume_source import COLOUR_GRIDS
 from .ramp import (DEFAULT_RAMP, FLAME_IGNITION, FLAME_MAX_TEMP, default_emission_stops,
                    ensure_emission_ramp_node, ensure_ramp_node, set_ramp_stops)
@@ -39,9 +39,10 @@ def is_simulation(grid_names, main):
     return main == "density" and any(name in grid_names for name in SIMULATION_GRIDS)
 
 
-def default_shader(grid_names):
-    """Blender's Quick Fire material for a cache with a flame grid, else Quick Smoke's."""
-    return QUICK_FIRE if "flame" in grid_names else QUICK_SMOKE
+def default_shader(grid_names, burns=True):
+    """Blender's Quick Fire material for a cache whose simulation burns (``burns``: every
+    gas cache has a flame grid, a smoke-only one empty), else Quick Smoke's."""
+    return QUICK_FIRE if "flame" in grid_names and burns else QUICK_SMOKE
 
 
 def apply_look(obj, owner, files, grid_name, value_range):
@@ -59,23 +60,32 @@ def apply_look(obj, owner, files, grid_name, value_range):
     shader = read_volume_shader(material) if material is not None else None
     return apply_shader_look(owner, files, grid_name, value_range, shader,
                              material.name if shader is not None else "",
-                             modifier.domain_settings if modifier is not None else None)
+                             modifier.domain_settings if modifier is not None else None,
+                             range_of=lambda name: value_range_of(obj, files, name),
+                             burns=simulation_burns(obj, files))
 
 
 def apply_shader_look(owner, files, grid_name, value_range, shader=None, material_name="",
-                      domain=None):
+                      domain=None, range_of=None, burns=True):
     """Set ``owner.piv`` (a Volume or a fluid domain's Mesh) to draw its simulation as
     ``shader`` renders in Cycles (None: Quick Smoke / Quick Fire, :func:`default_shader`).
     ``files``: the frames (their first lists the grids); ``grid_name``/``value_range``: the
     chosen grid and its range; ``domain``: the fluid modifier's domain settings, None for a
     Volume (a domain's ``temperature`` and ``color`` attributes are derived from its cache;
-    a Volume's attributes are its grids). Returns a summary for the report; the notes are
-    stored in ``piv.material_notes``."""
+    a Volume's attributes are its grids). ``range_of``: a grid's (lo, hi) over the frames,
+    read where it is drawn (a domain with Noise: its noise grids; default over ``files``);
+    ``burns``: whether the simulation makes fire (``grid_choice.simulation_burns``): without
+    it there is no Quick Fire look, and a domain's flame is no Emission Field whatever its
+    material says. Returns a summary for the
+    report; the notes are stored in ``piv.material_notes``."""
     piv = owner.piv
+    if range_of is None:
+        def range_of(name):
+            return vdb.sequence_value_range(files, name)[0]
     grids = [name for name, _kind in vdb.list_grids(files[0])] if files else []
     scalar = {name for name, _kind in vdb.scalar_grids(vdb.list_grids(files[0]))} if files else set()
     from_material = shader is not None
-    shader = shader or default_shader(grids)
+    shader = shader or default_shader(grids, burns)
     notes = list(shader.notes)
     source = f"material {material_name!r}" if from_material else (
         "Quick Fire's material" if shader is QUICK_FIRE else "Quick Smoke's material")
@@ -87,7 +97,7 @@ def apply_shader_look(owner, files, grid_name, value_range, shader=None, materia
                      f"drawn from grid {grid_name!r}")
     elif attribute != grid_name and attribute in scalar:
         grid_name = attribute
-        value_range = vdb.sequence_value_range(files, grid_name)[0]
+        value_range = range_of(grid_name)
     elif attribute != grid_name:
         notes.append(f"Density Attribute {attribute!r} is not a grid of the cache; drawn from "
                      f"grid {grid_name!r}")
@@ -136,7 +146,7 @@ def apply_shader_look(owner, files, grid_name, value_range, shader=None, materia
     # A domain's attributes are derived from its cache, and so are those of Quick Fire's
     # material when a cache comes without one; a Volume's own material names its grids.
     derived = domain is not None or not from_material
-    summary = _fire(owner, files, shader, scalar, domain, derived, notes)
+    summary = _fire(owner, shader, scalar, domain, derived, notes, range_of, burns)
 
     piv.material_notes = "\n".join(dict.fromkeys(notes))
     parts = [f"look from {source}", f"Density {look.extinction:.3g}"]
@@ -151,9 +161,12 @@ def apply_shader_look(owner, files, grid_name, value_range, shader=None, materia
     return "; ".join(parts)
 
 
-def _fire(owner, files, shader, scalar, domain, derived, notes):
+def _fire(owner, shader, scalar, domain, derived, notes, range_of, burns):
     """The blackbody fire: its temperature attribute's grid becomes the Emission Field with
-    Blackbody Intensity as its strength and a ramp of Temperature and Blackbody Tint."""
+    Blackbody Intensity as its strength and a ramp of Temperature and Blackbody Tint. The
+    material says whether a fire glows; for a fluid domain's flame, ``burns`` says whether
+    there is a fire at all (a domain whose flows make none has an empty flame grid, and
+    Cycles' temperature derived from it is 0 everywhere: no glow)."""
     piv = owner.piv
     attribute = shader.temperature_attribute
     if not shader.blackbody:
@@ -163,6 +176,10 @@ def _fire(owner, files, shader, scalar, domain, derived, notes):
     flame = True
     if derived and attribute == DOMAIN_TEMPERATURE_ATTRIBUTE:
         grid = "flame"             # Blender makes a domain's temperature from its flame
+        if domain is not None and not burns:
+            with quiet():
+                piv.emission_grid = ""
+            return "no glow: the simulation makes no fire"
     elif attribute in scalar:
         grid, flame = attribute, False
     else:
@@ -179,7 +196,7 @@ def _fire(owner, files, shader, scalar, domain, derived, notes):
     if domain is not None:
         ignition, max_temp = float(domain.flame_ignition), float(domain.flame_max_temp)
     try:
-        lo, hi = vdb.sequence_value_range(files, grid)[0]
+        lo, hi = range_of(grid)
     except VolumeReadError as error:
         notes.append(f"the fire's {grid!r} grid cannot be read over the frames ({error}); "
                      "drawn without its glow")

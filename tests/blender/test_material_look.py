@@ -115,7 +115,8 @@ def test_changed_density_colour_and_blackbody_follow_the_material(addon, tmp_pat
     scattering albedo), Blackbody Intensity 2.5 and Tint (1, 0.8, 0.6). The look follows
     each: extinction 10 × the density range, albedo the Color, the flame's emission strength
     2.5 with the tinted ramp. Beside Cycles: the simulation bounds and relative RMSE ≤ 0.08
-    (measured 0.054). Re-reading after another edit (Density 3) follows it too (0.039)."""
+    (measured 0.050, 0.054 before the domain kept a voxel of background). Re-reading after
+    another edit (Density 3) follows it too (0.036)."""
     domain = _open("fire", tmp_path)
     node = _principled(domain)
     node.inputs["Density"].default_value = 10.0
@@ -161,8 +162,9 @@ def test_emission_strength_glows_through_the_domain(addon, tmp_path):
     voxel beyond; not only where the smoke is, nor the whole domain), absorbed by the smoke
     in front. Final renders draw that glow as a pure-emitter medium over that box,
     interleaved with the smoke. Beside Cycles: the simulation bounds and relative RMSE
-    ≤ 0.06 (measured 0.028; over the whole domain's box it was 0.28, over the grid's box
-    without the half voxel 0.081)."""
+    ≤ 0.06 (measured 0.026; over the whole domain's box it was 0.28, over the grid's box
+    without the half voxel 0.081, over the smoke's box with its voxel of background
+    0.296)."""
     domain = _open("smoke_colour", tmp_path)
     node = _principled(domain)
     node.inputs["Emission Strength"].default_value = 0.6
@@ -181,10 +183,10 @@ def _align_with_domain(obj, domain, path):
     imports a fluid VDB on its own index transform, at the origin: an artist moves it)."""
     from mathutils import Matrix
     from preintegrated_volumes.blender import vdb
-    from preintegrated_volumes.blender.volume_source import domain_bounds, domain_index_matrix
+    from preintegrated_volumes.blender.volume_source import fluid_frame
     grid = vdb.read_grid(path, "density")
     own = vdb.index_to_object(grid, path)
-    cells = domain_index_matrix(domain_bounds(domain), own)
+    cells = fluid_frame(domain, int(Path(path).stem[-4:])).index_matrix(path, "density")
     world = np.array(domain.matrix_world, dtype=np.float64) @ cells @ np.linalg.inv(own)
     obj.matrix_world = Matrix(world.tolist())
     bpy.context.view_layer.update()
@@ -193,10 +195,13 @@ def _align_with_domain(obj, domain, path):
 def test_imported_fire_frame_gets_the_domains_look(addon, tmp_path):
     """File > Import of a fire cache's frame gets what Use Pre-Integrated Display gives the
     domain: the same grid, range, extinction, scattering, emission field and ramp (one look
-    function). Placed on the domain, it renders like the domain (RMSE ≤ 2e-3 between the
-    two extension renders) and like Cycles' domain (the simulation bounds, relative RMSE
-    ≤ 0.07, measured 0.038; opacity 0.937 of Cycles': its fringe past the outer voxel
-    centres, design.md §8); before, it was grey smoke with no glow."""
+    function). Placed on the domain, it renders like the domain (RMSE ≤ 0.03 between the
+    two extension renders, measured 0.024: the domain's grids keep a voxel of background
+    whose fade past the outer voxels Cycles draws too, the imported Volume its active box,
+    design.md §3) and like Cycles' domain (the simulation bounds, relative RMSE ≤ 0.07,
+    measured 0.038; opacity 0.937 of Cycles': its fringe past the outer voxel centres,
+    design.md §8), as the domain does (relative RMSE ≤ 0.05, measured 0.033, opacity
+    0.945); before, it was grey smoke with no glow."""
     domain = _open("fire", tmp_path)
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
     frame = tmp_path / "fire" / "cache" / "data" / "fluid_data_0008.vdb"
@@ -221,7 +226,13 @@ def test_imported_fire_frame_gets_the_domains_look(addon, tmp_path):
     ours.enabled, theirs.enabled = True, False
     as_domain = co.render_piv(scene, SIZE)
     from preintegrated_volumes.core import metrics
-    assert metrics.rmse(as_import, as_domain) < 2e-3
+    # the one difference: the domain's grids keep a voxel of background (its fringe fades
+    # past the outer voxels, as Cycles draws it), the imported Volume its active box
+    assert metrics.rmse(as_import, as_domain) < 0.03
+    cycles = co.render_cycles(scene, SIZE, samples=SAMPLES)
+    domain_figures = co.compare(as_domain, cycles)
+    print(f"domain_fire: {domain_figures}")
+    co.assert_like(domain_figures, what="domain_fire", relative_rmse=0.05)
     ours.enabled, theirs.enabled = False, True
     _beside_cycles("imported_fire", relative_rmse=0.07)
 
@@ -247,7 +258,7 @@ def test_a_fog_box_beside_a_domain_is_the_medium_cycles_renders(addon, tmp_path)
     """A fog box (Principled Volume, Density 1.5) overlapping the smoke, lit by the sun:
     PIV_RENDER draws it as the medium it is, interleaved with the domain (one depth order,
     optical depths added) and lit and shadowed like it. Beside Cycles: the simulation
-    bounds and relative RMSE ≤ 0.07 (measured 0.038); the same box alone ≤ 0.08 (0.052).
+    bounds and relative RMSE ≤ 0.07 (measured 0.037); the same box alone ≤ 0.08 (0.051).
     Before, a mesh with a volume material was not drawn at all."""
     domain = _open("smoke_colour", tmp_path)
     assert bpy.ops.piv.volume_enable() == {"FINISHED"}
