@@ -26,7 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.isotable import build_iso_table  # noqa: E402
 from core.preintegration import affected_blocks, build_table, update_table  # noqa: E402
-from core.transfer import TransferFunction, blender_ramp_evaluate  # noqa: E402
+from core.colorramp import blender_ramp_evaluate  # noqa: E402
+from core.transfer import TransferFunction  # noqa: E402
 
 PAPER = {"exact": 20.0, "integral": 0.3}  # seconds for 256^2 (paper §3.5 / §6)
 # tools/demo.py FIRE_RAMP (that module needs bpy)

@@ -207,7 +207,7 @@ def transfer_function_from_ramp(ramp, extinction=1.0, colour_model="tau_c"):
 
     Every colour mode goes through ``TransferFunction.from_ramp`` (RGB LINEAR/CONSTANT exact,
     the rest sampled within its stated tolerance, docs/design.md §2).  Blender stays the
-    authority for HSV/HSL, whose blending core.transfer reimplements: the result is checked
+    authority for HSV/HSL, whose blending core.colorramp reimplements: the result is checked
     against ``ramp.evaluate`` at every knot and knot-interval midpoint, and if it disagrees
     (a Blender whose blending changed) the ramp is sampled densely instead, with a message.
     """

@@ -26,7 +26,7 @@ scene chooses the same tables on every machine and every frame of a farm render:
 
 Planning itself is bounded: sizes and then layer counts are measured in ascending order,
 each at ``SAMPLE_COUNT`` segments, and no further than the first that passes, and a ramp
-has at most ``core.transfer.MAX_KNOT_INTERVALS`` knot intervals; :func:`choose_table` takes
+has at most ``core.colorramp.MAX_KNOT_INTERVALS`` knot intervals; :func:`choose_table` takes
 a ``cancelled`` flag it checks between measurements (the baker's worker stops a replaced
 request's planning as it stops its bake).
 """
@@ -197,7 +197,7 @@ def choose_table(tf, first, last, size=None, method="exact", bound=TABLE_ERROR_B
     ascending order and no further than the first that passes; ``cancelled()`` returning
     True between measurements raises :class:`Cancelled` (a newer request replaced this one).
     The work is at most ``SAMPLE_COUNT`` segments per measurement (see the module), each
-    crossing at most the transfer function's knots (``core.transfer.MAX_KNOT_INTERVALS``
+    crossing at most the transfer function's knots (``core.colorramp.MAX_KNOT_INTERVALS``
     for a ramp)."""
     def check():
         if cancelled is not None and cancelled():

@@ -141,7 +141,7 @@ def draw_emission_field(box, piv):
 
 
 def ramp_summary(volume):
-    """What the knot budget cost a curved ramp (core.transfer, *Knot budget*), or "" when
+    """What the knot budget cost a curved ramp (core.colorramp, *Knot budget*), or "" when
     the ramp is within its tolerances."""
     from ..blender.ramp import volume_transfer_function
     try:

@@ -80,7 +80,7 @@ def test_core_hue_blending_is_blenders(addon, mode, hue):
     """core.transfer reimplements Blender's HSV/HSL ColorRamp blending: it matches
     ramp.evaluate to 1e-6 (relative above 1) for every hue interpolation and every
     interpolation setting (which Blender ignores in these colour modes)."""
-    from preintegrated_volumes.core.transfer import blender_ramp_evaluate
+    from preintegrated_volumes.core.colorramp import blender_ramp_evaluate
     s = np.linspace(0.0, 1.0, 2049)
     for name, stops in _test_ramps().items():
         ramp = _ramp() if stops is None else _ramp_with(*stops)

@@ -18,7 +18,8 @@ EASE4 = ([0.0, 0.3, 0.7, 1.0],
 def test_a_knot_limited_ramp_says_so_and_draws_the_unlimited_picture(addon):
     from preintegrated_volumes.blender.ramp import volume_transfer_function
     from preintegrated_volumes.core.reference import render_reference
-    from preintegrated_volumes.core.transfer import MAX_KNOT_INTERVALS, TransferFunction
+    from preintegrated_volumes.core.colorramp import MAX_KNOT_INTERVALS
+    from preintegrated_volumes.core.transfer import TransferFunction
     from test_ui import draw_all_panels
     x, y, z = np.meshgrid(*(np.linspace(-1.0, 1.0, 12),) * 3, indexing="ij")
     field = np.clip(1.0 - np.sqrt(x * x + y * y + z * z), 0.0, 1.0).astype(np.float32)

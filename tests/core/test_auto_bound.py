@@ -9,8 +9,8 @@ import pytest
 
 from preintegrated_volumes.core import table_plan
 from preintegrated_volumes.core.table_cache import TableBaker
-from preintegrated_volumes.core.transfer import (MAX_KNOT_INTERVALS, TransferFunction,
-                                                 blender_ramp_evaluate)
+from preintegrated_volumes.core.colorramp import MAX_KNOT_INTERVALS, blender_ramp_evaluate
+from preintegrated_volumes.core.transfer import TransferFunction
 
 # The ramp: a legal 4-stop EASE ramp, 12 289 knots at extinction 1e4 and 1e9.
 EASE4 = ([0.0, 0.3, 0.7, 1.0],

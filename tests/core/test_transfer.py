@@ -4,9 +4,10 @@
 import numpy as np
 import pytest
 
-from preintegrated_volumes.core.transfer import (COLOUR_MODELS, INTERPOLATIONS, TransferFunction,
-                           MAX_KNOT_INTERVALS, alpha_tolerance, blender_ramp_evaluate,
-                           fit_piecewise_linear)
+from preintegrated_volumes.core.colorramp import (INTERPOLATIONS, MAX_KNOT_INTERVALS,
+                                                  alpha_tolerance, blender_ramp_evaluate)
+from preintegrated_volumes.core.piecewise_fit import fit_piecewise_linear
+from preintegrated_volumes.core.transfer import COLOUR_MODELS, TransferFunction
 
 SIX_POS = [0.09375, 0.25, 0.40625, 0.5, 0.78125, 0.90625]
 SIX_RGBA = [[0.9, 0.1, 0.0, 0.05], [1.0, 0.6, 0.2, 0.8], [0.2, 0.9, 0.3, 0.3],
