@@ -24,8 +24,8 @@ one grid in two media splits one TF into parts (checked equal to the whole in th
 
 Quadrature
 ----------
-The one march of ``core.reference`` (``_march``: the midpoint rule per step, segments
-composited front to back, early termination at ``min_transmittance``) runs over the union
+The one march of ``core.reference_march`` (``march_pieces``: the midpoint rule per step,
+segments composited front to back, early termination at ``min_transmittance``) runs over the union
 of the media's clipped box intervals, split at every box entry and exit: per ray the sorted
 entries and exits cut it into pieces inside which the set of media is constant; pieces no
 medium covers (gaps) are skipped, and each covered piece is marched from its own start,
@@ -79,16 +79,16 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from .camera import Camera
-from .reference import (
+from .reference_march import (
     EmissionAbsorptionTF,
-    _check_classification,
-    _field_sampler,
-    _march,
-    _Marcher,
-    _segment_events,
-    composite_over,
-    default_step,
+    PixelRays,
+    check_classification,
+    field_sampler,
+    march_pieces,
+    march_step,
     ray_box_interval,
+    segment_events,
+    marched_image,
 )
 from .volume import VolumeGrid, trilinear_clamped
 
@@ -133,7 +133,7 @@ def optical_depth_toward(media, points, light, step, chunk=1 << 15):
     shadow ray leaves each box or reaches the light."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     depth = np.zeros(points.shape[0])
-    samplers = [(m.volume, _field_sampler(m.volume, m.tf, "continuous")) for m in media]
+    samplers = [(m.volume, field_sampler(m.volume, m.tf, "continuous")) for m in media]
     for start in range(0, points.shape[0], chunk):
         p = points[start:start + chunk]
         to_light, distance = light.toward(p)
@@ -236,10 +236,8 @@ def render_media(
         if medium.tf is None:
             raise ValueError("every medium needs a transfer function")
         _check_colour(medium)
-    cls_mode = _check_classification(classification)
-    dt = min(default_step(m.volume) for m in media) if step is None else float(step)
-    if not dt > 0.0:
-        raise ValueError("step must be positive")
+    cls_mode = check_classification(classification)
+    dt = march_step(step, [m.volume for m in media])
     scattering = any(m.scattering is not None for m in media)
     if scattering and lighting is None:
         raise ValueError("a scattering medium needs the scene's lighting")
@@ -247,18 +245,13 @@ def render_media(
         raise ValueError("scattering media are sampled continuously (no pre-classification)")
     shadow_dt = dt if shadow_step is None else float(shadow_step)
 
-    height, width = camera.height, camera.width
-    rays = [_Marcher(m.volume, camera, depth, clip_to_frustum) for m in media]
-    samplers = [_field_sampler(m.volume, m.tf, cls_mode) for m in media]
+    rays = [PixelRays(m.volume, camera, depth, clip_to_frustum) for m in media]
+    samplers = [field_sampler(m.volume, m.tf, cls_mode) for m in media]
     a, b, covers = media_pieces([r.t_start for r in rays], [r.t_end for r in rays])
 
-    colour = np.zeros((height * width, 3))
-    optical_depth = np.zeros(height * width)
-    max_log_t = -np.log(min_transmittance)
-    for p in range(a.shape[0]):  # pieces in ray order: front to back per ray
-        cover = covers[:, p]
-
-        def events(active, tb, cover=cover):
+    def events_in(cover):
+        """The events of the media ``cover`` (M,) says fill a piece."""
+        def events(active, tb):
             seg_len = tb[:, 1:] - tb[:, :-1]  # zero past the piece's end
             t_mid = 0.5 * (tb[:, :-1] + tb[:, 1:])
             tau = np.zeros(seg_len.shape)
@@ -276,12 +269,10 @@ def render_media(
                 if medium.colour is not None:
                     e_k = e_k * colour_at(medium.colour, index)
                 emission[sub] += e_k
-            return _segment_events(tau, emission, seg_len)
+            return segment_events(tau, emission, seg_len)
+        return events
 
-        _march(a[p], b[p], dt, events, colour, optical_depth, max_log_t, max_chunk_samples)
-
-    alpha = -np.expm1(-optical_depth)
-    image = np.concatenate([colour, alpha[:, None]], axis=-1).reshape(height, width, 4)
-    if background is not None:
-        image = composite_over(image, background)
-    return image.astype(np.float32)
+    pieces = [(a[p], b[p], events_in(covers[:, p])) for p in range(a.shape[0])]
+    colour, optical_depth = march_pieces(pieces, dt, camera.height * camera.width,
+                                         min_transmittance, max_chunk_samples)
+    return marched_image(colour, optical_depth, camera, background)

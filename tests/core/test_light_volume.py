@@ -66,7 +66,7 @@ def _thin_layer(rotation=None):
 def _beer_lambert_in_the_box(volume, sigma, light):
     """The closed form for a homogeneous box: exp(-sigma * the length of each voxel centre's
     ray toward ``light`` inside the box), from the exact ray-box intersection."""
-    from preintegrated_volumes.core.reference import ray_box_interval
+    from preintegrated_volumes.core.reference_march import ray_box_interval
     n = np.array(volume.shape)
     index = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), axis=-1)
     world = volume.texture_to_world_points((index + 0.5) / n).reshape(-1, 3)
@@ -154,7 +154,7 @@ def test_the_light_texture_is_right_up_to_the_faces(light):
     leaves by continues the last two voxels' ratio). Lines within 2 voxels of a second face
     are left out."""
     from preintegrated_volumes.core.light_volume import entry_faces, with_face_texels
-    from preintegrated_volumes.core.reference import ray_box_interval
+    from preintegrated_volumes.core.reference_march import ray_box_interval
     sigma, volume = 1.6, _thin_layer()
     transmittance = light_transmittance(volume, ConstantTF(sigma, (1, 1, 1)), light)
     entering = entry_faces(volume, light)

@@ -11,12 +11,8 @@ import pytest
 
 from preintegrated_volumes.core import fields
 from preintegrated_volumes.core.camera import Camera
-from preintegrated_volumes.core.reference import (
-    beer_lambert_box,
-    default_step,
-    ray_box_interval,
-    render_reference,
-)
+from preintegrated_volumes.core.reference import beer_lambert_box, render_reference
+from preintegrated_volumes.core.reference_march import default_step, ray_box_interval
 from preintegrated_volumes.core.volume import VolumeGrid
 from core_helpers import ConstantTF, RampTF, SOFT_RAMP, rotation as _rotation
 

@@ -14,10 +14,10 @@ from preintegrated_volumes.core import fields
 from preintegrated_volumes.core.camera import Camera
 from preintegrated_volumes.core.reference import (
     _segment_crossings,
-    default_step,
     isosurface_crossings,
     render_reference,
 )
+from preintegrated_volumes.core.reference_march import default_step
 from preintegrated_volumes.core.shading import Isosurface, Lighting, blinn_phong_factor
 from preintegrated_volumes.core.volume import VolumeGrid
 from core_helpers import ConstantTF, RampTF, SOFT_RAMP, rotation as _rotation

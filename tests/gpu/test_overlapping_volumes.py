@@ -49,7 +49,7 @@ def _closed_form(objects, camera):
     """Exact emission-absorption of piecewise-homogeneous boxes: along each ray the box
     entry and exit points cut the ray into pieces; a piece holding several boxes has their
     summed emission and extinction (Beer–Lambert with the summed extinction)."""
-    from preintegrated_volumes.core.reference import ray_intervals
+    from preintegrated_volumes.core.reference_march import ray_intervals
     from preintegrated_volumes.core.volume import VolumeGrid
     intervals, media = [], []
     for obj in objects:
