@@ -401,7 +401,8 @@ def export_presets(filepath, preset_ids=None, overwrite=False):
     is replaced only with ``overwrite=True``. Returns the ids written."""
     import zipfile
     from .blender import presets
-    from .core.presets import thumbnail_file_problem, to_json
+    from .core.preset_files import thumbnail_file_problem
+    from .core.presets import to_json
     found, _errors = presets.library(PACKAGE)
     ids = ([pid for pid, (_p, _path, source) in found.items() if source == "user"]
            if preset_ids is None else list(preset_ids))
@@ -424,14 +425,15 @@ def export_presets(filepath, preset_ids=None, overwrite=False):
 def import_presets(filepath, overwrite=False):
     """Add the presets of a pack (.zip of ``<id>.json``, thumbnails ``<id>.png`` optional)
     to the user presets; returns the ids added. The pack is checked whole before any file is
-    written (``core.presets.read_pack``: sizes and member names from its zip directory
+    written (``core.preset_packs.read_pack``: sizes and member names from its zip directory
     before anything is inflated, every preset validated): one bad member refuses it, naming
     the member and the key. Nothing is replaced silently: a preset the user has with another
     look is a conflict (refused, unless ``overwrite=True``), one with a factory preset's id
     and another look always is (it would change what the factory preset means); a copy of
     what is already there adds nothing."""
     from .blender import presets
-    from .core.presets import read_pack, to_json
+    from .core.preset_packs import read_pack
+    from .core.presets import to_json
     path = bpy.path.abspath(filepath)
     checked, thumbnails = read_pack(path)
     found, _errors = presets.library(PACKAGE)

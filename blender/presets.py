@@ -15,6 +15,7 @@ import bpy
 from mathutils import Vector
 
 from ..core import presets as core_presets
+from ..core.preset_files import preset_files, scan_library
 from ..core.blackbody import blackbody_rgb
 from ..core.effects import LOOP_RANGE, ONE_SHOT, RESOLUTIONS, duration, generate
 from .ramp import (BLACKBODY_SIGMA, RAMP_NODE, ensure_emission_ramp_node, ensure_ramp_node,
@@ -46,7 +47,7 @@ def _signature(directories):
     listing, no file read; a file that cannot be looked at (a broken link) is listed as such."""
     entries = []
     for directory in directories:
-        paths, errors = core_presets.preset_files(directory) if Path(directory).is_dir() \
+        paths, errors = preset_files(directory) if Path(directory).is_dir() \
             else ([], [])
         for path in paths:
             try:
@@ -68,7 +69,7 @@ def library(package):
     signature = _signature(directories)
     cached = _library_cache.get(package)
     if cached is None or cached[0] != signature:
-        found, errors = core_presets.scan_library(directories, labels=SOURCES)
+        found, errors = scan_library(directories, labels=SOURCES)
         cached = (signature, ({pid: (preset, path, SOURCES[index])
                                for pid, (preset, path, index) in found.items()}, errors))
         _library_cache[package] = cached

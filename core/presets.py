@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Effect presets as versioned JSON data, bpy-free: the schema, its validation and
-migration, and the library of factory and user presets (docs/design.md §11).
+migration (docs/design.md §11).
 
 A preset file is one JSON object (``SCHEMA_VERSION`` 1)::
 
@@ -36,38 +36,23 @@ normalised; nothing is applied from a preset that does not validate. Older schem
 are migrated (``MIGRATIONS``: version -> function to the next), never refused; a newer one
 than this extension knows is refused.
 
-Preset files and packs come from strangers, so every limit is stated and enforced before the
-data is trusted: a file of at most ``MAX_FILE_BYTES``, UTF-8 JSON nested at most
-``MAX_NESTING`` deep, numbers finite (no NaN/Infinity literals, integers of at most
-``MAX_INTEGER_DIGITS`` digits), ramps of at most 32 stops (``core.ramp_stops``), names,
-descriptions and tags of printable text of bounded length (no line breaks, control or
-bidirectional-override characters), at most ``MAX_ISOSURFACES`` isosurfaces. A pack
-(``read_pack``) is checked from its zip directory before anything is inflated: its size,
-member count, member names (``<id>.json`` / ``<id>.png`` at the top level: no paths) and
-declared sizes; members are read with a cap and refused when they inflate beyond what they
-declare. Any failure is a ``PresetError`` naming the file (and the key): ``scan_library``
-leaves that file out and reports it, and the rest of the library works.
+Reading preset files and thumbnails from strangers, with the limits that come before
+``validate``, and the library scan: :mod:`core.preset_files`; preset packs (.zip):
+:mod:`core.preset_packs`.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import stat
-import struct
 import unicodedata
-import zipfile
-import zlib
-from pathlib import Path
 
 from .effects import RESOLUTIONS, check_loop, check_parameters
 from .ramp_stops import check_stops, show
 
-__all__ = ["CATEGORIES", "PresetError", "SCHEMA_VERSION", "load_preset", "migrate",
-           "parse_preset", "read_pack", "scan_library", "thumbnail_file_problem",
-           "thumbnail_problem", "to_json", "validate"]
+__all__ = ["CATEGORIES", "PresetError", "SCHEMA_VERSION", "migrate", "nesting_problem",
+           "printable_problem", "to_json", "validate"]
 
 SCHEMA_VERSION = 1
 CATEGORIES = ("Fire", "Smoke", "Atmosphere", "Magic")
@@ -77,25 +62,14 @@ CLASSIFICATIONS = ("PRE_INTEGRATED", "POST_CLASSIFIED", "PRE_CLASSIFIED")
 ID_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_]*(\.[a-z0-9][a-z0-9_]*)*$")
 MAX_COLOUR = 1000.0        # scene-linear emission colours above 1 are allowed, to a point
 
-# Limits on files and packs from strangers (the module docstring).
-MAX_FILE_BYTES = 256 * 1024          # a factory preset is about 1.5 KiB
+# Limits on what a preset holds (files from strangers: core.preset_files).
 MAX_NESTING = 16                     # a preset nests 6 deep
-MAX_INTEGER_DIGITS = 20
 MAX_ID = 64
 MAX_NAME = 64
 MAX_DESCRIPTION = 240
 MAX_TAGS, MAX_TAG = 16, 32
 MAX_GRID_NAME = 64
 MAX_ISOSURFACES = 16
-MAX_LIBRARY_FILES = 1000             # preset files read from one folder
-MAX_FOLDER_DEPTH = 3                 # sub-folders below a library folder
-MAX_PACK_BYTES = 16 * 1024 * 1024
-MAX_PACK_MEMBERS = 256
-MAX_THUMBNAIL_BYTES = 1024 * 1024
-MAX_THUMBNAIL_EDGE = 512             # pixels: a small PNG may declare a huge image
-MAX_PACK_INFLATED = 64 * 1024 * 1024
-MAX_DIRECTORY_ENTRY = 1024           # bytes of one member's zip directory record, generously
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 # version -> function turning a preset of that version into one of the next version
 MIGRATIONS = {}
@@ -378,332 +352,9 @@ def validate(data, source="preset"):
     return preset
 
 
-# ------------------------------------------------------------------ files from strangers
-
-_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]')
-
-
-def _refuse_constant(name):
-    raise ValueError(f"{name} is not a finite number (JSON has no NaN or Infinity)")
-
-
-def _parse_float(text):
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(f"{text[:40]} is not a finite number")
-    return value
-
-
-def _parse_int(text):
-    digits = len(text.lstrip("-"))
-    if digits > MAX_INTEGER_DIGITS:
-        raise ValueError(f"an integer of {digits} digits (at most {MAX_INTEGER_DIGITS})")
-    return int(text)
-
-
-def parse_preset(data, source):
-    """The validated preset in the bytes ``data`` of file (or pack member) ``source``: at most
-    MAX_FILE_BYTES of UTF-8 JSON (a byte-order mark is allowed), nested at most MAX_NESTING
-    deep, every number finite. PresetError naming ``source`` otherwise; nothing else
-    escapes, whatever the bytes."""
-    if len(data) > MAX_FILE_BYTES:
-        raise PresetError(f"{source}: is {len(data)} bytes; a preset file holds at most "
-                          f"{MAX_FILE_BYTES}", source)
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as error:
-        raise PresetError(f"{source}: not UTF-8 text (byte {data[error.start]:#04x} at "
-                          f"{error.start}): save it as UTF-8", source) from None
-    depth = deepest = 0
-    for token in _TOKENS.finditer(text):
-        mark = token.group()
-        if mark in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-            if deepest > MAX_NESTING:
-                raise PresetError(f"{source}: nests deeper than {MAX_NESTING} levels", source)
-        elif mark in "]}":
-            depth -= 1
-    try:
-        parsed = json.loads(text, parse_float=_parse_float, parse_int=_parse_int,
-                            parse_constant=_refuse_constant)
-    except json.JSONDecodeError as error:
-        raise PresetError(f"{source}: not JSON: {error}", source) from None
-    except (ValueError, RecursionError) as error:
-        raise PresetError(f"{source}: not JSON: {error}", source) from None
-    try:
-        return validate(parsed, str(source))
-    except PresetError:
-        raise
-    except Exception as error:   # noqa: BLE001 - a bug here must not break the library
-        raise PresetError(f"{source}: cannot be read as a preset ({type(error).__name__}: "
-                          f"{error})", source) from None
-
-
-def _read_regular_file(path, limit, what):
-    """The bytes of the regular file ``path`` (links followed) if it holds at most ``limit``;
-    PresetError otherwise (a broken link, a folder, a device or pipe, too big)."""
-    try:
-        info = os.stat(path)
-    except FileNotFoundError:
-        raise PresetError(f"{path}: cannot be read: a link to nothing (or gone)", path) \
-            from None
-    except OSError as error:
-        raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
-    if not stat.S_ISREG(info.st_mode):
-        raise PresetError(f"{path}: not a plain file", path)
-    if info.st_size > limit:
-        raise PresetError(f"{path}: is {info.st_size} bytes; a {what} holds at most {limit}",
-                          path)
-    try:
-        with open(path, "rb") as stream:
-            data = stream.read(limit + 1)
-    except OSError as error:
-        raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
-    if len(data) > limit:
-        raise PresetError(f"{path}: is over {limit} bytes; a {what} holds at most {limit}",
-                          path)
-    return data
-
-
-def thumbnail_file_problem(path):
-    """``thumbnail_problem`` of the file at ``path`` (a link followed), also refusing one
-    that is not a plain file of at most MAX_THUMBNAIL_BYTES; reads 24 bytes."""
-    try:
-        info = os.stat(path)
-        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_THUMBNAIL_BYTES:
-            return f"not a plain file of at most {MAX_THUMBNAIL_BYTES} bytes"
-        with open(path, "rb") as stream:
-            return thumbnail_problem(stream.read(24))
-    except OSError as error:
-        return f"cannot be read: {error.strerror or error}"
-
-
-def load_preset(path):
-    """The validated preset in the JSON file ``path`` (PresetError naming it otherwise)."""
-    path = Path(path)
-    return parse_preset(_read_regular_file(path, MAX_FILE_BYTES, "preset file"), path)
-
-
 def to_json(preset):
     """The preset as the JSON text a file holds (stable key order, one value per line)."""
     data = {key: value for key, value in preset.items() if value not in (None, [])}
     look = {key: value for key, value in data["look"].items() if value is not None}
     data["look"] = look
     return json.dumps(data, indent=2) + "\n"
-
-
-def preset_files(directory):
-    """(paths of the ``*.json`` files under ``directory`` but ``_*.json`` (the library's own
-    records, e.g. thumbnails) and hidden ones, sorted; [PresetError] of what could not be
-    listed). At most MAX_FOLDER_DEPTH folders deep and MAX_LIBRARY_FILES files; links to
-    folders are not followed (a link to / lists nothing)."""
-    directory = Path(directory)
-    found, errors = [], []
-    root_depth = len(directory.parts)
-
-    def unreadable(error):
-        errors.append(PresetError(f"{error.filename}: cannot be listed: "
-                                  f"{error.strerror or error}", error.filename))
-
-    for folder, subfolders, files in os.walk(directory, onerror=unreadable):
-        subfolders[:] = sorted(d for d in subfolders if not d.startswith("."))
-        if len(Path(folder).parts) - root_depth >= MAX_FOLDER_DEPTH:
-            subfolders[:] = []
-        for name in sorted(files):
-            if name.endswith(".json") and not name.startswith(("_", ".")):
-                if len(found) == MAX_LIBRARY_FILES:
-                    errors.append(PresetError(
-                        f"{directory}: holds more than {MAX_LIBRARY_FILES} preset files; the "
-                        "rest are left out", directory))
-                    return found, errors
-                found.append(Path(folder) / name)
-    return found, errors
-
-
-def scan_library(directories, labels=None):
-    """{id: (preset, path, directory index)} of every preset file under ``directories``
-    (``preset_files``), and the [PresetError] of the files left out: those that do not
-    validate, and those whose id an earlier file already has (a later directory never
-    replaces an earlier one's preset: a user file cannot change what a factory preset
-    means). ``labels`` name the directories in those messages ("factory" ...)."""
-    found, errors = {}, []
-    for index, directory in enumerate(directories):
-        directory = Path(directory)
-        if not directory.is_dir():
-            if directory.exists():
-                errors.append(PresetError(f"{directory}: is not a folder", directory))
-            continue
-        paths, listing_errors = preset_files(directory)
-        errors += listing_errors
-        for path in paths:
-            try:
-                preset = load_preset(path)
-            except PresetError as error:
-                errors.append(error)
-                continue
-            first = found.get(preset["id"])
-            if first is not None:
-                owner = f"the {labels[first[2]]} preset" if labels else "the preset"
-                errors.append(PresetError(
-                    f"{path}: id: {preset['id']!r} is already {owner} {first[1]}; a preset "
-                    "never replaces another: give this one its own id", path))
-                continue
-            found[preset["id"]] = (preset, path, index)
-    return found, errors
-
-
-# ------------------------------------------------------------------ preset packs
-
-# a member's name: a preset id (ID_PATTERN) and .json or .png, nothing else
-_MEMBER = re.compile(f"^(?P<id>{ID_PATTERN.pattern[1:-1]})\\.(?P<ext>json|png)$")
-
-
-def _directory_entries(stream):
-    """(member count, directory bytes) the zip's end record declares (read before zipfile
-    parses the central directory, so a pack of a million members costs nothing), None when
-    there is no end record."""
-    stream.seek(0, os.SEEK_END)
-    size = stream.tell()
-    stream.seek(max(0, size - 65557))          # the record, after at most a 64 KiB comment
-    tail = stream.read()
-    at = tail.rfind(b"PK\x05\x06")
-    if at < 0 or len(tail) - at < 22:
-        return None
-    _sig, _disk, _cd_disk, _on_disk, total, cd_size, _cd_offset, _comment = \
-        struct.unpack("<4s4H2LH", tail[at:at + 22])
-    return total, cd_size
-
-
-def thumbnail_problem(data):
-    """Why the bytes ``data`` (all of a thumbnail, or its first 24 bytes) are not a
-    thumbnail to load (None when they are): a PNG of at most MAX_THUMBNAIL_EDGE pixels a
-    side, as its header declares (a 1 KiB PNG may declare 60000 x 60000)."""
-    if not data.startswith(PNG_SIGNATURE) or data[12:16] != b"IHDR" or len(data) < 24:
-        return "not a PNG image"
-    width, height = struct.unpack(">2L", data[16:24])
-    if not (0 < width <= MAX_THUMBNAIL_EDGE and 0 < height <= MAX_THUMBNAIL_EDGE):
-        return f"{width}x{height} pixels; a thumbnail is at most {MAX_THUMBNAIL_EDGE} a side"
-    return None
-
-
-def _member_bytes(stream, member, source, pack_path):
-    """The bytes of ``member`` inflated here with a cap at its declared size (zipfile only
-    parses the directory): one that inflates beyond the size it declares, or to less, or
-    fails its checksum, is refused; at most the declared size plus one byte is inflated."""
-    stream.seek(member.header_offset)
-    header = stream.read(30)
-    if len(header) != 30 or header[:4] != b"PK\x03\x04":
-        raise PresetError(f"{source}: its local header is missing", pack_path)
-    name_length, extra_length = struct.unpack("<2H", header[26:30])
-    stream.seek(member.header_offset + 30 + name_length + extra_length)
-    raw = stream.read(member.compress_size)          # at most the pack's size
-    if len(raw) != member.compress_size:
-        raise PresetError(f"{source}: the pack is cut short", pack_path)
-    if member.compress_type == zipfile.ZIP_STORED:
-        data = raw
-    else:
-        inflater = zlib.decompressobj(-15)
-        data = inflater.decompress(raw, member.file_size + 1)
-        if len(data) > member.file_size or inflater.unconsumed_tail or not inflater.eof:
-            raise PresetError(f"{source}: inflates beyond the {member.file_size} bytes it "
-                              "declares", pack_path)
-    if len(data) != member.file_size:
-        raise PresetError(f"{source}: holds {len(data)} bytes, not the {member.file_size} it "
-                          "declares", pack_path)
-    if zlib.crc32(data) != member.CRC:
-        raise PresetError(f"{source}: fails its checksum (a damaged pack)", pack_path)
-    return data
-
-
-def read_pack(path):
-    """([preset], {id: thumbnail PNG bytes}) of the preset pack (a .zip) at ``path``, every
-    preset validated; PresetError naming the pack (and the member) otherwise. Checked from
-    the zip directory before anything is inflated: the pack's size (MAX_PACK_BYTES), its
-    member count (MAX_PACK_MEMBERS), member names (``<id>.json`` and ``<id>.png`` at the top
-    level, each once: no folders, no ``..``), methods (stored or deflated, unencrypted) and
-    declared sizes (MAX_FILE_BYTES a preset, MAX_THUMBNAIL_BYTES a thumbnail,
-    MAX_PACK_INFLATED in all). A member is inflated with a cap at its declared size
-    (``_member_bytes``): one that inflates beyond it is cut off there and refuses the pack."""
-    path = Path(path)
-    try:
-        info = os.stat(path)
-    except OSError as error:
-        raise PresetError(f"{path}: cannot be read: {error.strerror or error}", path) from None
-    if not stat.S_ISREG(info.st_mode):
-        raise PresetError(f"{path}: not a plain file", path)
-    if info.st_size > MAX_PACK_BYTES:
-        raise PresetError(f"{path}: is {info.st_size} bytes; a preset pack holds at most "
-                          f"{MAX_PACK_BYTES}", path)
-    presets, thumbnails = [], {}
-    try:
-        with open(path, "rb") as stream:
-            declared = _directory_entries(stream)
-            if declared is None:
-                raise PresetError(f"{path}: not a preset pack (not a zip file)", path)
-            entries, directory_bytes = declared
-            if entries > MAX_PACK_MEMBERS:
-                raise PresetError(f"{path}: has {entries} members; a pack holds at most "
-                                  f"{MAX_PACK_MEMBERS}", path)
-            if directory_bytes > MAX_PACK_MEMBERS * MAX_DIRECTORY_ENTRY:
-                raise PresetError(f"{path}: its zip directory is {directory_bytes} bytes, "
-                                  f"more than {MAX_PACK_MEMBERS} members need", path)
-            stream.seek(0)
-            with zipfile.ZipFile(stream) as pack:
-                members = pack.infolist()
-                if len(members) > MAX_PACK_MEMBERS:
-                    raise PresetError(f"{path}: has {len(members)} members; a pack holds at "
-                                      f"most {MAX_PACK_MEMBERS}", path)
-                names, total = set(), 0
-                for member in members:
-                    source = f"{path}:{show(member.filename, 80)}"
-                    match = _MEMBER.match(member.filename)
-                    if match is None:
-                        raise PresetError(f"{source}: a pack holds only <id>.json presets "
-                                          "and <id>.png thumbnails, at its top level", path)
-                    if member.filename in names:
-                        raise PresetError(f"{source}: two members of this name", path)
-                    names.add(member.filename)
-                    if member.flag_bits & 0x1:
-                        raise PresetError(f"{source}: encrypted", path)
-                    if member.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
-                        raise PresetError(f"{source}: compression method "
-                                          f"{member.compress_type} (stored or deflated only)",
-                                          path)
-                    limit = (MAX_FILE_BYTES if match["ext"] == "json"
-                             else MAX_THUMBNAIL_BYTES)
-                    if member.file_size > limit:
-                        raise PresetError(f"{source}: declares {member.file_size} bytes; at "
-                                          f"most {limit}", path)
-                    total += member.file_size
-                    if total > MAX_PACK_INFLATED:
-                        raise PresetError(f"{path}: inflates to over {MAX_PACK_INFLATED} "
-                                          "bytes", path)
-                for member in members:
-                    source = f"{path}:{member.filename}"
-                    data = _member_bytes(stream, member, source, path)
-                    pid, ext = _MEMBER.match(member.filename).group("id", "ext")
-                    if ext == "png":
-                        problem = thumbnail_problem(data)
-                        if problem is not None:
-                            raise PresetError(f"{source}: {problem}", path)
-                        thumbnails[pid] = data
-                        continue
-                    preset = parse_preset(data, source)
-                    if preset["id"] != pid:
-                        raise PresetError(f"{source}: id {preset['id']!r} does not match the "
-                                          f"member's name ({pid}.json)", path)
-                    presets.append(preset)
-    except PresetError:
-        raise
-    except (OSError, EOFError, RuntimeError, NotImplementedError, ValueError,
-            zipfile.BadZipFile, zipfile.LargeZipFile) as error:
-        raise PresetError(f"{path}: not a readable preset pack: {error}", path) from None
-    except Exception as error:   # noqa: BLE001 - zlib.error and whatever a hostile zip raises
-        raise PresetError(f"{path}: not a readable preset pack: {type(error).__name__}: "
-                          f"{error}", path) from None
-    orphans = sorted(set(thumbnails) - {preset["id"] for preset in presets})
-    if orphans:
-        raise PresetError(f"{path}:{orphans[0]}.png: a thumbnail of no preset in the pack",
-                          path)
-    return presets, thumbnails

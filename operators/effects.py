@@ -11,7 +11,7 @@ from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..blender import presets
-from ..core.presets import thumbnail_file_problem
+from ..core.preset_files import thumbnail_file_problem
 from .volume_ops import VolumeOperator, active_volume
 
 _previews = None

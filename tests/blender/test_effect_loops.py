@@ -49,7 +49,7 @@ def _step(a, b):
 
 
 def _looping_presets():
-    from preintegrated_volumes.core.presets import scan_library
+    from preintegrated_volumes.core.preset_files import scan_library
     from pathlib import Path
     found, _errors = scan_library([Path(__file__).resolve().parents[2] / "presets"])
     return sorted(pid for pid, (preset, _p, _i) in found.items()

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from preintegrated_volumes.core import effects, metrics
-from preintegrated_volumes.core.presets import load_preset
+from preintegrated_volumes.core.preset_files import load_preset
 
 FACTORY = Path(__file__).resolve().parents[2] / "presets"
 FPS = 24.0

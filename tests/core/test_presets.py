@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from preintegrated_volumes.core import effects, presets
+from preintegrated_volumes.core import effects, preset_files, preset_packs, presets
 
 FACTORY = Path(__file__).resolve().parents[2] / "presets"
 
 
 def _factory():
-    found, errors = presets.scan_library([FACTORY])
+    found, errors = preset_files.scan_library([FACTORY])
     assert not errors, errors
     return found
 
@@ -83,7 +83,7 @@ def test_a_bad_preset_names_the_file_and_the_key(tmp_path, change, key, message)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
     with pytest.raises(presets.PresetError) as caught:
-        presets.load_preset(path)
+        preset_files.load_preset(path)
     text = str(caught.value)
     assert text.startswith(f"{path}: {key}") and message in text, text
 
@@ -91,7 +91,7 @@ def test_a_bad_preset_names_the_file_and_the_key(tmp_path, change, key, message)
 def test_files_that_are_not_json_or_not_objects_are_refused(tmp_path):
     (tmp_path / "a.json").write_text("{ not json")
     (tmp_path / "b.json").write_text("[1, 2]")
-    found, errors = presets.scan_library([tmp_path])
+    found, errors = preset_files.scan_library([tmp_path])
     assert not found and len(errors) == 2
     assert "not JSON" in str(errors[0]) and "one JSON object" in str(errors[1])
 
@@ -180,7 +180,7 @@ def test_every_malformed_file_is_that_files_error_and_the_rest_still_reads(tmp_p
     assert len(made) >= 40
     (tmp_path / "user.fine.json").write_text(json.dumps(valid_preset()))
     start = time.perf_counter()
-    found, errors = presets.scan_library([FACTORY, tmp_path], labels=("factory", "user"))
+    found, errors = preset_files.scan_library([FACTORY, tmp_path], labels=("factory", "user"))
     elapsed = time.perf_counter() - start
     assert "user.fine" in found and "user.aa_original" in found
     assert {pid for pid, (_p, _path, index) in found.items() if index == 0} == \
@@ -212,7 +212,7 @@ def test_every_malformed_file_is_that_files_error_and_the_rest_still_reads(tmp_p
 def test_a_malformed_file_says_why(tmp_path, kind, text):
     from hostile_files import malformed_files
     paths = dict(malformed_files(tmp_path))
-    _found, errors = presets.scan_library([FACTORY, tmp_path], labels=("factory", "user"))
+    _found, errors = preset_files.scan_library([FACTORY, tmp_path], labels=("factory", "user"))
     message = next(str(e) for e in errors if str(e.path) == str(paths[kind]))
     assert text in message, message
 
@@ -225,7 +225,7 @@ def test_every_hostile_pack_is_refused_naming_it(tmp_path):
         if "factory" in expected:
             continue                          # a valid pack: the import refuses it
         with pytest.raises(presets.PresetError) as caught:
-            presets.read_pack(path)
+            preset_packs.read_pack(path)
         assert str(caught.value).startswith(str(path)), (kind, str(caught.value))
         assert expected in str(caught.value), (kind, str(caught.value))
 
@@ -248,7 +248,7 @@ def test_a_zip_bomb_is_refused_without_inflating_it(tmp_path):
         tracemalloc.start()
         start = time.perf_counter()
         with pytest.raises(presets.PresetError, match=message):
-            presets.read_pack(path)
+            preset_packs.read_pack(path)
         elapsed = time.perf_counter() - start
         _current, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
@@ -260,13 +260,13 @@ def test_a_good_pack_reads_back_with_its_thumbnail(tmp_path):
     import zlib
     from hostile_files import raw_zip, valid_preset
     ihdr = struct.pack(">2L5B", 64, 64, 8, 6, 0, 0, 0)
-    png = (presets.PNG_SIGNATURE + struct.pack(">L", 13) + b"IHDR" + ihdr
+    png = (preset_files.PNG_SIGNATURE + struct.pack(">L", 13) + b"IHDR" + ihdr
            + struct.pack(">L", zlib.crc32(b"IHDR" + ihdr)))
     path = raw_zip(tmp_path / "good.zip", [
         {"name": "user.fine.json", "plain": json.dumps(valid_preset()).encode()},
         {"name": "user.fine.png", "plain": png},
         {"name": "user.stored.json", "method": 0,
          "plain": json.dumps(valid_preset("user.stored")).encode()}])
-    found, thumbnails = presets.read_pack(path)
+    found, thumbnails = preset_packs.read_pack(path)
     assert [p["id"] for p in found] == ["user.fine", "user.stored"]
     assert thumbnails == {"user.fine": png}
