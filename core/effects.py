@@ -74,367 +74,32 @@ tests/core/test_effects.py, that the box-sided, constant-size effects before it 
 
 ``GENERATORS`` lists them with their parameters' allowed ranges (the preset schema checks
 presets against it).
+
+The noise (value noise, fBm, noise of time, loop rates) is :mod:`core.effect_noise`; the box
+that holds a medium, its flow (curl noise, the flow map) and the seen velocity are
+:mod:`core.effect_flow`; the generators themselves are here.
 """
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import math
-from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["GENERATORS", "LOOP_RANGE", "ONE_SHOT", "RESOLUTIONS", "check_loop",
-           "check_parameters", "duration", "fbm", "generate", "value_noise"]
+from .effect_flow import ZERO, Box, curl_noise, effect_grids, empty_grids, flow_noise
+from .effect_noise import F32, flow_period, smoothstep, time_noise, time_noise_rate, whole_rate
+
+__all__ = ["GENERATORS", "LOOP_RANGE", "ONE_SHOT", "RESOLUTIONS", "SOURCE_MODULES",
+           "check_loop", "check_parameters", "duration", "generate", "source_digest"]
 
 # The preset schema's resolution tiers (voxels per edge).
 RESOLUTIONS = {"low": 32, "medium": 64, "high": 128}
-LATTICE = 64          # the periodic lattice's edge (cells)
 LOOP_RANGE = (0.25, 60.0)     # seconds a loop may last
-F32 = np.float32
-
-
-def _axis(n):
-    return ((np.arange(n, dtype=np.float64) + 0.5) / n * 2.0 - 1.0)
-
-
-# ------------------------------------------------------------------ noise
-
-@lru_cache(maxsize=48)
-def _lattice(seed):
-    lattice = np.random.default_rng(seed).uniform(-1.0, 1.0, (LATTICE,) * 3).astype(F32)
-    lattice.flags.writeable = False
-    return lattice
-
-
-def _weights(coordinates, size):
-    """Interpolation along one axis of a periodic lattice of ``size`` cells as a matrix:
-    (weights (len(coordinates), k), the k lattice indices they read), smoothstep weights at
-    fractional lattice ``coordinates`` (1-D)."""
-    base = np.floor(coordinates)
-    f = coordinates - base
-    f = f * f * (3.0 - 2.0 * f)
-    i0 = base.astype(np.int64) % size
-    i1 = (i0 + 1) % size
-    used, inverse = np.unique(np.concatenate([i0, i1]), return_inverse=True)
-    m = len(coordinates)
-    weights = np.zeros((m, len(used)), F32)
-    rows = np.arange(m)
-    weights[rows, inverse[:m]] = 1.0 - f
-    weights[rows, inverse[m:]] += f
-    return weights, used
-
-
-def _noise_on_axes(axes, frequency, seed, stretch=(1.0, 1.0, 1.0)):
-    """Value noise in [-1, 1] on the grid of the 1-D coordinate arrays ``axes`` (units),
-    ``frequency`` lattice cells per unit (times ``stretch`` per axis): the lattice cells in
-    reach, interpolated separably (three small matrix products)."""
-    matrices = [_weights(np.asarray(axes[a], np.float64) * frequency * stretch[a]
-                         + LATTICE / 2.0, LATTICE) for a in range(3)]
-    (wx, ux), (wy, uy), (wz, uz) = matrices
-    cells = _lattice(seed)[np.ix_(ux, uy, uz)]
-    result = np.tensordot(wx, cells, axes=(1, 0))          # (nx, ky, kz)
-    result = np.matmul(wy, result)                          # (nx, ny, kz)
-    return np.ascontiguousarray(result @ wz.T)              # (nx, ny, nz)
-
-
-def _fbm_on_axes(axes, seed, frequency=2.0, octaves=4, gain=0.5, stretch=(1.0, 1.0, 1.0)):
-    total = None
-    amplitude, norm = 1.0, 0.0
-    for octave in range(octaves):
-        layer = _noise_on_axes(axes, frequency * 2 ** octave, seed * 101 + octave, stretch)
-        total = layer * F32(amplitude) if total is None else total + layer * F32(amplitude)
-        norm += amplitude
-        amplitude *= gain
-    return total * F32(1.0 / norm)
-
-
-def value_noise(n, frequency, seed, offset=(0.0, 0.0, 0.0)):
-    """Smooth value noise in [-1, 1] at the n³ voxel centres of [-1, 1]³: ``frequency``
-    lattice cells per unit, the pattern shifted by ``offset`` (units)."""
-    return _noise_on_axes([_axis(n) + offset[a] for a in range(3)], frequency, seed)
-
-
-def fbm(n, seed, frequency=2.0, octaves=4, offset=(0.0, 0.0, 0.0), gain=0.5):
-    """Fractal sum of ``octaves`` value noises, each twice the frequency and ``gain`` times
-    the amplitude of the last, normalised to about [-1, 1]."""
-    return _fbm_on_axes([_axis(n) + offset[a] for a in range(3)], seed, frequency, octaves,
-                        gain)
-
-
-def _smoothstep(edge0, edge1, x):
-    """Hermite step from edge0 to edge1 (either order; equal edges: a hard step)."""
-    edge0 = np.asarray(edge0, F32)
-    width = np.asarray(edge1, F32) - edge0
-    width = np.where(np.abs(width) > 1e-6, width, np.where(width < 0, F32(-1e-6),
-                                                           F32(1e-6)))
-    t = np.clip((np.asarray(x, F32) - edge0) / width, F32(0.0), F32(1.0))
-    return t * t * (F32(3.0) - F32(2.0) * t)
-
-
-# ------------------------------------------------------------------ time
-
-@lru_cache(maxsize=64)
-def _knots(seed, count):
-    return np.random.default_rng(seed).uniform(-1.0, 1.0, count)
-
-
-def _time_noise(t, seed, rate, period=None, octaves=2):
-    """Smooth 1-D noise in about [-1, 1] of time ``t`` (seconds, scalar or array), about
-    ``rate`` wiggles per second; with ``period`` exactly periodic in it (the knots wrap)."""
-    t = np.asarray(t, np.float64)
-    total, norm, amplitude = 0.0, 0.0, 1.0
-    for octave in range(octaves):
-        r = rate * 2 ** octave
-        count = max(2, round(r * period)) if period else 4096
-        if period:
-            r = count / period
-        knots = _knots(seed * 31 + octave, count)
-        s = t * r
-        base = np.floor(s)
-        f = s - base
-        f = f * f * (3.0 - 2.0 * f)
-        i0 = base.astype(np.int64) % count
-        value = knots[i0] * (1.0 - f) + knots[(i0 + 1) % count] * f
-        total = total + amplitude * value
-        norm += amplitude
-        amplitude *= 0.5
-    return total / norm
-
-
-def _time_noise_rate(t, seed, rate, period=None, dt=1e-3):
-    """d/dt of ``_time_noise`` (per second), by a central difference."""
-    return (_time_noise(t + dt, seed, rate, period) - _time_noise(t - dt, seed, rate, period)) \
-        / (2.0 * dt)
-
-
-def _flow_period(nominal, period):
-    """(flow period T, renewals per loop or None): ``nominal`` seconds, or the loop ``period``
-    divided by the whole number nearest to period / nominal."""
-    if not period:
-        return nominal, None
-    cycles = max(1, round(period / nominal))
-    return period / cycles, cycles
-
-
-def _whole_rate(rate, period):
-    """``rate`` (cycles per second) rounded to a whole number of cycles per loop period."""
-    if not period or rate == 0.0:
-        return rate
-    return max(1, round(abs(rate) * period)) / period * math.copysign(1.0, rate)
-
-
-# ------------------------------------------------------------------ the medium's box and flow
-
-class _Box:
-    """The voxels of the n³ grid whose centres lie in [lo, hi] (x, y, z): their coordinates as
-    open-grid float32 arrays ``x`` (nx, 1, 1), ``y`` (1, ny, 1), ``z`` (1, 1, nz)."""
-
-    def __init__(self, n, lo=(-1.0, -1.0, -1.0), hi=(1.0, 1.0, 1.0)):
-        self.n, self.h = n, 2.0 / n
-        axis = _axis(n)
-        self.slices, self.axes = [], []
-        for a in range(3):
-            i0 = int(np.searchsorted(axis, lo[a] - self.h, "left"))
-            i1 = int(np.searchsorted(axis, hi[a] + self.h, "right"))
-            i0, i1 = max(0, min(i0, n - 3)), min(n, max(i1, i0 + 3))
-            self.slices.append(slice(i0, i1))
-            self.axes.append(axis[i0:i1])
-        self.shape = tuple(len(a) for a in self.axes)
-        self.x = self.axes[0].astype(F32).reshape(-1, 1, 1)
-        self.y = self.axes[1].astype(F32).reshape(1, -1, 1)
-        self.z = self.axes[2].astype(F32).reshape(1, 1, -1)
-
-    def full(self, array):
-        out = np.zeros((self.n,) * 3, F32)
-        out[tuple(self.slices)] = np.clip(array, 0.0, 1.0)
-        return out
-
-    def full_velocity(self, velocity):
-        out = np.zeros((self.n,) * 3 + (3,), F32)
-        inside = out[tuple(self.slices)]
-        for a in range(3):
-            inside[..., a] = velocity[a]
-        return out
-
-
-def _broadcast(values, shape):
-    return [np.broadcast_to(np.asarray(v, F32), shape) for v in values]
-
-
-def _curl(box, seed, frequency, amplitude, frame=None):
-    """A divergence-free turbulent velocity: the curl of three fBm potentials at
-    ``frequency`` cells per unit, scaled so its RMS speed is about ``amplitude`` (units per
-    second). ``frame``: (origin, scale) per axis, the potentials then live in the coordinates
-    u = (x - origin)·scale (the velocity returned is in u units per second)."""
-    origin, scale = frame or ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
-    axes = [(box.axes[a] - origin[a]) * scale[a] for a in range(3)]
-    spacing = [box.h * scale[a] for a in range(3)]
-    psi = [_fbm_on_axes(axes, seed * 7 + k, frequency, 2) for k in range(3)]
-
-    def d(component, axis):
-        return np.gradient(psi[component], spacing[axis], axis=axis)
-    k = F32(amplitude / (frequency * 1.9))
-    return [(d(2, 1) - d(1, 2)) * k, (d(0, 2) - d(2, 0)) * k, (d(1, 0) - d(0, 1)) * k]
-
-
-def _gather(grid, coords):
-    """Trilinear interpolation of ``grid`` at fractional voxel indices ``coords`` (three
-    float32 arrays of one shape), clamped to the grid."""
-    sizes = grid.shape
-    bases, fractions = [], []
-    for c, size in zip(coords, sizes):
-        c = np.clip(c, F32(0.0), F32(size - 1.001))
-        b = c.astype(np.int32)
-        bases.append(b)
-        fractions.append(c - b)
-    sx, sy = sizes[1] * sizes[2], sizes[2]
-    index = bases[0] * np.int32(sx) + bases[1] * np.int32(sy) + bases[2]
-    flat = grid.reshape(-1)
-    fx, fy, fz = fractions
-
-    def at(offset):
-        return np.take(flat, index + np.int32(offset) if offset else index)
-
-    def lerp(a, b, f):
-        return a + (b - a) * f
-    c00 = lerp(at(0), at(sx), fx)
-    c10 = lerp(at(sy), at(sx + sy), fx)
-    c01 = lerp(at(1), at(sx + 1), fx)
-    c11 = lerp(at(sy + 1), at(sx + sy + 1), fx)
-    return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz)
-
-
-def _phase_seed(seed, phase, renewal):
-    return (seed * 7919 + phase * 104729 + renewal * 15485863 + 17) % (2 ** 31)
-
-
-def _flow_noise(box, time, seed, velocity, flow, frequency=2.0, octaves=4, gain=0.5,
-                stretch=(1.0, 1.0, 1.0), frame=None, warp=None, shift=None, limit=1.0):
-    """fBm carried by ``velocity`` (three arrays, units per second, in the noise's
-    coordinates u = (x - origin)·scale of ``frame``) with a two-phase flow map of flow
-    ``(T, renewals)`` (see the module). ``warp`` = (strength, seed): each texture is first
-    domain-warped (sampled where three other noises push each point, up to ``strength``
-    units), so the warped pattern is what flows. ``shift`` (three arrays, u units): where the
-    whole pattern is moved to now (a flame's sway), on top of the flow; the pattern then
-    moves at the flow plus the shift's rate. About [-1, 1], the noise's own contrast at all
-    times. Displacements are clipped to ``limit`` u units."""
-    period, renewals = flow
-    origin, scale = frame or ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
-    velocity = _broadcast(velocity, box.shape)
-    spacing = [box.h * scale[a] for a in range(3)]
-    u0 = [(box.axes[a][0] - origin[a]) * scale[a] for a in range(3)]
-    shift = _broadcast(shift or ZERO, box.shape)
-    reach = [min(limit, float(np.abs(velocity[a]).max()) * period / 2.0)
-             + min(limit, float(np.abs(shift[a]).max())) for a in range(3)]
-    pad = [int(math.ceil(reach[a] / spacing[a])) + 1 for a in range(3)]
-
-    axes = [u0[a] + (np.arange(box.shape[a] + 2 * pad[a]) - pad[a]) * spacing[a]
-            for a in range(3)]
-    if warp is not None:
-        # the warped texture is drawn from a grid twice as coarse (it is soft; half the work)
-        strength, warp_seed = warp
-        push = [_fbm_on_axes(axes, warp_seed + k, 1.2, 3) * F32(strength) for k in (1, 2, 3)]
-        coarse = [2.0 * spacing[a] for a in range(3)]
-        extra = [int(math.ceil(float(np.abs(push[a]).max()) / coarse[a])) + 1 for a in range(3)]
-        wide = [axes[a][0] + (np.arange(int(math.ceil(len(axes[a]) / 2.0)) + 1 + 2 * extra[a])
-                              - extra[a]) * coarse[a] for a in range(3)]
-        pushed = [(np.arange(len(axes[a]), dtype=F32).reshape(
-            [-1 if b == a else 1 for b in range(3)]) * F32(spacing[a]) + push[a])
-            / F32(coarse[a]) + F32(extra[a]) for a in range(3)]
-    index = [np.arange(box.shape[a], dtype=F32).reshape([-1 if b == a else 1 for b in range(3)])
-             + F32(pad[a]) for a in range(3)]
-    total, weights = None, 0.0
-    for phase in (0, 1):
-        s = time / period + 0.5 * phase
-        renewal = math.floor(s)
-        progress = s - renewal
-        weight = math.sin(math.pi * progress) ** 2      # the two phases' weights sum to 1
-        if weight < 1e-6:
-            continue
-        if renewals:
-            renewal %= renewals
-        phase_seed = _phase_seed(seed, phase, renewal)
-        if warp is None:
-            texture = _fbm_on_axes(axes, phase_seed, frequency, octaves, gain, stretch)
-        else:
-            texture = _gather(_fbm_on_axes(wide, phase_seed, frequency, octaves, gain, stretch),
-                              pushed)
-        lag = F32((progress - 0.5) * period)
-        coords = [index[a] - (np.clip(velocity[a] * lag, -limit, limit)
-                              + np.clip(shift[a], -limit, limit)) / F32(spacing[a])
-                  for a in range(3)]
-        sample = _gather(texture, coords)
-        total = sample * F32(weight) if total is None else total + sample * F32(weight)
-        weights += weight * weight
-    return total * F32(1.0 / math.sqrt(weights))
-
-
-ZERO = (0.0, 0.0, 0.0)
-
-
-def _empty(n, with_velocity):
-    grids = {"density": np.zeros((n,) * 3, F32), "flame": np.zeros((n,) * 3, F32)}
-    if with_velocity:
-        grids["velocity"] = np.zeros((n,) * 3 + (3,), F32)
-    return grids
-
-
-def _blur(array, reach=2):
-    """Box blur over (2·reach + 1)³ voxels, the edges clamped."""
-    out = array
-    for axis in range(3):
-        padded = np.pad(out, [(reach + 1, reach) if a == axis else (0, 0) for a in range(3)],
-                        mode="edge")
-        total = np.cumsum(padded, axis=axis, dtype=np.float64)
-        size = out.shape[axis]
-        upper = np.take(total, np.arange(2 * reach + 1, 2 * reach + 1 + size), axis=axis)
-        lower = np.take(total, np.arange(0, size), axis=axis)
-        out = ((upper - lower) / (2 * reach + 1)).astype(F32)
-    return out
-
-
-def _seen_velocity(box, rebuild, textures, grids, carried, flow):
-    """The velocity at which the effect is seen to move: ``carried`` (what moves its whole
-    shape and texture alike: a flame's sway, a portal's turn) plus the ``flow`` that carries
-    its ``textures`` (three arrays each, box units per second), the latter scaled by how much
-    of the picture's change that flow explains there: 0 where the shape holds still while
-    its medium flows through it (a flame's steady base), 1 where everything is carried. The
-    factor is the least-squares one, over a 5³ neighbourhood, that makes moving the grids
-    along the flow reproduce how they change when their textures flow for a moment and the
-    effect's own clock runs on (``rebuild(textures, dt)``: the grids dt seconds later from
-    the given textures; a fireball cools and burns out as it grows)."""
-    flow = _broadcast(flow, box.shape)
-    carried = _broadcast(carried, box.shape)
-    fast = max(float(np.abs(f).max()) for f in flow)
-    if fast < 1e-9:
-        return carried
-    field = sum(grids.values())
-    gradient = np.gradient(field, box.h)
-    along = flow[0] * gradient[0] + flow[1] * gradient[1] + flow[2] * gradient[2]
-    delta = 0.25 * box.h / fast               # a quarter voxel's move
-    moved = []
-    for texture in textures:
-        slope = np.gradient(texture, box.h)
-        moved.append(texture - F32(delta) * (flow[0] * slope[0] + flow[1] * slope[1]
-                                             + flow[2] * slope[2]))
-    rate = (sum(rebuild(moved, delta).values()) - field) / F32(delta)
-    agreement = _blur(-rate * along)
-    strength = _blur(along * along)
-    share = np.clip(agreement / (strength + F32(1e-3) * float(strength.mean()) + F32(1e-12)),
-                    0.0, 1.0)
-    return [carried[a] + share * flow[a] for a in range(3)]
-
-
-def _result(box, with_velocity, rebuild, textures, carried, flow):
-    """The grids ``rebuild(textures, 0)`` on the whole grid, with the seen velocity when
-    asked."""
-    grids = rebuild(textures, 0.0)
-    out = {name: box.full(array) for name, array in grids.items()}
-    if with_velocity:
-        velocity = _seen_velocity(box, rebuild, textures, grids, carried, flow)
-        out["velocity"] = box.full_velocity(velocity)
-    return out
+# The modules the grids come from, this one first: their source is what a thumbnail shows.
+SOURCE_MODULES = ("effects.py", "effect_noise.py", "effect_flow.py")
 
 
 # ------------------------------------------------------------------ the effects
@@ -448,7 +113,7 @@ def fireball(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.55,
     ``smoke`` thickens and then fades. ``stretch`` elongates it along x."""
     age = time / duration
     if not 0.0 <= age < 1.0:
-        return _empty(n, with_velocity)
+        return empty_grids(n, with_velocity)
     g = 5.0
     grow = (1.0 - math.exp(-g * age)) / (1.0 - math.exp(-g))
     size = radius * (0.25 + 0.75 * grow)
@@ -456,7 +121,7 @@ def fireball(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.55,
     centre_z = rise * (age - 0.5)
     axes_scale = (1.0 + stretch, 1.0, 1.0)
     reach = [size * axes_scale[a] * (1.0 + turbulence) * 1.2 for a in range(3)]
-    box = _Box(n, (-reach[0], -reach[1], centre_z - reach[2]),
+    box = Box(n, (-reach[0], -reach[1], centre_z - reach[2]),
                (reach[0], reach[1], centre_z + reach[2]))
     origin = (0.0, 0.0, centre_z)
     scale = [1.0 / (size * axes_scale[a]) for a in range(3)]
@@ -464,12 +129,12 @@ def fireball(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.55,
         F32(scale[2])
     # the roll: up through the middle, out over the top, down the sides (a ring vortex)
     rho = np.sqrt(qx * qx + qy * qy) + F32(1e-6)
-    curl = _curl(box, seed + 1, 1.2, speed, ((0.0, 0.0, centre_z), scale))
+    curl = curl_noise(box, seed + 1, 1.2, speed, ((0.0, 0.0, centre_z), scale))
     ring = F32(1.2 * speed) * np.exp(-((rho - 0.6) ** 2 + qz * qz) / F32(0.35))
     roll = [curl[0] + ring * qz * qx / rho, curl[1] + ring * qz * qy / rho,
             curl[2] - ring * (rho - F32(0.6))]
-    flow = _flow_period(min(0.5, duration / 2.0), None)
-    noise = _flow_noise(box, time, seed, roll, flow, 2.0, 4, frame=(origin, scale))
+    flow = flow_period(min(0.5, duration / 2.0), None)
+    noise = flow_noise(box, time, seed, roll, flow, 2.0, 4, frame=(origin, scale))
 
     def build(textures, delta):
         """The grids ``delta`` seconds on (the ball grown, risen, cooled), from ``textures``
@@ -483,20 +148,20 @@ def fireball(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.55,
         uz = (box.z - F32(then_z)) / F32(size_then)
         r = np.sqrt(ux * ux + uy * uy + uz * uz)
         cooling = heat * math.exp(-2.2 * max(later - 0.1, 0.0)) \
-            * (1.0 - float(_smoothstep(0.75, 0.98, later)))
+            * (1.0 - float(smoothstep(0.75, 0.98, later)))
         burning = 1.05 - 0.7 * later           # the burning core shrinks inside the smoke
-        soot = (0.1 + 0.25 * smoke) * (1.0 - later) + smoke * float(_smoothstep(0.0, 0.45, later))
-        fade = 1.0 - float(_smoothstep(0.5, 1.0, later))
+        soot = (0.1 + 0.25 * smoke) * (1.0 - later) + smoke * float(smoothstep(0.0, 0.45, later))
+        fade = 1.0 - float(smoothstep(0.5, 1.0, later))
         surface = 1.0 + turbulence * texture * F32(0.6 + 0.4 * later)
-        ball = _smoothstep(surface + 0.12, surface - 0.3, r)
-        flame = F32(cooling) * _smoothstep(surface * burning, surface * burning * 0.55, r) \
+        ball = smoothstep(surface + 0.12, surface - 0.3, r)
+        flame = F32(cooling) * smoothstep(surface * burning, surface * burning * 0.55, r) \
             * np.clip(0.85 + 0.45 * texture, 0.0, 1.0)
         return {"density": ball * F32(soot * fade) * (0.75 + 0.25 * texture), "flame": flame}
     # everything moves with the gas: the growth, the rise and the roll; the clock burns it out
     motion = [F32(growth * axes_scale[0]) * qx + F32(size * axes_scale[0]) * roll[0],
               F32(growth) * qy + F32(size) * roll[1],
               F32(rise / duration) + F32(growth) * qz + F32(size) * roll[2]]
-    return _result(box, with_velocity, build, [noise], ZERO, motion)
+    return effect_grids(box, with_velocity, build, [noise], ZERO, motion)
 
 
 def _plume_density(box, noise, base, width, spread, wisps, dissipation, amount, time, seed,
@@ -507,16 +172,16 @@ def _plume_density(box, noise, base, width, spread, wisps, dissipation, amount, 
     span = max(1e-3, 1.0 - base)
     h = np.clip((box.z - F32(base)) / F32(span), 0.0, 1.0)
     radius = F32(width) * (1.0 + F32(2.5 * spread) * h)
-    lean = _time_noise(time - h * F32(span / 0.8), seed + 5, 0.6, period)
-    lean_y = _time_noise(time - h * F32(span / 0.8), seed + 6, 0.6, period)
+    lean = time_noise(time - h * F32(span / 0.8), seed + 5, 0.6, period)
+    lean_y = time_noise(time - h * F32(span / 0.8), seed + 6, 0.6, period)
     ax = F32(0.25 * spread) * h * h * F32(0.6) + F32(0.15 * width) * h * lean.astype(F32)
     ay = F32(0.15 * width) * h * lean_y.astype(F32)
     rho = np.sqrt((box.x - ax) ** 2 + (box.y - ay) ** 2)
-    envelope = _smoothstep(1.0, 0.3, rho / radius + F32(0.6) * noise)
+    envelope = smoothstep(1.0, 0.3, rho / radius + F32(0.6) * noise)
     ridges = np.clip(1.0 - np.abs(noise), 0.0, 1.0) ** F32(1.0 + 7.0 * wisps)
     texture = (0.6 + 0.8 * noise) * F32(1.0 - wisps) + ridges * F32(wisps)
-    decay = np.exp(-F32(3.0 * dissipation) * h) * _smoothstep(0.0, 0.08, h) \
-        * _smoothstep(1.0, 0.55, h + 0.25 * noise) / (1.0 + F32(0.5 * spread) * h)
+    decay = np.exp(-F32(3.0 * dissipation) * h) * smoothstep(0.0, 0.08, h) \
+        * smoothstep(1.0, 0.55, h + 0.25 * noise) / (1.0 + F32(0.5 * spread) * h)
     return F32(amount) * np.clip(1.8 * envelope * np.clip(texture, 0.0, 1.0) * decay, 0.0, 1.0)
 
 
@@ -538,37 +203,37 @@ def cone_flame(n, time=0.0, seed=0, period=None, with_velocity=False, height=1.6
             (0.55 * math.cos(turn + 2.0 * math.pi * k / (sources - 1)),
              0.55 * math.sin(turn + 2.0 * math.pi * k / (sources - 1)),
              rng.uniform(0.4, 0.55), rng.uniform(0.55, 0.85)) for k in range(sources - 1)]
-    tall = height * (1.0 + 0.25 * flicker * float(_time_noise(time, seed + 1, 2.5, period)))
-    stretch_rate = 0.25 * flicker * float(_time_noise_rate(time, seed + 1, 2.5, period)) \
+    tall = height * (1.0 + 0.25 * flicker * float(time_noise(time, seed + 1, 2.5, period)))
+    stretch_rate = 0.25 * flicker * float(time_noise_rate(time, seed + 1, 2.5, period)) \
         * height / tall                        # d(tall)/dt / tall: the flame's own stretch
     top = min(1.0, -1.0 + 1.35 * tall)
     half = width * (1.3 + flicker) + sway * width * 1.2
     if smoke > 0.0:
         half, top = max(half, min(1.0, width * (1.0 + 2.5 * 0.8) * 1.6)), 1.0
-    box = _Box(n, (-half, -half, -1.0), (half, half, top))
+    box = Box(n, (-half, -half, -1.0), (half, half, top))
     h = (box.z + F32(1.0)) / F32(tall)
     wave = time - (box.z + 1.0) / (1.6 * max(speed, 0.3))          # sway travels up
     bend = F32(sway * width) * np.clip(h, 0.0, 1.3) ** F32(1.3)
-    sx = bend * _time_noise(wave, seed + 2, 1.8, period).astype(F32)
-    sy = bend * _time_noise(wave, seed + 3, 1.8, period).astype(F32)
-    swayed = [bend * _time_noise_rate(wave, seed + 2, 1.8, period).astype(F32),
-              bend * _time_noise_rate(wave, seed + 3, 1.8, period).astype(F32),
+    sx = bend * time_noise(wave, seed + 2, 1.8, period).astype(F32)
+    sy = bend * time_noise(wave, seed + 3, 1.8, period).astype(F32)
+    swayed = [bend * time_noise_rate(wave, seed + 2, 1.8, period).astype(F32),
+              bend * time_noise_rate(wave, seed + 3, 1.8, period).astype(F32),
               F32(stretch_rate) * (box.z + 1.0)]
-    curl = _curl(box, seed + 4, 1.5, turbulence * speed * 0.5)
-    buoyant = F32(speed) * (0.35 + 0.65 * _smoothstep(0.0, 1.0, h))     # the gas accelerates
+    curl = curl_noise(box, seed + 4, 1.5, turbulence * speed * 0.5)
+    buoyant = F32(speed) * (0.35 + 0.65 * smoothstep(0.0, 1.0, h))     # the gas accelerates
     rising = [curl[0], curl[1], buoyant + curl[2]]
-    flow = _flow_period(0.5, period)
+    flow = flow_period(0.5, period)
     # the texture sways and stretches with the flame, and flows up through it
     lift = (box.z + 1.0) * F32(1.0 - height / tall)
     grain = min(8.0, max(3.5, 1.2 / width))          # tongues a flame's width apart
-    noise = _flow_noise(box, time, seed, rising, flow, grain, 4, stretch=(1.0, 1.0, 0.35),
+    noise = flow_noise(box, time, seed, rising, flow, grain, 4, stretch=(1.0, 1.0, 0.35),
                         shift=[sx, sy, lift])
     rise = np.clip(h, 0.0, 1.0)
     lick = F32(flicker) * (0.6 + 3.5 * rise * rise)
     parts = []
     for px, py, wk, hk in spots:
         hh = h / F32(hk)
-        base_width = F32(width * wk) * (0.7 + 0.3 * _smoothstep(0.0, 0.25, hh))
+        base_width = F32(width * wk) * (0.7 + 0.3 * smoothstep(0.0, 0.25, hh))
         profile = base_width * np.maximum(1.0 - hh, 0.0) ** F32(0.7)    # tapers to the tip
         distance = np.sqrt((box.x - sx - F32(px * width)) ** 2
                            + (box.y - sy - F32(py * width)) ** 2)
@@ -576,27 +241,27 @@ def cone_flame(n, time=0.0, seed=0, period=None, with_velocity=False, height=1.6
     body_shape = parts[0] if len(parts) == 1 else np.maximum.reduce(parts)
     axis_distance = np.sqrt((box.x - sx) ** 2 + (box.y - sy) ** 2)
     narrowing = F32(width) * (0.7 - 0.4 * np.clip(h - 0.5, 0.0, 1.0))
-    column = _smoothstep(narrowing, narrowing * 0.2, axis_distance) * _smoothstep(0.5, 0.7, h) \
-        * _smoothstep(1.0, 0.85, box.z)
+    column = smoothstep(narrowing, narrowing * 0.2, axis_distance) * smoothstep(0.5, 0.7, h) \
+        * smoothstep(1.0, 0.85, box.z)
     cooler = (1.0 - 0.45 * rise) * (h >= 0.0)
     # pinch-offs a second: gaps about a third of the flame apart rising with the gas
-    shedding = _whole_rate(min(6.0, max(2.0, speed / (0.3 * height))), period)
+    shedding = whole_rate(min(6.0, max(2.0, speed / (0.3 * height))), period)
     wavelength = max(speed, 0.2) / shedding
-    pinch = _smoothstep(0.55, 0.85, h) * F32(min(1.0, 0.3 + flicker))
+    pinch = smoothstep(0.55, 0.85, h) * F32(min(1.0, 0.3 + flicker))
     smoke_base = -1.0 + 0.8 * tall
 
     def build(textures, delta):
         texture, = textures
-        flame = _smoothstep(0.0, 0.15, body_shape + lick * texture)
+        flame = smoothstep(0.0, 0.15, body_shape + lick * texture)
         # the tip tears into tongues: the texture's crests burn on above the body, each
         # shrinking as it rises (the threshold climbs with height) until it goes out
         crest = texture - (0.0 + 0.45 * (h - 0.6))
-        flame = np.maximum(flame, 0.85 * _smoothstep(0.0, 0.15, crest) * column)
+        flame = np.maximum(flame, 0.85 * smoothstep(0.0, 0.15, crest) * column)
         # and it sheds: gaps rising with the gas pinch its top off a few times a second
         shed = np.cos(F32(2.0 * math.pi) * ((box.z + 1.0) / F32(wavelength)
                                             - F32(shedding * (time + delta) % 1.0))
                       + 3.0 * texture)
-        flame = flame * (1.0 - pinch * _smoothstep(-0.3, -0.7, shed))
+        flame = flame * (1.0 - pinch * smoothstep(-0.3, -0.7, shed))
         flame = flame * cooler * np.clip(0.85 + 0.2 * texture, 0.0, 1.0)
         density = 0.4 * flame
         if smoke > 0.0:
@@ -604,7 +269,7 @@ def cone_flame(n, time=0.0, seed=0, period=None, with_velocity=False, height=1.6
                 box, texture, smoke_base, width * 0.8, 0.8, 0.15, 0.45, smoke, time, seed,
                 period))
         return {"density": density, "flame": flame}
-    return _result(box, with_velocity, build, [noise], swayed, rising)
+    return effect_grids(box, with_velocity, build, [noise], swayed, rising)
 
 
 def plume(n, time=0.0, seed=0, period=None, with_velocity=False, width=0.25, speed=0.8,
@@ -613,17 +278,17 @@ def plume(n, time=0.0, seed=0, period=None, with_velocity=False, width=0.25, spe
     widening with height (``spread``), stirred by curl noise (``turbulence``), billowy or
     drawn into thin ridged wisps (``wisps``), thinning as it rises (``dissipation``)."""
     half = min(1.0, width * (1.0 + 2.5 * spread) * 1.5 + 0.25 * spread)
-    box = _Box(n, (-half, -half, -1.0), (half, half, 1.0))
-    curl = _curl(box, seed + 4, 1.3, turbulence * max(speed, 0.2) * 0.8)
+    box = Box(n, (-half, -half, -1.0), (half, half, 1.0))
+    curl = curl_noise(box, seed + 4, 1.3, turbulence * max(speed, 0.2) * 0.8)
     velocity = [curl[0], curl[1], F32(speed) + curl[2]]
-    flow = _flow_period(0.6, period)
-    noise = _flow_noise(box, time, seed, velocity, flow, 2.2, 4,
+    flow = flow_period(0.6, period)
+    noise = flow_noise(box, time, seed, velocity, flow, 2.2, 4,
                         stretch=(1.0, 1.0, 1.0 - 0.5 * wisps))
 
     def build(textures, _delta):
         return {"density": _plume_density(box, textures[0], -1.0, width, spread, wisps,
                                           dissipation, amount, time, seed, period)}
-    return _result(box, with_velocity, build, [noise], ZERO, velocity)
+    return effect_grids(box, with_velocity, build, [noise], ZERO, velocity)
 
 
 def height_fog(n, time=0.0, seed=0, period=None, with_velocity=False, falloff=0.35, base=0.8,
@@ -632,69 +297,69 @@ def height_fog(n, time=0.0, seed=0, period=None, with_velocity=False, falloff=0.
     ``falloff``, patchy, over a ragged round footprint ``spread`` across whose edge tapers
     down and out (a bank, not a box), drifting at ``drift`` and churned by flat curl noise."""
     top = min(1.0, -1.0 + 5.0 * falloff)
-    box = _Box(n, (-1.0, -1.0, -1.0), (1.0, 1.0, top))
+    box = Box(n, (-1.0, -1.0, -1.0), (1.0, 1.0, top))
     stir = max(drift, 0.05) * turbulence * 1.5
-    curl = _curl(box, seed + 4, 1.0, stir)
+    curl = curl_noise(box, seed + 4, 1.0, stir)
     velocity = [F32(drift) + curl[0], F32(0.35 * drift) + curl[1], np.zeros_like(curl[2])]
-    flow = _flow_period(2.0, period)
-    noise = _flow_noise(box, time, seed, velocity, flow, 1.5, 4, stretch=(1.0, 1.0, 1.6))
+    flow = flow_period(2.0, period)
+    noise = flow_noise(box, time, seed, velocity, flow, 1.5, 4, stretch=(1.0, 1.0, 1.6))
     rho = np.sqrt(box.x * box.x + box.y * box.y) / F32(spread)
     above = box.z + 1.0
 
     def build(textures, _delta):
         texture, = textures
-        edge = _smoothstep(1.0, 0.35, rho + 0.25 * texture)
-        thickness = F32(falloff) * (0.12 + 0.88 * _smoothstep(0.1, 1.0, edge))
+        edge = smoothstep(1.0, 0.35, rho + 0.25 * texture)
+        thickness = F32(falloff) * (0.12 + 0.88 * smoothstep(0.1, 1.0, edge))
         density = F32(base) * np.exp(-above / thickness) \
-            * _smoothstep(3.5 * thickness, 1.5 * thickness, above) * edge \
-            * (1.0 - F32(patchiness) * (0.5 - 0.5 * texture)) * _smoothstep(1.0, 0.75, box.z)
+            * smoothstep(3.5 * thickness, 1.5 * thickness, above) * edge \
+            * (1.0 - F32(patchiness) * (0.5 - 0.5 * texture)) * smoothstep(1.0, 0.75, box.z)
         return {"density": density}
-    return _result(box, with_velocity, build, [noise], ZERO, velocity)
+    return effect_grids(box, with_velocity, build, [noise], ZERO, velocity)
 
 
 def billow_cloud(n, time=0.0, seed=0, period=None, with_velocity=False, coverage=0.55,
                  billow=0.6, drift=0.05):
     """A cumulus: billowy (1 - |noise|) fBm inside a flattened ellipsoid, flat-bottomed; its
     billows churn slowly (curl noise) and drift at ``drift``."""
-    box = _Box(n, (-1.0, -1.0, -0.5), (1.0, 1.0, 0.75))
-    curl = _curl(box, seed + 4, 1.0, 0.06 + drift)
+    box = Box(n, (-1.0, -1.0, -0.5), (1.0, 1.0, 0.75))
+    curl = curl_noise(box, seed + 4, 1.0, 0.06 + drift)
     velocity = [F32(drift) + curl[0], curl[1], np.zeros_like(curl[2])]
-    flow = _flow_period(3.0, period)
-    noise = _flow_noise(box, time, seed, velocity, flow, 2.0, 5)
-    billowing = _flow_noise(box, time, seed + 7, velocity, flow, 3.0, 4)
+    flow = flow_period(3.0, period)
+    noise = flow_noise(box, time, seed, velocity, flow, 2.0, 5)
+    billowing = flow_noise(box, time, seed + 7, velocity, flow, 3.0, 4)
     shape = 1.0 - np.sqrt((box.x / 0.9) ** 2 + (box.y / 0.9) ** 2 + ((box.z + 0.1) / 0.55) ** 2)
-    base = _smoothstep(-0.45, -0.3, box.z)                   # flat base
-    inside = _smoothstep(-0.5, -0.38, box.z) * _smoothstep(-0.15, 0.05, shape)
+    base = smoothstep(-0.45, -0.3, box.z)                   # flat base
+    inside = smoothstep(-0.5, -0.38, box.z) * smoothstep(-0.15, 0.05, shape)
 
     def build(textures, _delta):
         texture, billows = textures
-        density = _smoothstep(1.0 - coverage, 1.0, shape * base + 0.35 * texture
+        density = smoothstep(1.0 - coverage, 1.0, shape * base + 0.35 * texture
                               + billow * 0.25 * (1.0 - np.abs(billows)))
         return {"density": density * inside}
-    return _result(box, with_velocity, build, [noise, billowing], ZERO, velocity)
+    return effect_grids(box, with_velocity, build, [noise, billowing], ZERO, velocity)
 
 
 def orb(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.5, shells=3.0,
         pulse=1.5):
     """An energy orb: glowing concentric shells travelling outward ``pulse`` times a second,
     the glow beating with them, crackling noise swirling round it."""
-    pulse = _whole_rate(pulse, period)
+    pulse = whole_rate(pulse, period)
     reach = radius * 1.15
-    box = _Box(n, (-reach,) * 3, (reach,) * 3)
+    box = Box(n, (-reach,) * 3, (reach,) * 3)
     x, y, z = box.x, box.y, box.z
     r = np.sqrt(x * x + y * y + z * z)
     spin = 0.8
-    curl = _curl(box, seed + 4, 2.0, 0.25)
+    curl = curl_noise(box, seed + 4, 2.0, 0.25)
     wave = F32(pulse * radius / max(shells, 1e-3))          # the shells' outward speed
     outward = wave / (r + F32(1e-3))
     # the crackle swirls round and streams out with the shells
     drift = [F32(-spin) * y + outward * x + curl[0], F32(spin) * x + outward * y + curl[1],
              outward * z + curl[2]]
-    flow = _flow_period(0.5, period)
-    noise = _flow_noise(box, time, seed, drift, flow, 3.0, 3)
+    flow = flow_period(0.5, period)
+    noise = flow_noise(box, time, seed, drift, flow, 3.0, 3)
     travel = F32(2.0 * math.pi * shells / radius) * r - F32(2.0 * math.pi * (pulse * time % 1.0))
-    envelope = _smoothstep(radius * 1.1, radius * 0.4, r)
-    core = _smoothstep(radius * 0.35, 0.0, r)
+    envelope = smoothstep(radius * 1.1, radius * 0.4, r)
+    core = smoothstep(radius * 0.35, 0.0, r)
 
     def build(textures, delta):
         texture, = textures
@@ -702,25 +367,25 @@ def orb(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.5, shell
         beat = 0.85 + 0.15 * math.cos(2.0 * math.pi * (pulse * (time + delta) % 1.0))
         flame = (0.5 + 0.5 * np.cos(phase + 1.5 * texture)) ** 3 * envelope * F32(beat)
         return {"density": 0.15 * flame, "flame": np.maximum(flame, core * F32(beat))}
-    return _result(box, with_velocity, build, [noise], ZERO, drift)
+    return effect_grids(box, with_velocity, build, [noise], ZERO, drift)
 
 
 def portal(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.6, thickness=0.18,
            twist=4.0, speed=1.0):
     """A swirling ring standing in the xz plane: arms wound around the axis, turning ``speed``
     times a second (one arm's passage), a shimmering disc inside."""
-    speed = _whole_rate(speed, period)
+    speed = whole_rate(speed, period)
     reach = radius + thickness + 0.05
-    box = _Box(n, (-reach, -0.2, -reach), (reach, 0.2, reach))
+    box = Box(n, (-reach, -0.2, -reach), (reach, 0.2, reach))
     x, y, z = box.x, box.y, box.z
     rho = np.sqrt(x * x + z * z)
     angle = np.arctan2(z, x)
     omega = 2.0 * math.pi * speed / 3.0                    # three arms
     turning = [F32(-omega) * z, np.zeros_like(y), F32(omega) * x]
-    flow = _flow_period(0.5, period)
-    noise = _flow_noise(box, time, seed, turning, flow, 3.0, 3)
-    ring = _smoothstep(thickness, 0.0, np.abs(rho - radius)) * _smoothstep(0.15, 0.0, np.abs(y))
-    disc = _smoothstep(radius, radius * 0.5, rho) * _smoothstep(0.06, 0.0, np.abs(y))
+    flow = flow_period(0.5, period)
+    noise = flow_noise(box, time, seed, turning, flow, 3.0, 3)
+    ring = smoothstep(thickness, 0.0, np.abs(rho - radius)) * smoothstep(0.15, 0.0, np.abs(y))
+    disc = smoothstep(radius, radius * 0.5, rho) * smoothstep(0.06, 0.0, np.abs(y))
     winding = 3.0 * angle + F32(twist) * rho - F32(2.0 * math.pi * (speed * time % 1.0))
 
     def build(textures, _delta):
@@ -728,7 +393,7 @@ def portal(n, time=0.0, seed=0, period=None, with_velocity=False, radius=0.6, th
         flame = np.maximum(ring * (0.4 + 0.6 * arms), 0.5 * disc * arms)
         return {"density": 0.2 * flame, "flame": flame}
     # everything turns: the arms, their noise and the (round) ring and disc alike
-    return _result(box, with_velocity, build, [noise], turning, ZERO)
+    return effect_grids(box, with_velocity, build, [noise], turning, ZERO)
 
 
 def nebula(n, time=0.0, seed=0, period=None, with_velocity=False, warp=0.8, density_scale=0.9,
@@ -737,21 +402,21 @@ def nebula(n, time=0.0, seed=0, period=None, with_velocity=False, warp=0.8, dens
     (up to ``warp`` × a quarter of the box), which draws it out into filaments that drift
     (``drift``) and churn slowly, the filaments and their warp carried together; the densest
     knots glow."""
-    box = _Box(n)
-    curl = _curl(box, seed + 4, 0.8, 0.05 + drift)
+    box = Box(n)
+    curl = curl_noise(box, seed + 4, 0.8, 0.05 + drift)
     velocity = [F32(drift) + curl[0], curl[1], curl[2]]
-    flow = _flow_period(3.0, period)
-    warped = _flow_noise(box, time, seed, velocity, flow, 2.0, 5, warp=(warp * 0.5, seed))
+    flow = flow_period(3.0, period)
+    warped = flow_noise(box, time, seed, velocity, flow, 2.0, 5, warp=(warp * 0.5, seed))
     r = np.sqrt(box.x ** 2 + box.y ** 2 + box.z ** 2)
-    falloff = _smoothstep(1.0, 0.3, r)
+    falloff = smoothstep(1.0, 0.3, r)
 
     def build(textures, _delta):
         filaments, = textures
-        density = F32(density_scale) * _smoothstep(0.15, 0.9, 1.0 - np.abs(filaments)) \
+        density = F32(density_scale) * smoothstep(0.15, 0.9, 1.0 - np.abs(filaments)) \
             * falloff
         return {"density": density,
-                "flame": _smoothstep(0.5, 0.95, density) * (0.6 + 0.4 * falloff)}
-    return _result(box, with_velocity, build, [warped], ZERO, velocity)
+                "flame": smoothstep(0.5, 0.95, density) * (0.6 + 0.4 * falloff)}
+    return effect_grids(box, with_velocity, build, [warped], ZERO, velocity)
 
 
 # name: (function, {parameter: (minimum, maximum)})
@@ -846,3 +511,12 @@ def generate(name, n, time=0.0, seed=0, parameters=None, loop=None, velocity=Fal
     grids = GENERATORS[name][0](n, time, seed, float(loop) if loop else None, bool(velocity),
                                 **parameters)
     return grids
+
+
+def source_digest():
+    """SHA-256 of the source of ``SOURCE_MODULES``, in that order: what the factory
+    thumbnails were rendered with (presets/_thumbnails.json; a test compares)."""
+    h = hashlib.sha256()
+    for name in SOURCE_MODULES:
+        h.update(Path(__file__).with_name(name).read_bytes())
+    return h.hexdigest()

@@ -28,7 +28,6 @@ import render_helpers as rh  # noqa: E402
 
 PRESETS = REPO_ROOT / "presets"
 RECORD = PRESETS / "_thumbnails.json"   # "_": a record, not a preset
-GENERATORS = REPO_ROOT / "core" / "effects.py"
 SHEET = REPO_ROOT / "docs" / "effects_contact_sheet.png"
 THUMBNAIL = 96
 BACKGROUND = (0.03, 0.03, 0.035)
@@ -45,7 +44,8 @@ def file_digest(path):
 
 def record_of(paths):
     """What the thumbnails show: the generators' source and each preset file, by digest."""
-    return {"generators": file_digest(GENERATORS),
+    from preintegrated_volumes.core.effects import source_digest
+    return {"generators": source_digest(),
             "presets": {pid: file_digest(path) for pid, path in sorted(paths.items())}}
 
 

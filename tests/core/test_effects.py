@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from preintegrated_volumes.core import effects, metrics
+from preintegrated_volumes.core.effect_noise import whole_rate
 from preintegrated_volumes.core.preset_files import load_preset
 
 FACTORY = Path(__file__).resolve().parents[2] / "presets"
@@ -344,7 +345,7 @@ def test_a_portal_turns_at_its_speed():
     a, b = profile(grids[0]), profile(grids[1])
     errors = {k: np.mean((np.roll(a, k) - b) ** 2) for k in range(-20, 21)}
     turned = 3.0 * min(errors, key=errors.get)
-    speed = effects._whole_rate(parameters["speed"], loop)
+    speed = whole_rate(parameters["speed"], loop)
     expected = 360.0 * speed / 3.0 / FPS
     assert abs(turned - expected) <= 0.4 * expected, (turned, expected)
     v = grids[0]["velocity"]

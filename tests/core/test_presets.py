@@ -152,9 +152,8 @@ def test_every_factory_preset_has_a_current_small_thumbnail():
     thumbnail and contact sheet (rerun `make thumbnails`)."""
     import hashlib
     record = json.loads((FACTORY / "_thumbnails.json").read_text())
-    generators = FACTORY.parent / "core" / "effects.py"
-    assert record.get("generators") == hashlib.sha256(generators.read_bytes()).hexdigest(), \
-        "core/effects.py changed since the thumbnails: run `make thumbnails`"
+    assert record.get("generators") == effects.source_digest(), \
+        f"{effects.SOURCE_MODULES} changed since the thumbnails: run `make thumbnails`"
     for pid, (_preset, path, _index) in _factory().items():
         thumbnail = path.with_suffix(".png")
         assert thumbnail.exists(), f"{thumbnail} missing: run `make thumbnails`"
