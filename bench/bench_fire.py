@@ -167,8 +167,8 @@ def domain_cell_matrix(domain, frame, grid_matrix):
     file's space) so that voxel i lands on the domain's cell i of cache frame ``frame``, as
     the add-on (and Blender) map a domain: domain world × (domain index matrix) ×
     grid_matrix⁻¹."""
-    from preintegrated_volumes.blender import volume_source
-    fluid = volume_source.fluid_frame(domain, frame)
+    from preintegrated_volumes.blender.fluid_cache import fluid_frame
+    fluid = fluid_frame(domain, frame)
     index = fluid.index_matrix(fluid.data, "density")
     world = np.array(domain.matrix_world, dtype=np.float64)
     return world @ index @ np.linalg.inv(grid_matrix)

@@ -219,9 +219,10 @@ class Scene:
     def remove(self):
         import bpy
         from preintegrated_volumes.blender import volume_source
+        from preintegrated_volumes.blender.frame_files import frame_file
         for obj in self.objects():
             volume = obj.data
-            path = volume_source.frame_file(obj)
+            path = frame_file(obj)
             bpy.data.objects.remove(obj)
             bpy.data.volumes.remove(volume)
             if path and os.path.exists(path):

@@ -418,6 +418,7 @@ def run_size(n, args, log):
     from preintegrated_volumes.core import fields
     from preintegrated_volumes.renderer.engine import LastRender
     from preintegrated_volumes.blender import volume_source
+    from preintegrated_volumes.blender.frame_files import frame_file
 
     size_start = time.perf_counter()
     positions, rgba = fields.random_high_frequency_ramp(seed=RAMP_SEED, stops=RAMP_STOPS)
@@ -470,7 +471,7 @@ def run_size(n, args, log):
                             f"{row['status'].upper()}: {row['reason']}")
     finally:
         volume = obj.data
-        path = volume_source.frame_file(obj)
+        path = frame_file(obj)
         bpy.data.objects.remove(obj)
         bpy.data.volumes.remove(volume)
         bpy.context.view_layer.update()  # the depsgraph handler frees the GPU textures

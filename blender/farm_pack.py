@@ -4,7 +4,7 @@ folder with relative paths, so the folder renders anywhere as it is (docs/design
 
 Blender Asset Tracer (what Flamenco packs with) copies the one file a Volume names, so a
 VDB sequence arrives with its first frame alone. Here each volume's files are
-``volume_source.played_files`` (a sequence whole); a fluid domain's cache folder is copied
+``frame_files.played_files`` (a sequence whole); a fluid domain's cache folder is copied
 whole (Blender's own engines read its config too). Files inside the .blend's folder keep
 their place relative to it; others go under ``_outside_project/`` (BAT's layout). The .blend
 is written by "Save Copy" with its volumes pointing into the pack for that one write (the
@@ -17,7 +17,8 @@ import shutil
 
 import bpy
 
-from .volume_source import fluid_modifier, played_files
+from .fluid_cache import fluid_modifier
+from .frame_files import played_files
 
 OUTSIDE = "_outside_project"
 

@@ -10,8 +10,9 @@ import bpy
 
 from ..core.file_sequence import frame_span
 from . import vdb
-from .volume_source import (fluid_cache_frames, fluid_data_file, fluid_frame, fluid_modifier,
-                            frame_file, settings_owner)
+from .fluid_cache import fluid_cache_frames, fluid_data_file, fluid_frame, fluid_modifier
+from .frame_files import frame_file
+from .volume_source import settings_owner
 
 _quiet = False
 

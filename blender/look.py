@@ -51,7 +51,7 @@ def apply_look(obj, owner, files, grid_name, value_range):
     Quick Smoke / Quick Fire's without one (:func:`apply_shader_look`). Other volumes keep
     theirs (returns ""); else the summary for the report."""
     from .materials import object_volume_material, read_volume_shader
-    from .volume_source import fluid_modifier
+    from .fluid_cache import fluid_modifier
     modifier = fluid_modifier(obj)
     grids = [name for name, _kind in vdb.list_grids(files[0])] if files else []
     if modifier is None and not is_simulation(grids, grid_name):

@@ -39,7 +39,8 @@ from ..core.transfer import TransferFunction
 from ..core.volume_material import extension_look
 from ..core.volume_settings import VolumeSettings
 from . import materials
-from .volume_source import FLUID_MARGIN, VolumeData, fluid_modifier, load_object_data
+from .fluid_cache import fluid_modifier
+from .volume_source import FLUID_MARGIN, VolumeData, load_object_data
 
 OCCUPANCY_EDGE = 32          # voxels along the longest side of a non-box mesh's field
 # Voxels per axis of a box's (constant) field: only its light-transmittance volumes and the

@@ -196,7 +196,7 @@ def check_grids(owner, obj, preset):
     if emission is None or not isinstance(owner, bpy.types.Volume) or not owner.filepath:
         return
     from .vdb import list_grids
-    from .volume_source import frame_file
+    from .frame_files import frame_file
     path = frame_file(obj)
     if not path or not os.path.exists(path):
         return                    # nothing to check yet (the frame has no file)

@@ -135,7 +135,7 @@ def default_emission_stops(value_min=0.0, value_max=1.0, ignition=FLAME_IGNITION
 def flame_temperatures(owner):
     """(flame_ignition, flame_max_temp) of the fluid domain using ``owner`` (its mesh), else
     Mantaflow's defaults (a Volume object, e.g. an imported cache, carries none)."""
-    from .volume_source import fluid_modifier
+    from .fluid_cache import fluid_modifier
     for obj in bpy.data.objects:
         if obj.data == owner:
             modifier = fluid_modifier(obj)

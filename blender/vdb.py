@@ -17,6 +17,11 @@ import bpy
 from ..core.readers import VolumeReadError, constant_range, data_range
 from ..core.vdb_file import declared_end, write_dense_float_grid
 
+class MissingVolumeData(ValueError):
+    """The scene asks for a volume whose data cannot be read (missing, corrupt, empty, or in
+    a format the extension does not read)."""
+
+
 # Grids written by write_vdb carry their dense shape, so zero borders still belong to the box.
 SHAPE_METADATA = "piv_shape"
 # VDB value types that can become a scalar field.

@@ -18,7 +18,7 @@ reopening bring them back (docs/design.md §6).
   opening a file brings back gets its files back from there; undoing the removal itself
   brings its files back too.
 
-Which files a volume plays (a sequence whole) is ``volume_source.played_files``'s answer.
+Which files a volume plays (a sequence whole) is ``frame_files.played_files``'s answer.
 """
 
 import atexit
@@ -34,7 +34,7 @@ import bpy
 
 from ..core.file_sequence import frame_parts
 from . import session_folder
-from .volume_source import played_files, volume_datablock_files
+from .frame_files import played_files, volume_datablock_files
 
 FOLDER = "piv_volumes"
 REMOVED = "removed"

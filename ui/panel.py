@@ -7,7 +7,8 @@ import bpy
 from ..blender.materials import object_volume_material
 from ..blender.ramp import RAMP_NODE, material_ramp_node
 from ..blender.settings import InvalidSetting, check_settings
-from ..blender.volume_source import fluid_modifier, settings_owner
+from ..blender.fluid_cache import fluid_modifier
+from ..blender.volume_source import settings_owner
 
 
 def _active_volume(context):

@@ -299,7 +299,8 @@ def test_a_domain_with_noise_draws_its_noise_grids(addon, tmp_path):
     """Noise 2 on a 14 x 14 x 24 domain: the drawn density is density_noise at 28 x 28 x 48
     cells over the same box (half the cell size), its range read from the noise grids."""
     from preintegrated_volumes.blender import vdb
-    from preintegrated_volumes.blender.volume_source import MissingVolumeData, load_object_data
+    from preintegrated_volumes.blender.vdb import MissingVolumeData
+    from preintegrated_volumes.blender.volume_source import load_object_data
     domain = open_case("noise", tmp_path)
     bpy.context.scene.frame_set(8)
     piv = enable(domain)
@@ -351,7 +352,8 @@ def test_a_coloured_domain_with_noise_colours_its_noise_density(addon, tmp_path)
 
 
 def test_an_adaptive_frame_without_its_config_fails_naming_it(addon, tmp_path):
-    from preintegrated_volumes.blender.volume_source import MissingVolumeData, load_object_data
+    from preintegrated_volumes.blender.vdb import MissingVolumeData
+    from preintegrated_volumes.blender.volume_source import load_object_data
     domain = open_case("adaptive", tmp_path)
     enable(domain)
     bpy.context.scene.frame_set(8)
@@ -368,8 +370,8 @@ def test_the_files_a_domain_plays_are_its_data_noise_and_config(addon, tmp_path)
     present; each frame drawn at any scene frame reads only files among them; Pack for Farm
     names none missing, and names the noise file once it is gone."""
     from preintegrated_volumes.blender import farm_pack
-    from preintegrated_volumes.blender.volume_source import (fluid_cache_frame, fluid_frame,
-                                                             played_files)
+    from preintegrated_volumes.blender.fluid_cache import fluid_cache_frame, fluid_frame
+    from preintegrated_volumes.blender.frame_files import played_files
     domain = open_case("noise", tmp_path)
     domain.modifiers["Fluid"].domain_settings.cache_frame_offset = 3
     bpy.ops.wm.save_mainfile()

@@ -183,7 +183,7 @@ def _align_with_domain(obj, domain, path):
     imports a fluid VDB on its own index transform, at the origin: an artist moves it)."""
     from mathutils import Matrix
     from preintegrated_volumes.blender import vdb
-    from preintegrated_volumes.blender.volume_source import fluid_frame
+    from preintegrated_volumes.blender.fluid_cache import fluid_frame
     grid = vdb.read_grid(path, "density")
     own = vdb.index_to_object(grid, path)
     cells = fluid_frame(domain, int(Path(path).stem[-4:])).index_matrix(path, "density")

@@ -481,7 +481,7 @@ def test_played_files_are_the_files_blender_plays(addon, tmp_path, mode):
     """The one answer to "which files does this volume play" (Remove Unused, the first
     save, packing) is exactly the set of files Blender's evaluated volume plays over the
     timeline, in every sequence mode."""
-    from preintegrated_volumes.blender.volume_source import played_files
+    from preintegrated_volumes.blender.frame_files import played_files
     paths = _user_sequence(tmp_path / "sim", count=20)
     obj = _import(paths[0])
     volume = obj.data
@@ -597,7 +597,7 @@ SESSION = textwrap.dedent("""
         bpy.ops.render.render(animation=True)
 
     def plays():
-        from preintegrated_volumes.blender.volume_source import played_files
+        from preintegrated_volumes.blender.frame_files import played_files
         return sorted({p for v in bpy.data.volumes if v.users for p in played_files(v)})
 """)
 

@@ -378,7 +378,7 @@ def test_sequence_frame_rule_matches_blender(addon, mode):
     """Blender leaves the frame's path empty when its file is missing, so the extension
     computes the file itself to tell "missing" from "outside the clip": the same file as
     Blender's wherever Blender has one."""
-    from preintegrated_volumes.blender.volume_source import frame_file
+    from preintegrated_volumes.blender.frame_files import frame_file
     obj = _import_cache()
     volume = obj.data
     volume.sequence_mode = mode
