@@ -7,7 +7,8 @@ import bpy
 from ..blender.materials import object_volume_material
 from ..blender.ramp import RAMP_NODE, material_ramp_node
 from ..blender.settings import InvalidSetting, check_settings
-from ..blender.volume_source import fluid_modifier, settings_owner
+from ..blender.fluid_cache import fluid_modifier
+from ..blender.volume_source import settings_owner
 
 
 def _active_volume(context):
@@ -141,7 +142,7 @@ def draw_emission_field(box, piv):
 
 
 def ramp_summary(volume):
-    """What the knot budget cost a curved ramp (core.transfer, *Knot budget*), or "" when
+    """What the knot budget cost a curved ramp (core.colorramp, *Knot budget*), or "" when
     the ramp is within its tolerances."""
     from ..blender.ramp import volume_transfer_function
     try:
