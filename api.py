@@ -301,37 +301,40 @@ def pack_for_farm(directory):
     return pack(directory)
 
 
-def render_flipbook(obj=None, frames=None, columns=None, filepath=None, file_format="PNG"):
-    """Render ``frames`` (default: the scene's range) from the scene camera with PIV_RENDER
-    into one sprite sheet (``columns`` per row, rows as needed; premultiplied alpha, PNG or
-    OPEN_EXR) at ``filepath``, plus ``<filepath>.json`` (frames, layout, frame rate, tile
-    resolution). ``obj``: the effect to show alone (None: every visible volume). Returns the
-    sidecar's data."""
-    import json
-    from .blender.flipbook import render_sheet
+def render_flipbook(obj=None, frames=None, columns=None, filepath=None, file_format="PNG",
+                    passes=("colour",), alpha="premultiplied", motion_convention="unity",
+                    frame_step=1, view_transform=None, power_of_two=True, padding=0,
+                    tile=None, overwrite=False):
+    """Render the frames of ``obj`` (the effect shown alone; None: every volume) from the
+    scene camera with PIV_RENDER into sprite sheets of the chosen ``passes`` and a JSON
+    sidecar ``<filepath>.json``; returns the sidecar's data (docs/design.md §11,
+    README *Game effects*).
+
+    - ``frames``: default a generated effect's own frames (one loop, or a one-shot's life),
+      else the scene's range; every ``frame_step``-th.
+    - ``passes``: any of ``"colour"``, ``"six_way"`` (Unity's two lightmaps), ``"motion"``
+      (``motion_convention`` ``"unity"`` or ``"sidefx"``), ``"emission"``, ``"depth"``;
+      the colour sheet is ``filepath``, the others beside it (``<stem>_sixway_A.png``…).
+    - ``file_format``: ``"PNG"`` (8-bit) or ``"OPEN_EXR"`` (32-bit float);
+      ``alpha``: ``"premultiplied"`` or ``"straight"``; ``view_transform``: None for the
+      scene's colour management (what F12 shows), or ``"Standard"`` / ``"Raw"``.
+    - Layout: ``columns`` (None: the squarest), ``power_of_two`` columns and rows (and
+      tiles), ``padding`` pixels of edge-extended gutter per tile side, ``tile`` the tile
+      size in pixels (an int or (w, h); None: the scene's output size).
+    - ``filepath``: default ``//<effect>_flipbook.png`` beside the saved .blend (an unsaved
+      file needs one); existing files are replaced only with ``overwrite=True``.
+    Everything is checked before anything renders; the scene is put back after."""
+    from .blender import flipbook
     scene = bpy.context.scene
-    frames = list(range(scene.frame_start, scene.frame_end + 1) if frames is None else frames)
-    if not frames:
-        raise ValueError("a flipbook needs at least one frame")
-    if file_format not in ("PNG", "OPEN_EXR"):
-        raise ValueError(f"file_format must be PNG or OPEN_EXR, got {file_format!r}")
-    if filepath is None:
-        raise ValueError("render_flipbook needs a filepath")
-    columns = columns or int(np.ceil(np.sqrt(len(frames))))
-    hidden = []
-    if obj is not None:
-        for other in scene.objects:
-            if other.type == "VOLUME" and other is not obj and not other.hide_render:
-                other.hide_render = True
-                hidden.append(other)
-    try:
-        sidecar = render_sheet(scene, frames, columns, bpy.path.abspath(filepath), file_format)
-    finally:
-        for other in hidden:
-            other.hide_render = False
-    with open(bpy.path.abspath(filepath) + ".json", "w", encoding="utf-8") as stream:
-        json.dump(sidecar, stream, indent=2)
-    return sidecar
+    request = flipbook.plan(scene, obj, frames=frames, columns=columns, filepath=filepath,
+                            file_format=file_format, passes=passes, alpha=alpha,
+                            motion_convention=motion_convention, frame_step=frame_step,
+                            view_transform=view_transform, power_of_two=power_of_two,
+                            padding=padding, tile=tile, overwrite=overwrite)
+    job = flipbook.Flipbook(scene, obj, request)
+    for _progress in job.steps():
+        pass
+    return job.write()
 
 
 def save_preset(obj, name, category="Smoke", overwrite=False):

@@ -44,6 +44,7 @@ class MantaConfig:
     p0: tuple              # domain mesh bounds at the bake, object space
     p1: tuple
     object_matrix: np.ndarray   # 4x4, the domain's world matrix at the bake
+    dt: float = 0.0        # the frame's length in Mantaflow time (velocity: cells per unit)
 
     def adaptive_box(self, cell=None):
         """(low, high) object-space box of this frame's cells: cells ``res_min … res_max``
@@ -109,5 +110,8 @@ def read_config(path):
     if not (np.all(np.isfinite(p0 + p1)) and np.all(np.isfinite(matrix))
             and np.all(np.asarray(p1) > np.asarray(p0))):
         raise VolumeReadError(path, f"impossible domain bounds {p0} – {p1}")
+    dt = float(fields[5])
+    if not (np.isfinite(dt) and dt >= 0.0):
+        raise VolumeReadError(path, f"impossible frame length {dt}")
     return MantaConfig(tuple(resolution), tuple(base), tuple(res_min), tuple(res_max),
-                       tuple(p0), tuple(p1), matrix)
+                       tuple(p0), tuple(p1), matrix, dt)

@@ -14,7 +14,7 @@ from mathutils import Matrix
 from ..core import render_plan
 from ..core.camera import Camera
 from ..core.table_cache import baker
-from ..blender import lights, media_meshes, ramp, volume_source
+from ..blender import lights, media_meshes, ramp, render_pass as passes, volume_source
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import check_settings, snapshot
 from ..gpu_shaders import variants
@@ -67,7 +67,7 @@ class FrameStats:
 
 
 def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missing,
-             scene=None):
+             scene=None, render_pass=None):
     """The :class:`PreparedVolume` of one volume, or None: nothing due this frame, or the
     reason it cannot be drawn as the scene asks appended to ``missing`` (data that cannot be
     read, a setting no volume can be drawn with, a texture no GPU size takes), which fails
@@ -83,9 +83,12 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
             if settings.drawn_mode is None:
                 return None   # isosurface mode with no enabled surface: nothing to draw
             tf = volume_transfer_function(volume)
+            data, settings, tf = passes.for_volume(obj, data, settings, tf, world, camera,
+                                                   depsgraph.scene, render_pass)
             emission_tf = emission_transfer_function(volume) if settings.emission else None
-            return _prepared(volume.name, volume.name_full, data, settings, tf, emission_tf,
-                             camera, world, interactive, warnings)
+            return _prepared(volume.name, passes.owner_key(volume.name_full, render_pass),
+                             data, settings, tf, emission_tf, camera, world, interactive,
+                             warnings)
         except (volume_source.MissingVolumeData, ValueError) as error:
             missing.append(str(error))
             return None
@@ -127,9 +130,14 @@ def visible_media(depsgraph, viewport_view_layer=None):
         yield obj, numpy_matrix(instance.matrix_world)
 
 
-def _prepare_medium(obj, world, camera, depsgraph, interactive, warnings, scene):
+def _prepare_medium(obj, world, camera, depsgraph, interactive, warnings, scene,
+                    render_pass=None):
     """The :class:`PreparedVolume` of a medium mesh, or None (the reason in ``warnings``);
-    what its material's medium cannot follow is a warning of the frame too."""
+    what its material's medium cannot follow is a warning of the frame too. A flipbook's
+    LIGHT and MOTION passes leave media out (a domain's even glow emits, it has no
+    extinction to light or to weigh motion by); its DARK pass draws them unlit."""
+    if render_pass is not None and render_pass.kind != "DARK":
+        return None
     try:
         medium, reason = media_meshes.medium_of(obj, depsgraph, scene)
         if medium is None:
@@ -137,8 +145,10 @@ def _prepare_medium(obj, world, camera, depsgraph, interactive, warnings, scene)
                 warnings.append(reason)
             return None
         warnings.extend(medium.notes)
-        return _prepared(medium.name, medium.owner, medium.data, medium.settings, medium.tf,
-                         medium.emission_tf, camera, world, interactive, warnings)
+        settings = passes.pass_settings(medium.settings, render_pass)
+        return _prepared(medium.name, passes.owner_key(medium.owner, render_pass),
+                         medium.data, settings, medium.tf, medium.emission_tf, camera, world,
+                         interactive, warnings)
     except (ValueError, resources.TextureAllocationError) as error:   # MissingVolumeData too:
         warnings.append(f"{obj.name}: its volume material is not drawn ({error})")  # the
         return None                                     # domain itself reports missing data
@@ -229,12 +239,13 @@ def _draw_group(group, camera, scene_depth, warnings, ordered=False):
 
 
 def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
-                 interactive=False):
+                 interactive=False, render_pass=None):
     """Draw every visible volume for ``camera`` into the bound target: groups of
     overlapping volumes farthest first, each group interleaved where its technique allows.
     ``interactive``: the viewport, where tables may be provisional while a ramp is edited.
     Final renders also draw meshes whose material is a volume (fog boxes) as the media they
-    are; the viewport leaves them to EEVEE, which shows them itself."""
+    are; the viewport leaves them to EEVEE, which shows them itself. ``render_pass``: a
+    flipbook's pass (``blender.render_pass``), final renders only."""
     items = list(visible_volumes(depsgraph, view_layer))
     media = [] if interactive else list(visible_media(depsgraph, view_layer))
     warnings, missing = [], []
@@ -253,10 +264,10 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
     for _world, item in candidates:
         if len(item) == 3:
             member = _prepare(*item[:2], camera, item[2], depsgraph, interactive, warnings,
-                              missing, scene)
+                              missing, scene, render_pass)
         else:
             member = _prepare_medium(item[0], item[1], camera, depsgraph, interactive,
-                                     warnings, scene)
+                                     warnings, scene, render_pass)
         if member is None:
             continue
         prepared.append(member)
@@ -364,7 +375,8 @@ def draw_for_render(engine, depsgraph, targets):
     with targets.opaque.bind():
         draw_meshes(depsgraph, camera)
     with targets.transparent.bind():
-        missing = draw_volumes(depsgraph, camera, targets.depth, report=engine.report)
+        missing = draw_volumes(depsgraph, camera, targets.depth, report=engine.report,
+                               render_pass=passes.active())
     return camera, missing
 
 

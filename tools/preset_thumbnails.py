@@ -126,7 +126,7 @@ def render_strips(size, resolution="medium", only=None):
 def contact_sheet(strips, size, path):
     """The strips side by side (``STRIPS_PER_ROW`` a row), each named above it."""
     from plotting import save_png_with_text
-    from preintegrated_volumes.blender.flipbook import srgb_encode
+    from preintegrated_volumes.core.sprite_sheet import srgb_encode
     gap = size // 3
     strip_width = FRAMES * size
     width = STRIPS_PER_ROW * strip_width + (STRIPS_PER_ROW - 1) * gap

@@ -147,7 +147,7 @@ def test_a_baked_effect_plays_on_the_timeline_and_its_flipbook_tiles_are_its_fra
     config.attribute("oiio:UnassociatedAlpha", 1)       # the stored bytes, unconverted
     stored = OpenImageIO.ImageBuf(str(png), 0, 0, config).get_pixels(OpenImageIO.UINT8)
     assert stored.shape == (24, 96, 4)
-    from preintegrated_volumes.blender.flipbook import srgb_encode
+    from preintegrated_volumes.core.sprite_sheet import srgb_encode
     expected = np.round(srgb_encode(frames[4][0][::-1, :, :3]) * 255)
     assert np.abs(stored[:, 72:, :3].astype(float) - expected).max() <= 1.0   # premultiplied
 

@@ -1,0 +1,165 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""How fast what an object draws moves: the data's own velocity at the voxels of its
+``VolumeData`` box, in object-space units per second (docs/design.md §11, *Motion*). The
+object's own animation is not in it (``blender.render_pass`` adds it). bpy + openvdb.
+
+- **A generated effect** (``piv.effect_generator``, baked or regenerated each frame): the
+  generator's seen velocity (``core.effects``, ``velocity=True``) at the frame's time, in
+  the centred 2-unit box its files fill (box units are object units).
+- **A Mantaflow gas domain**: its cache's ``velocity`` grid (base resolution, placed on the
+  domain's cells as the density is), which Mantaflow keeps in cells per unit of its time;
+  the picture's motion from this cache frame to the one a flipbook frame later is that flow
+  scaled by the least-squares factor that carries the density onto the next frame's
+  (``core.seen_motion.seen_scale``), or by the frame length (``config_####.uni``) when there
+  is no next frame to fit.
+- **A Volume object**: its file's velocity grid as Blender and Cycles name and scale it
+  (the Volume's *Velocity* settings: ``velocity_grid``, or the three
+  ``velocity_x/y/z_grid`` scalar grids; ``velocity_unit`` per second or per frame;
+  ``velocity_scale``), in object space.
+- Anything else (or a file without a velocity grid): still.
+"""
+
+import json
+
+import numpy as np
+
+from ..core.readers import VolumeReadError
+from ..core.mantaflow_config import read_config
+from ..core.seen_motion import box_points, sample_grid, seen_scale
+from . import vdb, volume_source
+
+__all__ = ["data_velocity", "read_vector_grid"]
+
+
+def read_vector_grid(path, name):
+    """(values (nx, ny, nz, 3) float32, index origin, index-to-object matrix) of a vector
+    grid, or None when the file has no such grid or it is empty."""
+    grids = dict(vdb.list_grids(path))
+    if name not in grids:
+        return None
+    grid = vdb.read_grid(path, name)
+    if vdb.is_empty(grid):
+        return None
+    origin, shape = vdb.dense_box(grid)
+    values = np.zeros(tuple(shape) + (3,), dtype=np.float32)
+    try:
+        grid.copyToArray(values, ijk=origin)
+    except Exception as error:
+        raise VolumeReadError(path, f"cannot read the vectors of grid {name!r} ({error})") \
+            from None
+    if not vdb.all_finite(values):
+        raise VolumeReadError(path, f"grid {name!r} contains non-finite values (NaN or inf)")
+    return values, origin, vdb.index_to_object(grid, path)
+
+
+def _scalar_components(path, names):
+    """The three scalar grids ``names`` as one vector grid (None when any is missing)."""
+    grids = dict(vdb.list_grids(path))
+    if not all(name in grids for name in names):
+        return None
+    found = [vdb.read_dense(path, name, allow_empty=True) for name in names]
+    if any(f is None for f in found):
+        return None
+    origin = np.min([f[1] for f in found], axis=0)
+    high = np.max([np.asarray(f[1]) + f[0].shape for f in found], axis=0)
+    values = np.zeros(tuple(high - origin) + (3,), dtype=np.float32)
+    for axis, (dense, grid_origin, _matrix) in enumerate(found):
+        offset = np.asarray(grid_origin) - origin
+        values[tuple(slice(o, o + n) for o, n in zip(offset, dense.shape)) + (axis,)] = dense
+    return values, tuple(int(o) for o in origin), found[0][2]
+
+
+def _points(data):
+    return box_points(data.scalar.shape, data.box_min, data.voxel_size, data.grid_matrix)
+
+
+def _effect_velocity(owner, data, scene, frame):
+    from .presets import effect_frame
+    spec = json.loads(owner.piv.effect_generator)
+    grids = effect_frame(spec, scene, frame, velocity=True)
+    n = spec["voxels"]
+    matrix = np.eye(4)
+    matrix[:3, :3] *= 2.0 / n
+    matrix[:3, 3] = 1.0 / n - 1.0             # voxel centres as the effect's files place them
+    return sample_grid(grids["velocity"], matrix, _points(data))
+
+
+def _volume_velocity(obj, data, scene, frame):
+    volume = obj.data
+    path = volume_source.frame_file(obj, frame=frame)
+    if not path:
+        return None
+    found = read_vector_grid(path, volume.velocity_grid) if volume.velocity_grid else None
+    if found is None:
+        names = (volume.velocity_x_grid, volume.velocity_y_grid, volume.velocity_z_grid)
+        found = _scalar_components(path, names) if all(names) else None
+    if found is None:
+        return None
+    values, origin, matrix = found
+    velocity = sample_grid(values, matrix, _points(data), origin)
+    per_second = float(volume.velocity_scale)
+    if volume.velocity_unit == "FRAME":
+        per_second *= scene.render.fps / scene.render.fps_base
+    return velocity * per_second
+
+
+def _domain_velocity(obj, data, scene, frame, step):
+    """The flow of a gas domain's cache frame, scaled to the picture's motion over one
+    flipbook frame (``step`` scene frames), per second."""
+    cache_frame = volume_source.fluid_cache_frame(obj, frame)
+    if cache_frame is None:
+        return None
+    fluid = volume_source.fluid_frame(obj, cache_frame)
+    found = read_vector_grid(fluid.data, "velocity")
+    if found is None:
+        return None
+    values, origin, _vdb_matrix = found
+    matrix = fluid.index_matrix(fluid.data, "velocity")     # on the domain's cells
+    cells = values                                           # cells per Mantaflow time unit
+    scale = step * read_config(fluid.config).dt              # the solver's own frame length
+    later = volume_source.fluid_cache_frame(obj, frame + step)
+    if later is not None and later != cache_frame:
+        scale = _fitted_scale(fluid, volume_source.fluid_frame(obj, later), cells, origin,
+                              matrix, scale)
+    # cells over one flipbook frame -> object units per second
+    cell = np.linalg.norm(matrix[:3, :3], axis=0)
+    seconds = step / (scene.render.fps / scene.render.fps_base)
+    per_second = cells * (scale * cell / seconds)
+    return sample_grid(per_second, matrix, _points(data), origin)
+
+
+def _fitted_scale(fluid, later, cells, origin, matrix, fallback):
+    """The seen factor between a cache frame's density and the next one's on the velocity
+    grid's cells (both read from the data files, at the base resolution); ``fallback``
+    when the fit has nothing to go on or leaves [0, 2 × fallback]."""
+    found = vdb.read_dense(fluid.data, "density", allow_empty=True)
+    after = vdb.read_dense(later.data, "density", allow_empty=True)
+    if found is None or after is None:
+        return fallback
+    index = np.stack(np.meshgrid(*[np.arange(n) + o for n, o in zip(cells.shape[:3], origin)],
+                                 indexing="ij"), axis=-1)
+    points = index @ matrix[:3, :3].T + matrix[:3, 3]      # the velocity's cells
+    density = sample_grid(found[0], fluid.index_matrix(fluid.data, "density"), points,
+                          found[1])
+    following = sample_grid(after[0], later.index_matrix(later.data, "density"), points,
+                            after[1])
+    k = seen_scale(density, following, cells, (1.0, 1.0, 1.0))
+    if k is None or not 0.0 <= k <= 2.0 * fallback:
+        return fallback
+    return k
+
+
+def data_velocity(obj, data, scene, frame, step=1):
+    """Object-space velocity (nx, ny, nz, 3), units per second, of what ``obj`` (original)
+    draws at scene ``frame`` (its ``VolumeData`` ``data``), as seen over ``step`` frames;
+    None when its data does not move by itself."""
+    owner = volume_source.settings_owner(obj)
+    if owner is None:
+        return None
+    if obj.type == "VOLUME" and owner.piv.effect_generator:
+        return _effect_velocity(owner, data, scene, frame)
+    if volume_source.fluid_modifier(obj) is not None:
+        return _domain_velocity(obj, data, scene, frame, step)
+    if obj.type == "VOLUME":
+        return _volume_velocity(obj, data, scene, frame)
+    return None

@@ -1,0 +1,174 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Flipbook passes against what they stand for, read back from the files a game engine
+imports: six-way channels against direct renders under a real Blender sun from each side
+of the camera; Unity's six-way model from the two maps against direct renders for lights
+between the axes; motion vectors of volumes moving at a known screen speed (the object's
+animation, a Volume's velocity grid) in both conventions; VFX Graph's motion blend on a real
+Mantaflow simulation against the true in-between frame (docs/design.md §11)."""
+
+import math
+
+import numpy as np
+import pytest
+import bpy
+from mathutils import Vector
+
+import render_helpers as rh
+
+pytestmark = pytest.mark.gpu
+
+
+def read_image(path):
+    """A flipbook file as stored: (H, W, 4) float, top row first (PNG bytes / 255)."""
+    if str(path).endswith(".exr"):
+        from preintegrated_volumes.core.exr import read_rgba_exr
+        return read_rgba_exr(path).astype(np.float64)
+    bpy.utils.expose_bundled_modules()
+    import OpenImageIO
+    config = OpenImageIO.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    stored = OpenImageIO.ImageBuf(str(path), 0, 0, config).get_pixels(OpenImageIO.UINT8)
+    return np.asarray(stored, dtype=np.float64) / 255.0
+
+
+def tile(sheet, sidecar, index):
+    """Tile ``index`` of a sheet (top row first), flipped to row 0 at the bottom as renders
+    are."""
+    w, h = sidecar["tile_width"], sidecar["tile_height"]
+    row, column = divmod(index, sidecar["columns"])
+    return sheet[row * h:(row + 1) * h, column * w:(column + 1) * w][::-1]
+
+
+def add_sun(toward_camera_space, strength=math.pi, name="Direct Sun"):
+    """A Blender sun whose light comes from ``toward_camera_space`` (camera space, the
+    scene camera's), of strength ``strength``."""
+    camera = bpy.context.scene.camera
+    toward = camera.matrix_world.to_3x3() @ Vector(toward_camera_space).normalized()
+    light = bpy.data.lights.new(name, "SUN")
+    light.energy = strength
+    sun = bpy.data.objects.new(name, light)
+    bpy.context.collection.objects.link(sun)
+    # a sun shines along its local -Z: point -Z away from the light's side
+    sun.rotation_euler = (-toward).to_track_quat("-Z", "Y").to_euler()
+    bpy.context.view_layer.update()
+    return sun
+
+
+def lit_as_six_way(obj):
+    """The volume set up as the six-way maps light it: scattering (its own, or the ramp's
+    colour as albedo, isotropic), no world light, no Emission Field."""
+    piv = obj.data.piv
+    if not piv.scattering:
+        piv.scattering, piv.albedo_source, piv.anisotropy = True, "RAMP", 0.0
+    piv.world_ambient = False
+    piv.emission_grid = ""
+    bpy.context.view_layer.update()
+
+
+def luminance(pixels):
+    from preintegrated_volumes.core.sprite_sheet import luminance as y
+    return y(pixels[..., :3])
+
+
+SIZE = 32
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset_id", ("smoke.smoke_plume", "fire.campfire"))
+def test_six_way_channels_are_direct_renders_under_a_sun_from_each_side(
+        addon, user_presets, tmp_path, preset_id):
+    """Each of the six lighting channels (decoded: value / multiplier) equals a direct
+    render of that frame under one Blender sun of strength π from that side of the camera,
+    with the world and the Emission Field off (a flame's soot lit with its ramp's colour as
+    albedo, as the maps light it): within 3 % of the tile's peak at frames 1 and 5. A.A is
+    the colour pass's alpha; B.A (decoded by the emission range) is the frame's emission
+    with every light off."""
+    from preintegrated_volumes import api
+    from preintegrated_volumes.core import six_way
+    scene = bpy.context.scene
+    obj = api.add_effect(preset_id, resolution="low")
+    rh.place_camera((0.4, -4.5, 1.2), target=(0.0, 0.0, 0.3), lens=50.0)
+    frames = [1, 5]
+    sidecar = api.render_flipbook(obj, frames=frames, tile=SIZE, passes=("colour", "six_way"),
+                                  filepath=str(tmp_path / "fx.png"), view_transform="Standard")
+    assert not obj.data.piv.effect_live            # put back after the flipbook
+    obj.data.piv.effect_live = True                 # what the flipbook of an unbaked effect plays
+    entry = sidecar["passes"]["six_way"]
+    maps = [read_image(tmp_path / name) for name in entry["images"]]
+    colour_alpha = {}
+    for index, frame in enumerate(frames):
+        scene.frame_set(frame)
+        colour_alpha[frame] = rh.render(SIZE, SIZE)[0][..., 3]
+    glow = {}
+    if preset_id == "fire.campfire":
+        piv = obj.data.piv
+        piv.scattering, piv.albedo_source, piv.anisotropy, piv.world_ambient = (
+            True, "RAMP", 0.0, False)
+        for frame in frames:
+            scene.frame_set(frame)
+            glow[frame] = luminance(rh.render(SIZE, SIZE)[0])
+    lit_as_six_way(obj)
+    worst = {}
+    for k, side in enumerate(six_way.SIDES):
+        sun = add_sun(six_way.toward_light(side))
+        for index, frame in enumerate(frames):
+            scene.frame_set(frame)
+            direct = luminance(rh.render(SIZE, SIZE)[0])
+            stored = tile(maps[k // 3], sidecar, index)[..., k % 3] / entry["multiplier"]
+            peak = max(direct.max(), 1e-4)
+            worst[(side, frame)] = np.abs(stored - direct).max() / peak
+        bpy.data.objects.remove(sun)
+    print({key: f"{v:.3f}" for key, v in worst.items()})
+    assert max(worst.values()) <= 0.03, worst
+    for index, frame in enumerate(frames):
+        assert np.abs(tile(maps[0], sidecar, index)[..., 3] - colour_alpha[frame]).max() \
+            <= 1.0 / 255 + 1e-6
+        stored = tile(maps[1], sidecar, index)[..., 3] * entry["emission_range"][1]
+        if glow:
+            assert np.abs(stored - glow[frame]).max() <= 0.03 * glow[frame].max()
+            assert glow[frame].max() > 0.05            # the fire glows
+        else:
+            assert stored.max() == 0.0                  # smoke emits nothing
+
+
+# Lights between the axes, camera space (toward the light): upper right behind, lower left
+# in front, and a grazing light from above the camera's side.
+BETWEEN = ((1.0, 1.0, -1.0), (-1.0, -0.5, 1.0), (0.3, 1.0, 0.6))
+
+
+@pytest.mark.slow
+def test_unity_six_way_model_relights_the_maps_close_to_direct_renders(addon, user_presets,
+                                                                      tmp_path):
+    """Unity's Six-way Smoke Lit (``dot(L², L >= 0 ? A : B)``, core.six_way) evaluated in
+    numpy from the two maps of the smoke plume, for suns between the axes, against direct
+    renders under those suns: the model is an approximation (a volume's response to a
+    light between two axes is not the squared-cosine blend of the two), so the error is
+    stated, not bounded tight: RMSE relative to the direct render's peak per direction,
+    measured 0.044, 0.035, 0.056; with back and front exchanged (a map read from the wrong
+    side) 0.10, 0.30, 0.22, so the bound 0.12 and the ratio over 1.5 catch a swapped side."""
+    from preintegrated_volumes import api
+    from preintegrated_volumes.core import six_way
+    obj = api.add_effect("smoke.smoke_plume", resolution="low")
+    rh.place_camera((0.4, -4.5, 1.2), target=(0.0, 0.0, 0.3), lens=50.0)
+    sidecar = api.render_flipbook(obj, frames=[1], tile=SIZE, passes=("six_way",),
+                                  filepath=str(tmp_path / "plume.exr"),
+                                  file_format="OPEN_EXR")
+    entry = sidecar["passes"]["six_way"]
+    map_a, map_b = (tile(read_image(tmp_path / name), sidecar, 0) for name in entry["images"])
+    obj.data.piv.effect_live = True
+    lit_as_six_way(obj)
+    errors, swapped = {}, {}
+    for toward in BETWEEN:
+        sun = add_sun(toward)
+        direct = luminance(rh.render(SIZE, SIZE)[0])
+        bpy.data.objects.remove(sun)
+        model = six_way.unity_lighting(map_a, map_b, toward)
+        wrong = six_way.unity_lighting(map_a[..., [0, 1, 2]], map_b, (toward[0], toward[1],
+                                                                      -toward[2]))
+        peak = direct.max()
+        errors[toward] = float(np.sqrt(np.mean((model - direct) ** 2)) / peak)
+        swapped[toward] = float(np.sqrt(np.mean((wrong - direct) ** 2)) / peak)
+    print("six-way model relative RMSE", {k: f"{v:.3f}" for k, v in errors.items()},
+          "swapped back/front", {k: f"{v:.3f}" for k, v in swapped.items()})
+    assert max(errors.values()) < 0.12, errors
+    assert min(swapped[k] / errors[k] for k in errors) > 1.5, (errors, swapped)
