@@ -57,18 +57,18 @@ def for_volume(obj, data, settings, tf, world, camera, scene, render_pass):
     settings = pass_settings(settings, render_pass)
     if render_pass.kind != "MOTION":
         return data, settings, tf
-    tint = motion_field(obj.original, data, world, camera, scene, render_pass)
+    tint = motion_field(obj.original, data, tf, world, camera, scene, render_pass)
     data = replace(data, colour=tint, key=(data.key, "motion pass", next(_serial)))
     return data, settings, white_transfer_function(tf)
 
 
-def motion_field(obj, data, world, camera, scene, render_pass):
+def motion_field(obj, data, tf, world, camera, scene, render_pass):
     """The MOTION pass's per-voxel colour field (nx, ny, nz, 4): RGB = (du, dv, depth) x w,
     A = w, with (du, dv) the screen motion of each voxel centre over one flipbook frame (the
     data's velocity and the object's own motion, in the image's UV units, v up), depth its
-    view depth less ``render_pass.reference_depth``, and w the voxel's scalar (so the
-    shader's RGB / A interpolates them weighted by density, as a smoke's colour is), at
-    least 1e-3."""
+    view depth less ``render_pass.reference_depth``, and w the voxel's extinction under
+    ``tf`` relative to its largest, at least 1e-3 (the shader's RGB / A then interpolates
+    them weighted by what weighs each sample along the ray)."""
     from .velocity import data_velocity
     world = np.asarray(world, dtype=np.float64)
     points = box_points(data.scalar.shape, data.box_min, data.voxel_size, data.grid_matrix)
@@ -81,7 +81,8 @@ def motion_field(obj, data, world, camera, scene, render_pass):
     motion = screen_motion(points, moved, camera)
     view = camera.view_matrix
     depth = -(points @ view[2, :3] + view[2, 3]) - render_pass.reference_depth
-    weight = np.maximum(data.scalar, 1e-3)
+    extinction = tf.extinction_at(data.scalar)
+    weight = np.maximum(extinction / max(float(extinction.max()), 1e-30), 1e-3)
     tint = np.empty(data.scalar.shape + (4,), dtype=np.float32)
     tint[..., 0] = motion[..., 0] * weight
     tint[..., 1] = motion[..., 1] * weight

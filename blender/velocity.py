@@ -13,9 +13,9 @@ object's own animation is not in it (``blender.render_pass`` adds it). bpy + ope
   (``core.seen_motion.seen_scale``), or by the frame length (``config_####.uni``) when there
   is no next frame to fit.
 - **A Volume object**: its file's velocity grid as Blender and Cycles name and scale it
-  (the Volume's *Velocity* settings: ``velocity_grid``, or the three
-  ``velocity_x/y/z_grid`` scalar grids; ``velocity_unit`` per second or per frame;
-  ``velocity_scale``), in object space.
+  (the Volume's *Velocity* settings: ``velocity_grid`` or the standard ``velocity``, else
+  the three ``velocity_x/y/z_grid`` scalar grids or the standard ``velocity_x/y/z``;
+  ``velocity_unit`` per second or per frame; ``velocity_scale``), in object space.
 - Anything else (or a file without a velocity grid): still.
 """
 
@@ -89,10 +89,15 @@ def _volume_velocity(obj, data, scene, frame):
     path = volume_source.frame_file(obj, frame=frame)
     if not path:
         return None
-    found = read_vector_grid(path, volume.velocity_grid) if volume.velocity_grid else None
-    if found is None:
-        names = (volume.velocity_x_grid, volume.velocity_y_grid, volume.velocity_z_grid)
-        found = _scalar_components(path, names) if all(names) else None
+    # Cycles takes the grid named in the Volume's Velocity settings and, whatever they say,
+    # the standard names ("velocity"; "velocity_x/y/z" for components)
+    found = None
+    for name in dict.fromkeys(n for n in (volume.velocity_grid, "velocity") if n):
+        found = found or read_vector_grid(path, name)
+    for names in ((volume.velocity_x_grid, volume.velocity_y_grid, volume.velocity_z_grid),
+                  ("velocity_x", "velocity_y", "velocity_z")):
+        if found is None and all(names):
+            found = _scalar_components(path, names)
     if found is None:
         return None
     values, origin, matrix = found

@@ -172,3 +172,105 @@ def test_unity_six_way_model_relights_the_maps_close_to_direct_renders(addon, us
           "swapped back/front", {k: f"{v:.3f}" for k, v in swapped.items()})
     assert max(errors.values()) < 0.12, errors
     assert min(swapped[k] / errors[k] for k in errors) > 1.5, (errors, swapped)
+
+
+def _fog_box(n=16, voxel=0.1, extinction=6.0):
+    """A homogeneous grey fog box 1.6 units across (a ramp of constant alpha), extinction 6
+    per unit."""
+    from preintegrated_volumes import api
+    obj = api.add_volume(np.full((n, n, n), 0.5, np.float32), name="Fog", voxel_size=voxel)
+    api.set_ramp(obj, *rh.linear_ramp((0.6, 0.6, 0.6)), extinction=extinction)
+    return obj
+
+
+def _decoded_motion(tmp_path, sidecar, index, convention):
+    entry = sidecar["passes"]["motion"]
+    assert entry["convention"] == convention
+    stored = tile(read_image(tmp_path / entry["image"]), sidecar, index)
+    from preintegrated_volumes.core.motion_vectors import decode
+    return decode(stored[..., :2], entry["scale"]), stored[..., 3]
+
+
+def _mean_motion(motion, alpha):
+    weight = np.where(alpha > 0.3, alpha, 0.0)
+    return (motion * weight[..., None]).sum(axis=(0, 1)) / weight.sum()
+
+
+@pytest.mark.parametrize("convention", ("unity", "sidefx"))
+def test_motion_of_an_animated_volume_decodes_to_its_screen_speed(addon, tmp_path,
+                                                                  convention):
+    """A fog box keyframed to move 0.125 units right and 0.05 up per frame, seen by an
+    orthographic camera 4 units wide over a 32-px tile: its motion decodes to (1/32, 1/80)
+    of the tile per frame (v up in unity, down in sidefx) within 10 %; its depth pass to
+    the alpha-weighted depth of a homogeneous box, front face + 1/σ - L e^(-σL) / (1 -
+    e^(-σL)), within 0.02 (the tint is held at the first voxel centre over the half voxel
+    in front of it)."""
+    from bpy_extras import anim_utils
+    from preintegrated_volumes import api
+    obj = _fog_box()
+    for frame, x, z in ((1, -0.5, -0.2), (9, 0.5, 0.2)):
+        obj.location = (x, 0.0, z)
+        obj.keyframe_insert("location", frame=frame)
+    animation = obj.animation_data
+    for curve in anim_utils.action_get_channelbag_for_slot(animation.action,
+                                                           animation.action_slot).fcurves:
+        for point in curve.keyframe_points:
+            point.interpolation = "LINEAR"
+    rh.place_camera((0.0, -5.0, 0.0), ortho_scale=4.0)
+    sidecar = api.render_flipbook(obj, frames=[3, 4, 5, 6], tile=SIZE,
+                                  passes=("motion", "depth"), motion_convention=convention,
+                                  filepath=str(tmp_path / "fog.png"))
+    sign = 1.0 if convention == "unity" else -1.0
+    for index in range(4):
+        motion, alpha = _decoded_motion(tmp_path, sidecar, index, convention)
+        np.testing.assert_allclose(_mean_motion(motion, alpha),
+                                   (0.125 / 4.0, sign * 0.05 / 4.0), rtol=0.1)
+    depth = tile(read_image(tmp_path / sidecar["passes"]["depth"]["image"]), sidecar, 0)
+    near, far = sidecar["passes"]["depth"]["range"]
+    found = near + depth[SIZE // 2, SIZE // 2, 0] * (far - near)
+    sigma, length = 6.0, 1.6
+    expected = 5.0 - 0.8 + 1 / sigma - length * math.exp(-sigma * length) / -math.expm1(
+        -sigma * length)
+    assert found == pytest.approx(expected, abs=0.02), (found, expected)
+    assert sidecar["passes"]["motion"]["units"] == "tile UV per flipbook frame"
+
+
+def _with_velocity_grid(obj, velocity):
+    """Rewrite ``obj``'s file with a uniform ``velocity`` vector grid on its density's
+    transform (as a simulation's cache holds one)."""
+    from preintegrated_volumes.blender import vdb
+    openvdb = vdb.openvdb_module()
+    path = bpy.path.abspath(obj.data.filepath)
+    density = openvdb.read(path, "density")
+    shape = tuple(int(v) for v in density["piv_shape"])      # the file's recorded box
+    grid = openvdb.Vec3SGrid()
+    grid.copyFromArray(np.broadcast_to(np.asarray(velocity, np.float32), shape + (3,)).copy())
+    grid.transform = density.transform
+    grid.name = "velocity"
+    new_path = path[:-4] + "_moving.vdb"
+    openvdb.write(new_path, grids=[density, grid])
+    obj.data.filepath = new_path
+    bpy.context.view_layer.update()
+
+
+@pytest.mark.parametrize("convention", ("unity", "sidefx"))
+def test_motion_of_a_velocity_grid_decodes_to_its_screen_speed(addon, tmp_path, convention):
+    """A still fog box whose file holds a uniform velocity grid of (1.2, 0, -0.6) (the
+    Volume's Velocity settings, read as Cycles reads them: the grid "velocity", per second
+    or per frame): at 24 fps and 4 units across a tile, (1.2/96, -0.6/96) of the tile per
+    frame, and 24 times that per frame, within 10 %."""
+    from preintegrated_volumes import api
+    obj = _fog_box()
+    _with_velocity_grid(obj, (1.2, 0.0, -0.6))
+    obj.data.velocity_unit = "SECOND"
+    bpy.context.scene.render.fps = 24
+    rh.place_camera((0.0, -5.0, 0.0), ortho_scale=4.0)
+    sign = 1.0 if convention == "unity" else -1.0
+    for unit, per_frame in (("SECOND", 1.0 / 96.0), ("FRAME", 1.0 / 4.0)):
+        obj.data.velocity_unit = unit
+        sidecar = api.render_flipbook(obj, frames=[1, 2], tile=SIZE, passes=("motion",),
+                                      motion_convention=convention, overwrite=True,
+                                      filepath=str(tmp_path / "moving.png"))
+        motion, alpha = _decoded_motion(tmp_path, sidecar, 0, convention)
+        np.testing.assert_allclose(_mean_motion(motion, alpha),
+                                   (1.2 * per_frame, sign * -0.6 * per_frame), rtol=0.1)
