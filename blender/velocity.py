@@ -7,11 +7,13 @@ object's own animation is not in it (``blender.render_pass`` adds it). bpy + ope
   generator's seen velocity (``core.effects``, ``velocity=True``) at the frame's time, in
   the centred 2-unit box its files fill (box units are object units).
 - **A Mantaflow gas domain**: its cache's ``velocity`` grid (base resolution, placed on the
-  domain's cells as the density is), which Mantaflow keeps in cells per unit of its time;
-  the picture's motion from this cache frame to the one a flipbook frame later is that flow
-  scaled by the least-squares factor that carries the density onto the next frame's
-  (``core.seen_motion.seen_scale``), or by the frame length (``config_####.uni``) when there
-  is no next frame to fit.
+  domain's cells as the density is), which Mantaflow keeps in cells per unit of its time
+  (a frame lasts the ``dt`` of ``config_####.uni``); the picture's motion from this cache
+  frame to the one a flipbook frame later is that flow scaled, voxel by voxel, by the share
+  of the change of the density and flame it explains (``core.seen_motion.seen_share``: 0
+  at a steady flame's base and an emitter, about 1 where the gas carries the picture;
+  at the cache's last frame, of the change from the frame before), or as it is when the
+  cache has no other frame to compare with.
 - **A Volume object**: its file's velocity grid as Blender and Cycles name and scale it
   (the Volume's *Velocity* settings: ``velocity_grid`` or the standard ``velocity``, else
   the three ``velocity_x/y/z_grid`` scalar grids or the standard ``velocity_x/y/z``;
@@ -25,7 +27,7 @@ import numpy as np
 
 from ..core.readers import VolumeReadError
 from ..core.mantaflow_config import read_config
-from ..core.seen_motion import box_points, sample_grid, seen_scale
+from ..core.seen_motion import box_points, sample_grid, seen_share
 from . import vdb, volume_source
 
 __all__ = ["data_velocity", "read_vector_grid"]
@@ -109,8 +111,9 @@ def _volume_velocity(obj, data, scene, frame):
 
 
 def _domain_velocity(obj, data, scene, frame, step):
-    """The flow of a gas domain's cache frame, scaled to the picture's motion over one
-    flipbook frame (``step`` scene frames), per second."""
+    """The flow of a gas domain's cache frame as the picture moves over one flipbook frame
+    (``step`` scene frames), per second: Mantaflow's ``v · dt`` cells a frame, scaled per
+    voxel by the share of the next cache frame's change it explains (``seen_share``)."""
     cache_frame = volume_source.fluid_cache_frame(obj, frame)
     if cache_frame is None:
         return None
@@ -120,38 +123,52 @@ def _domain_velocity(obj, data, scene, frame, step):
         return None
     values, origin, _vdb_matrix = found
     matrix = fluid.index_matrix(fluid.data, "velocity")     # on the domain's cells
-    cells = values                                           # cells per Mantaflow time unit
-    scale = step * read_config(fluid.config).dt              # the solver's own frame length
+    displacement = values * (step * read_config(fluid.config).dt)   # cells, Mantaflow's rate
+    # the change to the cache frame a flipbook frame later, or at the cache's end the
+    # change from the one a flipbook frame earlier
     later = volume_source.fluid_cache_frame(obj, frame + step)
+    earlier = volume_source.fluid_cache_frame(obj, frame - step)
+    pair = None
     if later is not None and later != cache_frame:
-        scale = _fitted_scale(fluid, volume_source.fluid_frame(obj, later), cells, origin,
-                              matrix, scale)
-    # cells over one flipbook frame -> object units per second
+        pair = (fluid, volume_source.fluid_frame(obj, later))
+    elif earlier is not None and earlier != cache_frame:
+        pair = (volume_source.fluid_frame(obj, earlier), fluid)
+    if pair is not None:
+        share = _seen_share(*pair, displacement, origin, matrix)
+        if share is not None:
+            displacement = displacement * share[..., None]
     cell = np.linalg.norm(matrix[:3, :3], axis=0)
     seconds = step / (scene.render.fps / scene.render.fps_base)
-    per_second = cells * (scale * cell / seconds)
-    return sample_grid(per_second, matrix, _points(data), origin)
+    return sample_grid(displacement * (cell / seconds), matrix, _points(data), origin)
 
 
-def _fitted_scale(fluid, later, cells, origin, matrix, fallback):
-    """The seen factor between a cache frame's density and the next one's on the velocity
-    grid's cells (both read from the data files, at the base resolution); ``fallback``
-    when the fit has nothing to go on or leaves [0, 2 × fallback]."""
-    found = vdb.read_dense(fluid.data, "density", allow_empty=True)
-    after = vdb.read_dense(later.data, "density", allow_empty=True)
-    if found is None or after is None:
-        return fallback
-    index = np.stack(np.meshgrid(*[np.arange(n) + o for n, o in zip(cells.shape[:3], origin)],
-                                 indexing="ij"), axis=-1)
-    points = index @ matrix[:3, :3].T + matrix[:3, 3]      # the velocity's cells
-    density = sample_grid(found[0], fluid.index_matrix(fluid.data, "density"), points,
-                          found[1])
-    following = sample_grid(after[0], later.index_matrix(later.data, "density"), points,
-                            after[1])
-    k = seen_scale(density, following, cells, (1.0, 1.0, 1.0))
-    if k is None or not 0.0 <= k <= 2.0 * fallback:
-        return fallback
-    return k
+# the grids whose picture a domain's motion follows (what absorbs and what glows)
+SEEN_GRIDS = ("density", "flame")
+
+
+def _seen_share(fluid, later, displacement, origin, matrix):
+    """``seen_share`` of the displacement on the velocity grid's cells, from the density
+    and flame of cache frame ``fluid`` and the ``later`` one (the data files, base
+    resolution)."""
+    index = np.stack(np.meshgrid(*[np.arange(n) + o for n, o in
+                                   zip(displacement.shape[:3], origin)], indexing="ij"),
+                     axis=-1)
+    points = index @ matrix[:3, :3].T + matrix[:3, 3]       # the velocity's cells
+    fields, following = [], []
+    for name in SEEN_GRIDS:
+        pair = []
+        for frame in (fluid, later):
+            if name not in dict(vdb.list_grids(frame.data)):
+                break
+            found = vdb.read_dense(frame.data, name, allow_empty=True)
+            pair.append(np.zeros(points.shape[:3]) if found is None else sample_grid(
+                found[0], frame.index_matrix(frame.data, name), points, found[1]))
+        if len(pair) == 2:
+            fields.append(pair[0])
+            following.append(pair[1])
+    if not fields:
+        return None
+    return seen_share(fields, following, displacement, (1.0, 1.0, 1.0))
 
 
 def data_velocity(obj, data, scene, frame, step=1):

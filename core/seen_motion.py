@@ -5,12 +5,14 @@ A fluid cache's velocity grid says where the gas flows, in the solver's units; w
 motion-vector pass needs is how its density is *seen* to move from one cached frame to the
 next. Mantaflow's velocity is in cells per unit of its time, and a frame lasts ``dt`` of
 that time (the frame length Blender gives it, ``config_####.uni``), so one frame moves the
-gas ``v · dt`` cells; the density's picture moves less where the solver's advection
-diffuses it and where the emitter adds gas that does not move. :func:`seen_scale` is the
-least-squares factor ``k`` that makes the frame's density advected by ``k · v`` (one step,
-linearised: ``ρ₁ - ρ₀ ≈ -k v·∇ρ₀``) come closest to the next frame's, the same principle
-as the generators' seen velocity (``core.effects``). On the repository's Mantaflow cache
-(``tests/data/mantaflow_fire_r40``) it is 0.4–0.7 of ``dt``.
+gas ``v · dt`` cells; the picture moves less where the solver's advection diffuses it, and
+not at all where the emitter or a flame's steady base holds still while the gas streams
+through. :func:`seen_share` is, per voxel, the least-squares factor over its 5³
+neighbourhood that makes the frame's density and flame advected by ``k · v · dt`` (one
+step, linearised: ``f₁ - f₀ ≈ -k d·∇f₀``) come closest to the next frame's: the same
+principle as the generators' seen velocity (``core.effects``). Over the whole of the
+repository's Mantaflow cache (``tests/data/mantaflow_fire_r40``) the one factor that fits
+best is 0.4–0.7.
 
 :func:`sample_grid` reads a grid (scalar or vector) at object-space points, trilinearly,
 0 outside it.
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sample_grid", "seen_scale", "box_points"]
+__all__ = ["sample_grid", "seen_share", "box_points", "box_sum"]
 
 
 def box_points(shape, box_min, voxel_size, grid_matrix=None):
@@ -62,16 +64,39 @@ def sample_grid(values, index_to_object, points, origin=(0, 0, 0)):
     return np.where(inside.reshape(inside.shape + (1,) * extra), out, 0.0)
 
 
-def seen_scale(density, next_density, displacement, voxel_size):
-    """The least-squares ``k`` with ``next_density ≈ density`` advected by
-    ``k · displacement`` (linearised; all (nx, ny, nz) on one grid, ``displacement``
-    (nx, ny, nz, 3) in the units of ``voxel_size``); None when the density does not change
-    along the displacement (nothing to fit)."""
-    density = np.asarray(density, dtype=np.float64)
-    gradient = np.stack(np.gradient(density, *voxel_size), axis=-1)
+def box_sum(values, radius=2):
+    """The sum of ``values`` (nx, ny, nz) over the (2r+1)³ box around each voxel (the box
+    cut at the grid's faces), by cumulative sums along each axis."""
+    out = np.asarray(values, dtype=np.float64)
+    for axis in range(3):
+        n = out.shape[axis]
+        padded = np.concatenate([np.zeros_like(np.take(out, [0], axis=axis)),
+                                 np.cumsum(out, axis=axis)], axis=axis)
+        high = np.minimum(np.arange(n) + radius + 1, n)
+        low = np.maximum(np.arange(n) - radius, 0)
+        out = np.take(padded, high, axis=axis) - np.take(padded, low, axis=axis)
+    return out
+
+
+def seen_share(fields, next_fields, displacement, voxel_size, radius=2, limit=2.0):
+    """Per voxel, the least-squares factor (over its (2r+1)³ neighbourhood, in [0,
+    ``limit``]) by which ``displacement`` (nx, ny, nz, 3, in ``voxel_size`` units) must be
+    scaled so that advecting ``fields`` (arrays (nx, ny, nz), summed: a fire's density and
+    flame) reproduces ``next_fields`` (linearised: ``f₁ - f₀ ≈ -k d·∇f₀``). 0 where the
+    picture holds still while the gas flows through it (a flame's steady base, an
+    emitter), about 1 where the gas carries it; where nothing changes along the flow (no
+    gradient) the mean factor of the rest, or None when there is none anywhere."""
+    field = sum(np.asarray(f, dtype=np.float64) for f in fields)
+    change = sum(np.asarray(f, dtype=np.float64) for f in next_fields) - field
+    gradient = np.stack(np.gradient(field, *voxel_size), axis=-1)
     along = np.sum(gradient * np.asarray(displacement, dtype=np.float64), axis=-1)
-    change = np.asarray(next_density, dtype=np.float64) - density
-    norm = float(np.sum(along * along))
-    if not norm > 1e-20:
+    agreement = box_sum(-change * along, radius)
+    strength = box_sum(along * along, radius)
+    total = float(strength.sum())
+    if not total > 1e-20:
         return None
-    return float(-np.sum(change * along) / norm)
+    overall = float(np.clip(float((-change * along).sum()) / float((along * along).sum()),
+                            0.0, limit))
+    floor = 1e-3 * float(strength.mean()) + 1e-20
+    share = np.where(strength > floor, agreement / np.maximum(strength, floor), overall)
+    return np.clip(share, 0.0, limit)

@@ -274,3 +274,56 @@ def test_motion_of_a_velocity_grid_decodes_to_its_screen_speed(addon, tmp_path, 
         motion, alpha = _decoded_motion(tmp_path, sidecar, 0, convention)
         np.testing.assert_allclose(_mean_motion(motion, alpha),
                                    (1.2 * per_frame, sign * -0.6 * per_frame), rtol=0.1)
+
+
+MANTAFLOW_CACHE = __import__("pathlib").Path(__file__).parents[1] / "data" / \
+    "mantaflow_fire_r40"
+
+
+@pytest.mark.slow
+def test_motion_blend_of_a_real_simulation_is_closer_to_the_true_frame_than_a_crossfade(
+        addon, tmp_path):
+    """The repository's Mantaflow cache (its smoke with the domain's own look; the flame not
+    drawn) as a flipbook of every other frame (6, 8, … 16) with motion vectors: VFX Graph's
+    Flipbook Motion Blend (core.motion_vectors.flipbook_blend, the formula of
+    VFXCommon.hlsl) at blend ½ between neighbouring tiles comes closer to the true render of
+    the frame between them than a plain crossfade (RMSE of the premultiplied colour relative
+    to the true frame's peak; measured: motion blend 0.0075, 0.0080, 0.0080, 0.0106, 0.0114,
+    mean 0.0091; crossfade 0.0075, 0.0083, 0.0120, 0.0168, 0.0201, mean 0.0129). Before the
+    motion was scaled by the share of each frame's change it explains (``seen_share``), the
+    cache's last frame moved at Mantaflow's full rate and the last pair was 0.0335."""
+    import shutil
+    from preintegrated_volumes import api
+    from preintegrated_volumes.core.motion_vectors import decode, flipbook_blend
+    shutil.copytree(MANTAFLOW_CACHE, tmp_path / "cache")
+    domain = rh.fluid_domain(tmp_path / "cache")
+    bpy.context.view_layer.objects.active = domain
+    assert bpy.ops.piv.volume_enable() == {"FINISHED"}
+    domain.data.piv.emission_grid = ""
+    scene = bpy.context.scene
+    rh.place_camera((0.0, -12.0, 1.0), target=(0.0, 0.0, 1.0), ortho_scale=2.4)
+    size = 128
+    frames = list(range(6, 17, 2))
+    sidecar = api.render_flipbook(domain, frames=frames, tile=size, frame_step=2,
+                                  passes=("colour", "motion"), file_format="OPEN_EXR",
+                                  filepath=str(tmp_path / "smoke.exr"))
+    assert sidecar["frame_step"] == 2 and sidecar["flipbook_rate"] == pytest.approx(12.0)
+    colour = read_image(tmp_path / "smoke.exr")
+    motion_sheet = read_image(tmp_path / sidecar["passes"]["motion"]["image"])
+    scale = sidecar["passes"]["motion"]["scale"]
+    blended, faded = [], []
+    for k in range(len(frames) - 1):
+        scene.frame_set(frames[k] + 1)
+        truth = rh.render(size, size)[0]
+        a, b = tile(colour, sidecar, k), tile(colour, sidecar, k + 1)
+        ma = decode(tile(motion_sheet, sidecar, k), scale)
+        mb = decode(tile(motion_sheet, sidecar, k + 1), scale)
+        peak = truth[..., :3].max()
+        blend = flipbook_blend(a, b, ma, mb, 0.5)
+        fade = flipbook_blend(a, b, None, None, 0.5)
+        blended.append(float(np.sqrt(np.mean((blend - truth)[..., :3] ** 2)) / peak))
+        faded.append(float(np.sqrt(np.mean((fade - truth)[..., :3] ** 2)) / peak))
+    print("motion blend", [f"{e:.4f}" for e in blended], f"mean {np.mean(blended):.4f}",
+          "crossfade", [f"{e:.4f}" for e in faded], f"mean {np.mean(faded):.4f}")
+    assert np.mean(blended) < 0.8 * np.mean(faded), (blended, faded)
+    assert max(m - f for m, f in zip(blended, faded)) < 5e-4, (blended, faded)

@@ -14,7 +14,7 @@ from preintegrated_volumes.core.camera import Camera
 from preintegrated_volumes.core.render_pass import (RAMP_ALBEDO, RenderPass, pass_settings,
                                                     white_transfer_function)
 from preintegrated_volumes.core.scattering import Light, ScatteringMedium
-from preintegrated_volumes.core.seen_motion import sample_grid, seen_scale
+from preintegrated_volumes.core.seen_motion import box_sum, sample_grid, seen_share
 from preintegrated_volumes.core.transfer import TransferFunction
 from preintegrated_volumes.core.volume_settings import VolumeSettings
 
@@ -158,19 +158,29 @@ def test_the_white_ramp_keeps_extinction_and_emits_its_extinction():
     assert np.allclose(white.emission_at(s), white.extinction_at(s)[:, None] * np.ones(3))
 
 
-def test_grids_sample_trilinearly_and_the_seen_scale_recovers_a_known_shift():
-    n = 24
+def test_grids_sample_trilinearly_and_the_seen_share_finds_what_moves():
+    """A blob carried 0.6 voxels by a flow the solver says moves it 2 (share 0.3), beside a
+    steady blob the same flow streams through (share 0): the local least-squares share
+    tells them apart."""
+    n = 32
     x = np.arange(n, dtype=np.float64)
     grid = np.broadcast_to(x[:, None, None], (n, n, n))
     matrix = np.diag([0.5, 0.5, 0.5, 1.0])
     matrix[:3, 3] = (-3.0, 0.0, 0.0)
     points = np.array([[-3.0 + 0.5 * 2.25, 1.0, 1.0], [100.0, 0.0, 0.0]])
     assert np.allclose(sample_grid(grid, matrix, points), [2.25, 0.0])
+    assert box_sum(np.ones((4, 5, 6)), 1)[0, 0, 0] == 8 and box_sum(np.ones((4, 5, 6)),
+                                                                     1)[1, 2, 3] == 27
     xs, ys, zs = np.meshgrid(x, x, x, indexing="ij")
-    density = np.exp(-((xs - 10) ** 2 + (ys - 12) ** 2 + (zs - 12) ** 2) / 18.0)
-    moved = np.exp(-((xs - 10.6) ** 2 + (ys - 12) ** 2 + (zs - 12) ** 2) / 18.0)
+
+    def blob(cx, cz):
+        return np.exp(-((xs - cx) ** 2 + (ys - 16) ** 2 + (zs - cz) ** 2) / 8.0)
+    now = blob(8, 8) + blob(8, 24)
+    later = blob(8.6, 8) + blob(8, 24)             # the first moves, the second holds still
     flow = np.zeros((n, n, n, 3))
-    flow[..., 0] = 2.0                      # the solver says 2; the picture moved 0.6
-    assert seen_scale(density, moved, flow, (1.0, 1.0, 1.0)) == pytest.approx(0.3, rel=0.05)
-    assert seen_scale(np.ones((4, 4, 4)), np.ones((4, 4, 4)), np.ones((4, 4, 4, 3)),
+    flow[..., 0] = 2.0
+    share = seen_share([now], [later], flow, (1.0, 1.0, 1.0))
+    assert share[8, 16, 8] == pytest.approx(0.3, abs=0.05)
+    assert share[8, 16, 24] == pytest.approx(0.0, abs=0.02)
+    assert seen_share([np.ones((4, 4, 4))], [np.ones((4, 4, 4))], np.ones((4, 4, 4, 3)),
                       (1, 1, 1)) is None
