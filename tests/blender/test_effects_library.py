@@ -128,7 +128,7 @@ def test_a_baked_effect_plays_on_the_timeline_and_its_flipbook_tiles_are_its_fra
     assert np.abs(frames[1][0] - frames[4][0]).max() > 1e-3      # it moves
     path = tmp_path / "orb_sheet.exr"
     sidecar = api.render_flipbook(obj, frames=[1, 2, 3, 4], columns=2, filepath=str(path),
-                                  file_format="OPEN_EXR")
+                                  file_format="OPEN_EXR", power_of_two=False)
     assert json.loads((tmp_path / "orb_sheet.exr.json").read_text()) == sidecar
     assert (sidecar["rows"], sidecar["columns"], sidecar["tile_width"]) == (2, 2, 24)
     import OpenEXR                      # the file as a game engine reads it: top row first
@@ -140,7 +140,8 @@ def test_a_baked_effect_plays_on_the_timeline_and_its_flipbook_tiles_are_its_fra
     np.testing.assert_allclose(sheet[:24, :24], frames[1][0][::-1], atol=1e-6)   # top left
     np.testing.assert_allclose(sheet[24:, 24:], frames[4][0][::-1], atol=1e-6)   # last
     png = tmp_path / "orb_sheet.png"
-    api.render_flipbook(obj, frames=[1, 2, 3, 4], columns=4, filepath=str(png))
+    api.render_flipbook(obj, frames=[1, 2, 3, 4], columns=4, filepath=str(png),
+                        power_of_two=False, view_transform="Standard")
     bpy.utils.expose_bundled_modules()
     import OpenImageIO
     config = OpenImageIO.ImageSpec()
