@@ -337,7 +337,82 @@ def preferences():
     return prefs if prefs is not None else _DefaultPreferences
 
 
-classes = (PIV_Isosurface, PIV_VolumeSettings, PIV_Preferences)
+class PIV_FlipbookSettings(bpy.types.PropertyGroup):
+    """How Render Flipbook renders the active effect for a game engine (``scene.piv_flipbook``;
+    ``api.render_flipbook`` takes the same choices as arguments)."""
+    filepath: StringProperty(
+        name="File", subtype="FILE_PATH", default="",
+        description="The colour sheet; the other passes' images go beside it. Empty: "
+                    "<effect>_flipbook beside the saved .blend")
+    file_format: EnumProperty(
+        name="Format", default="PNG",
+        items=(("PNG", "PNG", "8 bits per channel: the colour through the view transform, "
+                              "the other passes linear"),
+               ("OPEN_EXR", "OpenEXR", "32-bit float, scene-linear")),
+        description="The image format of every pass")
+    pass_colour: BoolProperty(name="Colour", default=True,
+                              description="The frames as rendered (RGBA)")
+    pass_six_way: BoolProperty(
+        name="Six-Way Lightmaps", default=False,
+        description="Unity VFX Graph's Six-way Smoke Lit maps: A = right, top, back, alpha; "
+                    "B = left, bottom, front, emission (lit by a sun from each side of the "
+                    "camera)")
+    pass_motion: BoolProperty(
+        name="Motion Vectors", default=False,
+        description="Screen motion of the medium to the next frame, for Flipbook Motion "
+                    "Blend (RG)")
+    pass_emission: BoolProperty(
+        name="Emission", default=False,
+        description="The luminance of the emitted light, for recolouring in the engine")
+    pass_depth: BoolProperty(
+        name="Depth", default=False,
+        description="The alpha-weighted view depth, for soft particles")
+    alpha: EnumProperty(
+        name="Alpha", default="premultiplied",
+        items=(("premultiplied", "Premultiplied",
+                "Colour weighted by coverage (blend One, OneMinusSrcAlpha): keeps a glow "
+                "where there is no coverage"),
+               ("straight", "Straight", "Colour divided by alpha (blend SrcAlpha, "
+                                        "OneMinusSrcAlpha): light without coverage is lost")),
+        description="How colour and alpha are stored")
+    view_transform: EnumProperty(
+        name="View", default="SCENE",
+        items=(("SCENE", "Scene", "The scene's view transform, look, exposure and gamma "
+                                  "(what F12 shows)"),
+               ("Standard", "Standard", "sRGB-encoded linear colour, no tone mapping (for "
+                                        "an engine that tone-maps itself)"),
+               ("Raw", "Raw", "Linear colour, no transform")),
+        description="The colour management of an 8-bit colour sheet")
+    motion_convention: EnumProperty(
+        name="Motion", default="unity",
+        items=(("unity", "Unity", "u right, v up (VFX Graph's Flipbook Motion Blend)"),
+               ("sidefx", "SideFX / Unreal", "u right, v down (green flipped)")),
+        description="Which way the motion vectors' green channel points")
+    frames: EnumProperty(
+        name="Frames", default="EFFECT",
+        items=(("EFFECT", "Effect", "A generated effect's own frames: one loop, or a one-shot's "
+                                    "life (the scene's range otherwise)"),
+               ("SCENE", "Scene Range", "The scene's frame range")),
+        description="Which frames become tiles")
+    frame_step: IntProperty(name="Step", default=1, min=1, max=64,
+                            description="Every how many frames a tile is taken")
+    tile_size: EnumProperty(
+        name="Tile", default="128",
+        items=tuple((str(n), f"{n} px", f"Square tiles of {n} pixels")
+                    for n in (32, 64, 128, 256, 512, 1024)),
+        description="The size of one tile (the frames are rendered at it, less the padding)")
+    columns: IntProperty(name="Columns", default=0, min=0, max=64,
+                         description="Tiles per row (0: the squarest power-of-two sheet)")
+    power_of_two: BoolProperty(
+        name="Power of Two", default=True,
+        description="Columns and rows are powers of two (so is the sheet, for mipmaps and "
+                    "compression); tiles past the last frame stay empty")
+    padding: IntProperty(name="Padding", default=0, min=0, max=64,
+                         description="Pixels on each side of a tile that repeat its border "
+                                     "outward, so mipmaps do not mix neighbouring frames")
+
+
+classes = (PIV_Isosurface, PIV_VolumeSettings, PIV_Preferences, PIV_FlipbookSettings)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 
 
@@ -360,9 +435,15 @@ def register():
         name="Overlapping Volumes", items=OVERLAP_ITEMS, default="EXACT",
         update=_tag_redraw,
         description="How the ray caster integrates volumes that overlap along a ray")
+    bpy.types.Scene.piv_flipbook = PointerProperty(type=PIV_FlipbookSettings)
+    bpy.types.WindowManager.piv_flipbook_progress = FloatProperty(
+        name="Flipbook Progress", default=-1.0, min=-1.0, max=1.0, options={"SKIP_SAVE"},
+        description="The share of a running Render Flipbook's renders done (-1: none runs)")
 
 
 def unregister():
+    del bpy.types.WindowManager.piv_flipbook_progress
+    del bpy.types.Scene.piv_flipbook
     del bpy.types.Scene.piv_overlap
     del bpy.types.Mesh.piv
     del bpy.types.Volume.piv

@@ -172,34 +172,145 @@ class PIV_OT_effect_bake(VolumeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+# (steps, window manager, timer) of the Render Flipbook job running, so unregistering the
+# add-on mid-job stops it and puts the scene back
+_running_job = []
+
+
+def flipbook_request(context, overwrite=False):
+    """(the effect, the checked ``blender.flipbook.Request``) of Render Flipbook: the active
+    volume (None: every volume) with the scene's Flipbook settings."""
+    from ..blender import flipbook
+    from ..blender.volume_source import settings_owner
+    scene, settings = context.scene, context.scene.piv_flipbook
+    obj = context.active_object
+    if obj is None or settings_owner(obj) is None:
+        obj = None
+    frames = None
+    if settings.frames == "SCENE":
+        frames = list(range(scene.frame_start, scene.frame_end + 1, settings.frame_step))
+    passes = tuple(name for name in flipbook.PASSES if getattr(settings, "pass_" + name))
+    request = flipbook.plan(
+        scene, obj, frames=frames, columns=settings.columns or None,
+        filepath=settings.filepath or None, file_format=settings.file_format, passes=passes,
+        alpha=settings.alpha, motion_convention=settings.motion_convention,
+        frame_step=settings.frame_step,
+        view_transform=None if settings.view_transform == "SCENE" else settings.view_transform,
+        power_of_two=settings.power_of_two, padding=settings.padding,
+        tile=int(settings.tile_size), overwrite=overwrite)
+    return obj, request
+
+
+def flipbook_existing(context):
+    """The files Render Flipbook would replace (asked about before it starts)."""
+    _obj, request = flipbook_request(context, overwrite=True)
+    paths = [p for files in request.files.values() for p in files] + [request.sidecar]
+    return [p for p in paths if os.path.lexists(p)]
+
+
 class PIV_OT_flipbook_render(bpy.types.Operator):
-    """Render the scene's frames with the Pre-Integrated Volumes engine into one sprite sheet
-    (premultiplied alpha) with a JSON sidecar, for game engines"""
+    """Render the active effect's frames with the Pre-Integrated Volumes engine into sprite
+    sheets of the chosen passes (colour, six-way lightmaps, motion vectors, emission,
+    depth) and a JSON sidecar, for game engines. Runs as a job: progress shows, Esc cancels
+    (nothing is written until every frame is rendered)"""
     bl_idname = "piv.flipbook_render"
     bl_label = "Render Flipbook"
 
-    filepath: StringProperty(name="File", subtype="FILE_PATH", default="//flipbook.png")
-    columns: IntProperty(name="Columns", default=0, min=0,
-                         description="Tiles per row (0: a square-ish sheet)")
-    file_format: EnumProperty(name="Format", default="PNG",
-                              items=(("PNG", "PNG", "8-bit sRGB"),
-                                     ("OPEN_EXR", "OpenEXR", "32-bit float, linear")))
+    replace: BoolProperty(name="Replace Existing Files", default=False, options={"SKIP_SAVE"},
+                          description="Replace the flipbook's files that exist already")
+
+    running = False       # one flipbook at a time
+
+    @classmethod
+    def poll(cls, context):
+        return not cls.running and context.scene.camera is not None
 
     def invoke(self, context, _event):
-        return context.window_manager.invoke_props_dialog(self)
-
-    def execute(self, context):
-        from .. import api
-        obj = context.active_object if context.active_object is not None and \
-            context.active_object.type == "VOLUME" else None
         try:
-            sidecar = api.render_flipbook(obj, columns=self.columns or None,
-                                          filepath=self.filepath, file_format=self.file_format)
+            self._existing = flipbook_existing(context)
         except FAILURES as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
-        self.report({"INFO"}, f"Wrote {sidecar['rows']}×{sidecar['columns']} sheet "
-                              f"{bpy.path.abspath(self.filepath)}")
+        if self._existing and not self.replace:
+            return context.window_manager.invoke_props_dialog(self, width=420)
+        return self.execute(context)
+
+    def draw(self, _context):
+        existing = getattr(self, "_existing", [])
+        layout = self.layout
+        layout.label(text=f"{len(existing)} of the flipbook's files exist, e.g. "
+                          f"{os.path.basename(existing[0]) if existing else ''}", icon="ERROR")
+        layout.prop(self, "replace")
+
+    def execute(self, context):
+        from ..blender.flipbook import Flipbook
+        try:
+            obj, request = flipbook_request(context, overwrite=self.replace)
+        except FAILURES as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self._book = Flipbook(context.scene, obj, request)
+        self._steps = self._book.steps()
+        if context.window is None or bpy.app.background:    # a script or a farm: at once
+            try:
+                for _progress in self._steps:
+                    pass
+                return self._finish(self._book.write())
+            except FAILURES as error:
+                self.report({"ERROR"}, str(error))
+                return {"CANCELLED"}
+        manager = context.window_manager
+        self._timer = manager.event_timer_add(0.01, window=context.window)
+        manager.modal_handler_add(self)
+        manager.progress_begin(0, 1)
+        manager.piv_flipbook_progress = 0.0
+        type(self).running = True
+        _running_job[:] = [(self._steps, manager, self._timer)]
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._steps.close()          # puts the scene back; nothing was written
+            self._end(context)
+            self.report({"WARNING"}, "Flipbook cancelled: nothing written")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"RUNNING_MODAL"}     # the scene is being rendered: hold other input
+        try:
+            done, total = next(self._steps)
+        except StopIteration:
+            try:
+                return self._finish(self._book.write())
+            except FAILURES as error:
+                self.report({"ERROR"}, str(error))
+                return {"CANCELLED"}
+            finally:
+                self._end(context)
+        except FAILURES as error:        # the job has already put the scene back
+            self._end(context)
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        manager = context.window_manager
+        manager.progress_update(done / total)
+        manager.piv_flipbook_progress = done / total
+        for area in context.screen.areas if context.screen else ():
+            if area.type == "PROPERTIES" or area.type == "VIEW_3D":
+                area.tag_redraw()
+        return {"RUNNING_MODAL"}
+
+    def _end(self, context):
+        manager = context.window_manager
+        manager.event_timer_remove(self._timer)
+        manager.progress_end()
+        manager.piv_flipbook_progress = -1.0
+        type(self).running = False
+        _running_job.clear()
+
+    def _finish(self, sidecar):
+        request = self._book.request
+        self.report({"INFO"}, f"Wrote a {sidecar['rows']}×{sidecar['columns']} flipbook of "
+                              f"{len(request.frames)} frames ({', '.join(request.passes)}) to "
+                              f"{os.path.dirname(request.filepath)}")
         return {"FINISHED"}
 
 
@@ -367,6 +478,12 @@ def register():
 
 def unregister():
     global _previews
+    for steps, manager, timer in _running_job:
+        steps.close()
+        manager.event_timer_remove(timer)
+        manager.progress_end()
+    _running_job.clear()
+    PIV_OT_flipbook_render.running = False
     bpy.types.VIEW3D_MT_volume_add.remove(add_menu)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

@@ -204,9 +204,49 @@ def _draw_preset_row(layout, volume):
     if piv.effect_generator:
         layout.prop(piv, "effect_live")
         layout.label(text=_effect_timing(piv.effect_generator), icon="TIME")
-        row = layout.row(align=True)
-        row.operator("piv.effect_bake", icon="RENDER_ANIMATION")
-        row.operator("piv.flipbook_render", icon="IMAGE_DATA")
+        layout.operator("piv.effect_bake", icon="RENDER_ANIMATION")
+
+
+class PIV_PT_flipbook(VolumePanel, bpy.types.Panel):
+    """Render Flipbook's choices (``scene.piv_flipbook``) for the active effect: passes,
+    layout, size, frames, motion convention; the job's progress while it runs."""
+    bl_label = "Flipbook"
+    bl_parent_id = "PIV_PT_volume"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        settings = context.scene.piv_flipbook
+        column = layout.column(heading="Passes")
+        for name in ("pass_colour", "pass_six_way", "pass_motion", "pass_emission",
+                     "pass_depth"):
+            column.prop(settings, name)
+        column = layout.column()
+        column.prop(settings, "frames")
+        column.prop(settings, "frame_step")
+        column.prop(settings, "tile_size")
+        column.prop(settings, "columns")
+        column.prop(settings, "power_of_two")
+        column.prop(settings, "padding")
+        column = layout.column()
+        column.prop(settings, "file_format")
+        column.prop(settings, "alpha")
+        row = column.row()
+        row.active = settings.file_format == "PNG" and settings.pass_colour
+        row.prop(settings, "view_transform")
+        row = column.row()
+        row.active = settings.pass_motion
+        row.prop(settings, "motion_convention")
+        column.prop(settings, "filepath")
+        if not settings.filepath and not bpy.data.filepath:
+            column.label(text="Save the .blend or choose a file", icon="INFO")
+        progress = context.window_manager.piv_flipbook_progress
+        if progress >= 0.0:
+            layout.progress(factor=progress, type="BAR",
+                            text=f"Rendering flipbook {progress:.0%} (Esc cancels)")
+        layout.operator("piv.flipbook_render", icon="IMAGE_DATA")
 
 
 class PIV_PT_rendering(VolumePanel, bpy.types.Panel):
@@ -367,6 +407,7 @@ class PIV_PT_tables(VolumePanel, bpy.types.Panel):
 
 
 classes = (PIV_UL_isosurfaces, PIV_PT_volume, PIV_PT_transfer_function, PIV_PT_rendering,
-           PIV_PT_isosurfaces, PIV_PT_lighting, PIV_PT_scattering, PIV_PT_tables)
+           PIV_PT_isosurfaces, PIV_PT_lighting, PIV_PT_scattering, PIV_PT_tables,
+           PIV_PT_flipbook)
 
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -182,3 +182,49 @@ def test_the_sidecar_says_everything_an_importer_needs(addon, user_presets, tmp_
     short = api.render_flipbook(torch, frames=[1, 5, 9], tile=16, overwrite=True,
                                 filepath=str(tmp_path / "torch.png"))
     assert short["loop"] is False
+
+
+def test_render_flipbook_is_a_job_that_cancels_cleanly_and_the_panel_reaches_it(
+        addon, user_presets, tmp_path):
+    """The job renders one pass of one frame per step; closed half-way (Esc) it puts the
+    scene back (the mesh shown, the engine and frame as they were) and writes nothing. The
+    operator takes the scene's Flipbook settings (a script or a farm runs it at once), refuses
+    to replace files unless asked, and the Flipbook section shows every choice."""
+    from test_ui import draw_all_panels
+    from preintegrated_volumes.blender.flipbook import Flipbook, plan
+    from preintegrated_volumes import api
+    scene = bpy.context.scene
+    scene.frame_set(7)
+    orb = api.add_effect("magic.energy_orb", resolution="low")
+    cube = _mesh_in_front()
+    rh.place_camera((0.0, -4.0, 0.0), ortho_scale=2.4)
+    request = plan(scene, orb, frames=[1, 2, 3], tile=16, passes=("colour", "six_way"),
+                   filepath=str(tmp_path / "job.png"))
+    book = Flipbook(scene, orb, request)
+    steps = book.steps()
+    assert next(steps) == (1, 3 * 8)         # colour, six suns, the dark render per frame
+    assert next(steps) == (2, 24)
+    assert cube.hide_render and scene.render.engine == "PIV_RENDER"
+    steps.close()
+    assert not cube.hide_render and scene.render.engine != "PIV_RENDER"
+    assert scene.frame_current == 7 and not orb.data.piv.effect_live
+    assert not list(tmp_path.glob("job*"))
+    with pytest.raises(RuntimeError, match="not finished"):
+        book.write()
+    bpy.context.view_layer.objects.active = orb
+    settings = scene.piv_flipbook
+    settings.filepath = str(tmp_path / "panel.png")
+    settings.tile_size, settings.pass_motion, settings.frames = "32", True, "SCENE"
+    scene.frame_start, scene.frame_end = 1, 2
+    assert bpy.ops.piv.flipbook_render() == {"FINISHED"}
+    assert (tmp_path / "panel.png").exists() and (tmp_path / "panel_motion.png").exists()
+    sidecar = json.loads((tmp_path / "panel.png.json").read_text())
+    assert sidecar["frames"] == [1, 2] and sidecar["tile_width"] == 32
+    with pytest.raises(RuntimeError, match="exists"):
+        bpy.ops.piv.flipbook_render()
+    assert bpy.ops.piv.flipbook_render(replace=True) == {"FINISHED"}
+    log = draw_all_panels(bpy.context)
+    drawn = {name for _kind, name in log}
+    assert {"pass_colour", "pass_six_way", "pass_motion", "pass_emission", "pass_depth",
+            "tile_size", "padding", "power_of_two", "motion_convention", "alpha",
+            "view_transform", "frames", "frame_step", "piv.flipbook_render"} <= drawn
