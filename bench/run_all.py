@@ -74,6 +74,8 @@ BENCHMARKS = (
      "the light-transmittance sweep's CPU time (sun, point; 64^3 and 128^3)"),
     ("effects", "bench_effects.py", ("effects.json", "effects.md"),
      "procedural effects: a frame of each generator at 64^3 and 128^3"),
+    ("flipbook", "bench_flipbook.py", ("flipbook.json", "flipbook.md", "six_way_relit.png"),
+     "a 64-frame 8x8 flipbook of 128-px tiles with every pass, and the six-way maps relit"),
     ("isosurfaces", "bench_isosurfaces.py", ("isosurfaces.json", "isosurfaces.md"),
      "frame time against the number of isosurfaces"),
     ("memory", "bench_memory.py", ("memory.json",),
