@@ -19,8 +19,13 @@ import itertools
 import numpy as np
 
 from ..core.motion_vectors import moved_points, screen_motion
+from ..core.readers import downsample, downsample_factors
 from ..core.render_pass import pass_settings, white_transfer_function
 from ..core.seen_motion import box_points
+
+# The motion field's largest edge: motion and depth vary smoothly, and the colour field is
+# read in normalised texture coordinates, so a 1024³ volume's pass costs a 128³ field.
+MOTION_EDGE = 128
 
 _active = None
 _serial = itertools.count()
@@ -63,17 +68,20 @@ def for_volume(obj, data, settings, tf, world, camera, scene, render_pass):
 
 
 def motion_field(obj, data, tf, world, camera, scene, render_pass):
-    """The MOTION pass's per-voxel colour field (nx, ny, nz, 4): RGB = (du, dv, depth) x w,
-    A = w, with (du, dv) the screen motion of each voxel centre over one flipbook frame (the
-    data's velocity and the object's own motion, in the image's UV units, v up), depth its
-    view depth less ``render_pass.reference_depth``, and w the voxel's extinction under
-    ``tf`` relative to its largest, at least 1e-3 (the shader's RGB / A then interpolates
-    them weighted by what weighs each sample along the ray)."""
+    """The MOTION pass's per-voxel colour field (nx, ny, nz, 4) over the volume's box, at
+    most ``MOTION_EDGE`` voxels a side: RGB = (du, dv, depth) x w, A = w, with (du, dv) the
+    screen motion of each voxel centre over one flipbook frame (the data's velocity and the
+    object's own motion, in the image's UV units, v up), depth its view depth less
+    ``render_pass.reference_depth``, and w the voxel's extinction under ``tf`` relative to
+    its largest, at least 1e-3 (the shader's RGB / A then interpolates them weighted by what
+    weighs each sample along the ray)."""
     from .velocity import data_velocity
     world = np.asarray(world, dtype=np.float64)
-    points = box_points(data.scalar.shape, data.box_min, data.voxel_size, data.grid_matrix)
-    points = points @ world[:3, :3].T + world[:3, 3]
-    velocity = data_velocity(obj, data, scene, render_pass.frame, render_pass.step)
+    scalar = downsample(data.scalar, downsample_factors(data.scalar.shape, MOTION_EDGE))
+    voxel = np.asarray(data.box_size) / np.asarray(scalar.shape)
+    local = box_points(scalar.shape, data.box_min, voxel, data.grid_matrix)
+    points = local @ world[:3, :3].T + world[:3, 3]
+    velocity = data_velocity(obj, data, scene, render_pass.frame, render_pass.step, local)
     if velocity is not None:
         velocity = velocity @ world[:3, :3].T
     object_motion = render_pass.object_motion.get(obj.name)
@@ -81,9 +89,9 @@ def motion_field(obj, data, tf, world, camera, scene, render_pass):
     motion = screen_motion(points, moved, camera)
     view = camera.view_matrix
     depth = -(points @ view[2, :3] + view[2, 3]) - render_pass.reference_depth
-    extinction = tf.extinction_at(data.scalar)
+    extinction = tf.extinction_at(scalar)
     weight = np.maximum(extinction / max(float(extinction.max()), 1e-30), 1e-3)
-    tint = np.empty(data.scalar.shape + (4,), dtype=np.float32)
+    tint = np.empty(scalar.shape + (4,), dtype=np.float32)
     tint[..., 0] = motion[..., 0] * weight
     tint[..., 1] = motion[..., 1] * weight
     tint[..., 2] = depth * weight

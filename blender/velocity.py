@@ -33,9 +33,14 @@ from . import vdb, volume_source
 __all__ = ["data_velocity", "read_vector_grid"]
 
 
+# The largest velocity grid read (its dense box): 384³ vectors are 680 MB of float32.
+MAX_VELOCITY_VOXELS = 384 ** 3
+
+
 def read_vector_grid(path, name):
     """(values (nx, ny, nz, 3) float32, index origin, index-to-object matrix) of a vector
-    grid, or None when the file has no such grid or it is empty."""
+    grid, or None when the file has no such grid or it is empty; a dense box over
+    ``MAX_VELOCITY_VOXELS`` is refused (ValueError naming the file and the grid)."""
     grids = dict(vdb.list_grids(path))
     if name not in grids:
         return None
@@ -43,6 +48,9 @@ def read_vector_grid(path, name):
     if vdb.is_empty(grid):
         return None
     origin, shape = vdb.dense_box(grid)
+    if int(np.prod(np.asarray(shape, dtype=np.int64))) > MAX_VELOCITY_VOXELS:
+        raise ValueError(f"{path}: velocity grid {name!r} covers {tuple(shape)} voxels, over "
+                         f"the {MAX_VELOCITY_VOXELS} a motion pass reads")
     values = np.zeros(tuple(shape) + (3,), dtype=np.float32)
     try:
         grid.copyToArray(values, ijk=origin)
@@ -71,11 +79,7 @@ def _scalar_components(path, names):
     return values, tuple(int(o) for o in origin), found[0][2]
 
 
-def _points(data):
-    return box_points(data.scalar.shape, data.box_min, data.voxel_size, data.grid_matrix)
-
-
-def _effect_velocity(owner, data, scene, frame):
+def _effect_velocity(owner, points, scene, frame):
     from .presets import effect_frame
     spec = json.loads(owner.piv.effect_generator)
     grids = effect_frame(spec, scene, frame, velocity=True)
@@ -83,10 +87,10 @@ def _effect_velocity(owner, data, scene, frame):
     matrix = np.eye(4)
     matrix[:3, :3] *= 2.0 / n
     matrix[:3, 3] = 1.0 / n - 1.0             # voxel centres as the effect's files place them
-    return sample_grid(grids["velocity"], matrix, _points(data))
+    return sample_grid(grids["velocity"], matrix, points)
 
 
-def _volume_velocity(obj, data, scene, frame):
+def _volume_velocity(obj, points, scene, frame):
     volume = obj.data
     path = volume_source.frame_file(obj, frame=frame)
     if not path:
@@ -103,14 +107,14 @@ def _volume_velocity(obj, data, scene, frame):
     if found is None:
         return None
     values, origin, matrix = found
-    velocity = sample_grid(values, matrix, _points(data), origin)
+    velocity = sample_grid(values, matrix, points, origin)
     per_second = float(volume.velocity_scale)
     if volume.velocity_unit == "FRAME":
         per_second *= scene.render.fps / scene.render.fps_base
     return velocity * per_second
 
 
-def _domain_velocity(obj, data, scene, frame, step):
+def _domain_velocity(obj, points, scene, frame, step):
     """The flow of a gas domain's cache frame as the picture moves over one flipbook frame
     (``step`` scene frames), per second: Mantaflow's ``v · dt`` cells a frame, scaled per
     voxel by the share of the next cache frame's change it explains (``seen_share``)."""
@@ -139,7 +143,7 @@ def _domain_velocity(obj, data, scene, frame, step):
             displacement = displacement * share[..., None]
     cell = np.linalg.norm(matrix[:3, :3], axis=0)
     seconds = step / (scene.render.fps / scene.render.fps_base)
-    return sample_grid(displacement * (cell / seconds), matrix, _points(data), origin)
+    return sample_grid(displacement * (cell / seconds), matrix, points, origin)
 
 
 # the grids whose picture a domain's motion follows (what absorbs and what glows)
@@ -171,17 +175,21 @@ def _seen_share(fluid, later, displacement, origin, matrix):
     return seen_share(fields, following, displacement, (1.0, 1.0, 1.0))
 
 
-def data_velocity(obj, data, scene, frame, step=1):
-    """Object-space velocity (nx, ny, nz, 3), units per second, of what ``obj`` (original)
-    draws at scene ``frame`` (its ``VolumeData`` ``data``), as seen over ``step`` frames;
-    None when its data does not move by itself."""
+def data_velocity(obj, data, scene, frame, step=1, points=None):
+    """Object-space velocity (..., 3), units per second, of what ``obj`` (original) draws at
+    scene ``frame`` (its ``VolumeData`` ``data``), as seen over ``step`` frames, at
+    object-space ``points`` (default the voxel centres of ``data``'s box); None when its
+    data does not move by itself."""
     owner = volume_source.settings_owner(obj)
     if owner is None:
         return None
+    if points is None:
+        points = box_points(data.scalar.shape, data.box_min, data.voxel_size,
+                            data.grid_matrix)
     if obj.type == "VOLUME" and owner.piv.effect_generator:
-        return _effect_velocity(owner, data, scene, frame)
+        return _effect_velocity(owner, points, scene, frame)
     if volume_source.fluid_modifier(obj) is not None:
-        return _domain_velocity(obj, data, scene, frame, step)
+        return _domain_velocity(obj, points, scene, frame, step)
     if obj.type == "VOLUME":
-        return _volume_velocity(obj, data, scene, frame)
+        return _volume_velocity(obj, points, scene, frame)
     return None
