@@ -543,6 +543,7 @@ class Flipbook:
                                    "u right, v down (Houdini/Unreal shaders flip green)"),
                    "scale": scale, "units": "tile UV per flipbook frame",
                    "encoding": "rg = motion / scale * 0.5 + 0.5 (0.5: still)",
+                   "alpha": "A: the colour pass's alpha (coverage); B unused",
                    "colour_space": "linear (import with sRGB off, no compression that "
                                    "mixes channels)"})
         finite = np.concatenate([d[np.isfinite(d)] for d in depths])
@@ -558,6 +559,7 @@ class Flipbook:
                   "channels": "R (G, B the same), A coverage", "range": [near, far],
                   "units": "Blender units along the camera's view axis, alpha-weighted",
                   "encoding": "depth = range[0] + value * (range[1] - range[0])",
+                  "alpha": "straight depth; A: the colour pass's alpha (coverage)",
                   "colour_space": "linear (import with sRGB off)"})
         return motion, depth
 
@@ -573,6 +575,7 @@ class Flipbook:
                  "units": "scene-linear luminance (Rec. 709 Y) of the emitted light, lights "
                           "and world off, as rendered (premultiplied)",
                  "encoding": "emission = value * range[1]",
+                 "alpha": "premultiplied (as rendered); A: the colour pass's alpha",
                  "colour_space": "linear (import with sRGB off)"}
         return [(self._sheet(tiles), "linear")], entry
 

@@ -171,7 +171,7 @@ def test_the_sidecar_says_everything_an_importer_needs(addon, user_presets, tmp_
     for entry in passes.values():
         for name in entry.get("images", [entry.get("image")]):
             assert (tmp_path / name).exists(), name
-        assert "colour_space" in entry and "channels" in entry
+        assert "colour_space" in entry and "channels" in entry and "alpha" in entry
     assert passes["six_way"]["channels"] == [["right", "top", "back", "alpha"],
                                              ["left", "bottom", "front", "emission"]]
     assert passes["motion"]["convention"] == "sidefx" and passes["motion"]["scale"] > 0
