@@ -228,3 +228,30 @@ def test_render_flipbook_is_a_job_that_cancels_cleanly_and_the_panel_reaches_it(
     assert {"pass_colour", "pass_six_way", "pass_motion", "pass_emission", "pass_depth",
             "tile_size", "padding", "power_of_two", "motion_convention", "alpha",
             "view_transform", "frames", "frame_step", "piv.flipbook_render"} <= drawn
+
+
+def test_the_flipbook_settings_are_saved_with_the_file(addon, user_presets, tmp_path):
+    """The Flipbook section's choices live on the scene: saved, reopened, the operator
+    renders the same sheets from them (identical bytes) beside the reopened .blend."""
+    from preintegrated_volumes import api
+    orb = api.add_effect("magic.energy_orb", resolution="low")
+    rh.place_camera((0.0, -4.0, 0.0), ortho_scale=2.4)
+    settings = bpy.context.scene.piv_flipbook
+    settings.tile_size, settings.pass_depth, settings.padding = "32", True, 1
+    settings.motion_convention, settings.frame_step = "sidefx", 12
+    bpy.context.view_layer.objects.active = orb
+    blend, name = tmp_path / "saved.blend", orb.name
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    assert bpy.ops.piv.flipbook_render() == {"FINISHED"}
+    first = {p.name: p.read_bytes() for p in tmp_path.glob("Energy_Orb_flipbook*")}
+    assert len(first) == 3                            # colour, depth, sidecar
+    for path in tmp_path.glob("Energy_Orb_flipbook*"):
+        path.unlink()
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    settings = bpy.context.scene.piv_flipbook
+    assert (settings.tile_size, settings.pass_depth, settings.padding,
+            settings.motion_convention, settings.frame_step) == ("32", True, 1, "sidefx", 12)
+    bpy.context.view_layer.objects.active = bpy.data.objects[name]
+    assert bpy.ops.piv.flipbook_render() == {"FINISHED"}
+    again = {p.name: p.read_bytes() for p in tmp_path.glob("Energy_Orb_flipbook*")}
+    assert again == first
