@@ -201,7 +201,8 @@ def test_motion_of_an_animated_volume_decodes_to_its_screen_speed(addon, tmp_pat
                                                                   convention):
     """A fog box keyframed to move 0.125 units right and 0.05 up per frame, seen by an
     orthographic camera 4 units wide over a 32-px tile: its motion decodes to (1/32, 1/80)
-    of the tile per frame (v up in unity, down in sidefx) within 10 %; its depth pass to
+    of the tile per frame (v up in unity, down in sidefx) within 10 % (measured: u exact, v
+    1 % off, one 8-bit step); its depth pass to
     the alpha-weighted depth of a homogeneous box, front face + 1/σ - L e^(-σL) / (1 -
     e^(-σL)), within 0.02 (the tint is held at the first voxel centre over the half voxel
     in front of it)."""
@@ -258,7 +259,7 @@ def test_motion_of_a_velocity_grid_decodes_to_its_screen_speed(addon, tmp_path, 
     """A still fog box whose file holds a uniform velocity grid of (1.2, 0, -0.6) (the
     Volume's Velocity settings, read as Cycles reads them: the grid "velocity", per second
     or per frame): at 24 fps and 4 units across a tile, (1.2/96, -0.6/96) of the tile per
-    frame, and 24 times that per frame, within 10 %."""
+    frame, and 24 times that per frame, within 10 % (measured 0.4 %)."""
     from preintegrated_volumes import api
     obj = _fog_box()
     _with_velocity_grid(obj, (1.2, 0.0, -0.6))
