@@ -28,7 +28,7 @@ import numpy as np
 from ..core.readers import VolumeReadError
 from ..core.mantaflow_config import read_config
 from ..core.seen_motion import box_points, sample_grid, seen_share
-from . import vdb, volume_source
+from . import fluid_cache, frame_files, vdb, volume_source
 
 __all__ = ["data_velocity", "read_vector_grid"]
 
@@ -92,7 +92,7 @@ def _effect_velocity(owner, points, scene, frame):
 
 def _volume_velocity(obj, points, scene, frame):
     volume = obj.data
-    path = volume_source.frame_file(obj, frame=frame)
+    path = frame_files.frame_file(obj, frame=frame)
     if not path:
         return None
     # Cycles takes the grid named in the Volume's Velocity settings and, whatever they say,
@@ -118,10 +118,10 @@ def _domain_velocity(obj, points, scene, frame, step):
     """The flow of a gas domain's cache frame as the picture moves over one flipbook frame
     (``step`` scene frames), per second: Mantaflow's ``v · dt`` cells a frame, scaled per
     voxel by the share of the next cache frame's change it explains (``seen_share``)."""
-    cache_frame = volume_source.fluid_cache_frame(obj, frame)
+    cache_frame = fluid_cache.fluid_cache_frame(obj, frame)
     if cache_frame is None:
         return None
-    fluid = volume_source.fluid_frame(obj, cache_frame)
+    fluid = fluid_cache.fluid_frame(obj, cache_frame)
     found = read_vector_grid(fluid.data, "velocity")
     if found is None:
         return None
@@ -130,13 +130,13 @@ def _domain_velocity(obj, points, scene, frame, step):
     displacement = values * (step * read_config(fluid.config).dt)   # cells, Mantaflow's rate
     # the change to the cache frame a flipbook frame later, or at the cache's end the
     # change from the one a flipbook frame earlier
-    later = volume_source.fluid_cache_frame(obj, frame + step)
-    earlier = volume_source.fluid_cache_frame(obj, frame - step)
+    later = fluid_cache.fluid_cache_frame(obj, frame + step)
+    earlier = fluid_cache.fluid_cache_frame(obj, frame - step)
     pair = None
     if later is not None and later != cache_frame:
-        pair = (fluid, volume_source.fluid_frame(obj, later))
+        pair = (fluid, fluid_cache.fluid_frame(obj, later))
     elif earlier is not None and earlier != cache_frame:
-        pair = (volume_source.fluid_frame(obj, earlier), fluid)
+        pair = (fluid_cache.fluid_frame(obj, earlier), fluid)
     if pair is not None:
         share = _seen_share(*pair, displacement, origin, matrix)
         if share is not None:
@@ -188,7 +188,7 @@ def data_velocity(obj, data, scene, frame, step=1, points=None):
                             data.grid_matrix)
     if obj.type == "VOLUME" and owner.piv.effect_generator:
         return _effect_velocity(owner, points, scene, frame)
-    if volume_source.fluid_modifier(obj) is not None:
+    if fluid_cache.fluid_modifier(obj) is not None:
         return _domain_velocity(obj, points, scene, frame, step)
     if obj.type == "VOLUME":
         return _volume_velocity(obj, points, scene, frame)

@@ -14,7 +14,8 @@ from mathutils import Matrix
 from ..core import render_plan
 from ..core.camera import Camera
 from ..core.table_cache import baker
-from ..blender import lights, media_meshes, ramp, render_pass as passes, volume_source
+from ..blender import fluid_cache, lights, media_meshes, ramp, render_pass as passes, volume_source
+from ..blender.vdb import MissingVolumeData
 from ..blender.ramp import emission_transfer_function, volume_transfer_function
 from ..blender.settings import check_settings, snapshot
 from ..gpu_shaders import variants
@@ -89,7 +90,7 @@ def _prepare(obj, volume, camera, world, depsgraph, interactive, warnings, missi
             return _prepared(volume.name, passes.owner_key(volume.name_full, render_pass),
                              data, settings, tf, emission_tf, camera, world, interactive,
                              warnings)
-        except (volume_source.MissingVolumeData, ValueError) as error:
+        except (MissingVolumeData, ValueError) as error:
             missing.append(str(error))
             return None
         except resources.TextureAllocationError as error:
@@ -309,7 +310,7 @@ def draw_volumes(depsgraph, camera, scene_depth, report=None, view_layer=None,
 def is_opaque_mesh(obj):
     """Meshes drawn as solids: not fluid domains (their box holds the simulation) and not
     meshes whose every material is volume-only (media: ``blender.media_meshes``)."""
-    return volume_source.fluid_modifier(obj) is None and not media_meshes.is_medium_mesh(obj)
+    return fluid_cache.fluid_modifier(obj) is None and not media_meshes.is_medium_mesh(obj)
 
 
 def draw_meshes(depsgraph, camera):
