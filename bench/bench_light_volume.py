@@ -3,8 +3,8 @@
 
 The CPU time (process time, the least of ``--repeats``) of ``light_transmittance`` and of
 ``with_face_texels`` (the texture's layout) for a smooth blob at 64³ (the viewport's light
-volume, ``resources.INTERACTIVE_LIGHT_EDGE``) and 128³, under an oblique sun and a point
-light outside the box. ``--against DIR``: the same measured, interleaved run by run, with
+volume, ``gpu_shaders.features.lights.INTERACTIVE_LIGHT_EDGE``) and 128³, under an oblique
+sun and a point light outside the box. ``--against DIR``: the same measured, interleaved run by run, with
 the ``core`` of another checkout of the repository (a baseline such as the main branch),
 so that a change to the sweep is judged by a ratio measured side by side. Exit status 1
 when a 128³ sun takes a second or more (an accidental per-voxel Python loop).

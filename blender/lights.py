@@ -2,11 +2,9 @@
 """The scene's lights and world colour as a ``core.scattering.SceneLighting`` (what
 scattering volumes are lit by), read from the evaluated depsgraph."""
 
-import math
-
 import numpy as np
 
-from ..core.scattering import LIGHT_KINDS, MAX_LIGHTS, Light, SceneLighting
+from ..core.scattering import LIGHT_KINDS, LIGHT_SETTINGS, MAX_LIGHTS, Light, SceneLighting
 
 
 def world_colour(scene):
@@ -25,21 +23,24 @@ def world_colour(scene):
 
 
 def _light(obj, matrix):
+    """The ``core.scattering.Light`` of a light object: what every kind has, and the
+    settings its kind reads (``core.scattering.LIGHT_SETTINGS``)."""
     data = obj.data
     matrix = np.array([list(row) for row in matrix], dtype=np.float64)
     travel = -matrix[:3, 2]            # Blender lights shine along their local -Z
-    kind = data.type
-    return Light(kind=kind, colour=tuple(data.color), strength=max(float(data.energy), 0.0),
-                 position=tuple(matrix[:3, 3]), direction=tuple(travel),
-                 spot_size=float(data.spot_size) if kind == "SPOT" else math.pi,
-                 spot_blend=float(data.spot_blend) if kind == "SPOT" else 0.0,
-                 volume_factor=max(float(getattr(data, "volume_factor", 1.0)), 0.0))
+    own = {name: getattr(data, attribute)
+           for name, attribute in LIGHT_SETTINGS.get(data.type, {}).items()}
+    return Light(kind=data.type, colour=tuple(data.color),
+                 strength=max(float(data.energy), 0.0), position=tuple(matrix[:3, 3]),
+                 direction=tuple(travel), local_x=tuple(matrix[:3, 0]),
+                 local_y=tuple(matrix[:3, 1]),
+                 volume_factor=max(float(getattr(data, "volume_factor", 1.0)), 0.0), **own)
 
 
 def read_scene(depsgraph):
-    """(lights, names left out past MAX_LIGHTS, world colour) of the evaluated scene: Sun,
-    Point and Spot lights in name order (Area lights are not modelled). Read once per frame
-    and shared by every scattering volume (``scene_lighting``)."""
+    """(lights, names left out past MAX_LIGHTS, world colour) of the evaluated scene: the
+    lights of ``core.scattering.LIGHT_KINDS`` in name order. Read once per frame and shared
+    by every scattering volume (``scene_lighting``)."""
     found = []
     for instance in depsgraph.object_instances:
         obj = instance.object

@@ -30,8 +30,22 @@ Lights (Blender's conventions, as Cycles renders them)
 * Spot: a point light cut to a cone of full angle ``spot_size`` around its axis, the edge
   softened over ``spot_blend`` as Cycles does: ``smoothstep((cos a - cos(size/2)) /
   ((1 - cos(size/2)) * blend))``.
+* Area: a one-sided Lambertian emitter of power ``P`` on its rectangle (``size`` x
+  ``size_y`` along the light's local x and y, the object's scale included), shining along
+  its local -Z: radiance ``P / (4 A)`` as Cycles gives it (``area.h``: ``eval_fac = 0.25 /
+  area``), so the light arriving at x is that radiance times the solid angle ``Omega(x)``
+  the rectangle subtends there (0 behind it; exact, Van Oosterom–Strackee), which far
+  away is ``P cos(theta) / (4 r^2)``. A disk or an ellipse is taken as the rectangle of the
+  same area and aspect (the same far field). The phase and the shadow ray are taken toward
+  its centre (``toward``), exact for g = 0 and far from the light; Spread below 180 deg is
+  not modelled.
 Each light's colour and its *Volume* multiplier (``volume_factor``) scale it. At most
 ``MAX_LIGHTS`` lights light a volume (the GPU binds one transmittance volume per light).
+
+A kind is added here: its name in ``LIGHT_KINDS``, the Blender light settings it reads in
+``LIGHT_SETTINGS``, its fields on ``Light`` and its branch in ``Light.irradiance``; the GPU
+side is one feature record (``gpu_shaders/features``) and one GLSL branch
+(``gpu_shaders/lights.glsl``), docs/design.md §10.
 """
 
 from __future__ import annotations
@@ -41,10 +55,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LIGHT_KINDS", "MAX_LIGHTS", "Light", "ScatteringMedium", "SceneLighting",
+__all__ = ["AREA_SHAPES", "LIGHT_KINDS", "LIGHT_SETTINGS", "MAX_LIGHTS", "Light",
+           "ScatteringMedium", "SceneLighting", "rectangle_solid_angle",
            "henyey_greenstein"]
 
-LIGHT_KINDS = ("SUN", "POINT", "SPOT")
+LIGHT_KINDS = ("SUN", "POINT", "SPOT", "AREA")
+# The ``Light`` fields each kind reads from its Blender light (``bpy.types.<Kind>Light``
+# attribute names; blender/lights.py reads every kind through this table).
+LIGHT_SETTINGS = {"SPOT": {"spot_size": "spot_size", "spot_blend": "spot_blend"},
+                  "AREA": {"shape": "shape", "size": "size", "size_y": "size_y"}}
+AREA_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
 MAX_LIGHTS = 4
 MAX_ANISOTROPY = 0.95   # |g| beyond this the phase is a spike no segment sampling resolves
 
@@ -69,7 +89,9 @@ def _unit(vector, name):
 @dataclass(frozen=True)
 class Light:
     """One scene light. ``direction``: the world direction the light travels (a sun's rays,
-    a spot's axis); ``position``: world position (point and spot)."""
+    a spot's axis, an area light's normal); ``position``: world position (point, spot and
+    area); ``local_x``, ``local_y``: the world vectors of the light's local x and y axes,
+    its object's scale included (an area light's sides lie along them)."""
     kind: str
     colour: tuple = (1.0, 1.0, 1.0)
     strength: float = 1.0
@@ -78,6 +100,11 @@ class Light:
     spot_size: float = math.pi
     spot_blend: float = 0.0
     volume_factor: float = 1.0
+    shape: str = "SQUARE"
+    size: float = 1.0
+    size_y: float = 1.0
+    local_x: tuple = (1.0, 0.0, 0.0)
+    local_y: tuple = (0.0, 1.0, 0.0)
 
     def __post_init__(self):
         if self.kind not in LIGHT_KINDS:
@@ -93,9 +120,23 @@ class Light:
             raise ValueError(f"spot_size must be in (0, pi], got {self.spot_size}")
         if not 0.0 <= self.spot_blend <= 1.0:
             raise ValueError(f"spot_blend must be in [0, 1], got {self.spot_blend}")
+        if self.shape not in AREA_SHAPES:
+            raise ValueError(f"unknown area shape {self.shape!r}; expected one of {AREA_SHAPES}")
+        for name in ("size", "size_y"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"light {name} must be finite and > 0, got {value}")
+            object.__setattr__(self, name, value)
+        if self.shape in ("SQUARE", "DISK"):       # one size for both sides, as Blender
+            object.__setattr__(self, "size_y", self.size)
         object.__setattr__(self, "colour", colour)
         object.__setattr__(self, "position", tuple(float(v) for v in self.position))
         object.__setattr__(self, "direction", tuple(_unit(self.direction, "direction")))
+        for name in ("local_x", "local_y"):
+            axis = tuple(float(v) for v in getattr(self, name))
+            if self.kind == "AREA":
+                _unit(axis, name)         # refuses a zero or non-finite side
+            object.__setattr__(self, name, axis)
 
     @property
     def radiance_scale(self):
@@ -113,12 +154,25 @@ class Light:
         distance = np.linalg.norm(offset, axis=-1)
         return offset / np.maximum(distance, 1e-12)[..., None], distance
 
+    @property
+    def half_extents(self):
+        """An area light's half sides (2 world vectors; a disk or an ellipse: those of the
+        rectangle of the same area and aspect)."""
+        rounded = math.sqrt(math.pi) / 2.0 if self.shape in ("DISK", "ELLIPSE") else 1.0
+        return (np.asarray(self.local_x) * (0.5 * self.size * rounded),
+                np.asarray(self.local_y) * (0.5 * self.size_y * rounded))
+
     def irradiance(self, points):
         """Unshadowed irradiance (..., 3) at ``points`` (W/m² per channel)."""
         points = np.asarray(points, dtype=np.float64)
         scale = self.radiance_scale
         if self.kind == "SUN":
             return np.broadcast_to(scale, points.shape).copy()
+        if self.kind == "AREA":
+            u, v = self.half_extents
+            radiance = scale / (16.0 * np.linalg.norm(np.cross(u, v)))   # P / (4 A)
+            return rectangle_solid_angle(np.asarray(self.position) - points, u, v,
+                                         np.asarray(self.direction))[..., None] * radiance
         to_light, distance = self.toward(points)
         falloff = 1.0 / (4.0 * math.pi * np.maximum(distance, 1e-6) ** 2)
         if self.kind == "SPOT":
@@ -134,6 +188,27 @@ class Light:
             return (cos_angle > cos_half).astype(np.float64)
         x = np.clip((cos_angle - cos_half) / smooth, 0.0, 1.0)
         return x * x * (3.0 - 2.0 * x)
+
+
+def _triangle_solid_angle(a, b, c):
+    """Solid angle of the triangle a, b, c (..., 3) seen from the origin (Van Oosterom and
+    Strackee); the determinant from the edges, so no cancellation far away."""
+    norm = [np.linalg.norm(x, axis=-1) for x in (a, b, c)]
+    det = np.abs(np.sum(a * np.cross(b - a, c - a), axis=-1))
+    dots = (np.sum(a * b, axis=-1) * norm[2] + np.sum(a * c, axis=-1) * norm[1]
+            + np.sum(b * c, axis=-1) * norm[0])
+    return 2.0 * np.arctan2(det, norm[0] * norm[1] * norm[2] + dots)
+
+
+def rectangle_solid_angle(offset, u, v, normal):
+    """Solid angle (...) of the rectangle centre ± u ± v seen from points ``offset`` =
+    centre - point away (..., 3), 0 where the point is not in front of it (one-sided, the
+    side ``normal`` faces)."""
+    offset = np.asarray(offset, dtype=np.float64)
+    corners = [offset + su * u + sv * v for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    omega = (_triangle_solid_angle(corners[0], corners[1], corners[2])
+             + _triangle_solid_angle(corners[0], corners[2], corners[3]))
+    return np.where(offset @ normal < 0.0, omega, 0.0)
 
 
 @dataclass(frozen=True)

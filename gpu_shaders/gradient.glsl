@@ -17,8 +17,8 @@
  * branch for some pixels of a group pays for it in all of them). The other axes' weights
  * are the same in both fetches, so the rule holds per axis.
  *
- * Needs `volume_texture` (FLOAT_3D, linear filtering, EXTEND) and volume_axes.glsl; `uv` is in
- * the data's axes. */
+ * Needs `volume_texture` (FLOAT_3D, linear filtering, EXTEND); `uv` is in the data's axes.
+ * Requires: volume_axes.glsl. */
 
 float gradient_fetch(vec3 uv)
 {

@@ -1,8 +1,8 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
-/* Gradients and Blinn-Phong lighting of segments (core/shading.py is the definition).
- * Requires: rays.glsl, gradient.glsl when USES_GRADIENT. */
+/* Gradients and Blinn-Phong lighting of segments (LIGHTING, gpu_shaders/features/
+ * lighting.py; core/shading.py is the definition).
+ * Requires: rays.glsl, gradient.glsl. */
 
-#if USES_GRADIENT
 /* World-space gradient of the scalar at an object-space point: the interpolated per-voxel
  * central differences of core.shading, computed from the scalar texture (gradient.glsl). */
 vec3 gradient_at(vec3 point)
@@ -29,17 +29,8 @@ float lighting_factor(vec3 gradient, Ray ray)
   return params.ambient + params.diffuse * max(dot(normal, to_light), 0.0) +
          params.specular * pow(max(dot(normal, halfway), 0.0), params.shininess);
 }
-#endif
 
-/* A sample's world gradient, computed when a segment first needs it (six fetches): the ray
- * caster hands the back sample's to the next segment, and segments with no colour and no
- * surface never compute one. */
-struct SampleGradient {
-  vec3 value;
-  bool known;
-};
-
-#if USES_GRADIENT
+/* A sample's gradient (rays.glsl SampleGradient), computed once. */
 vec3 gradient_of(inout SampleGradient gradient, vec3 point)
 {
   if (!gradient.known) {
@@ -59,4 +50,3 @@ vec4 lit_segment(vec4 segment, Ray ray, vec3 pf, vec3 pb, inout SampleGradient g
   }
   return segment;
 }
-#endif

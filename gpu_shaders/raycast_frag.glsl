@@ -1,6 +1,7 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
-/* Pre-integrated ray caster of one volume: its march (raycast_march.glsl) piece by piece,
- * composited front to back, with early termination. */
+/* Pre-integrated ray caster of one volume: its march (march_state.glsl) a segment at a
+ * time (march_integration.glsl), composited front to back, with early termination.
+ * Requires: march_integration.glsl. */
 void main()
 {
   if (!march_begin()) {

@@ -1,6 +1,8 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
-/* Rays through pixels, the box, the opaque scene's depth and the scalar at a point.
- * Requires: struct VolumeParams (variants.py), volume_axes.glsl; USES_SCALAR. */
+/* Rays through pixels, the box, the opaque scene's depth, the scalar at a point and the
+ * cache of a sample's gradient (FRAME, gpu_shaders/features/frame.py).
+ * Requires: volume_axes.glsl.
+ * Reads: USES_SCALAR. */
 
 const float INFINITE_DISTANCE = 1e30;
 
@@ -75,6 +77,14 @@ float scalar_at(vec3 point)
   return 0.0; /* pre-classified DVR never needs the scalar itself */
 }
 #endif
+
+/* A sample's world gradient, computed when a segment first needs it (six fetches,
+ * lighting.glsl): the ray caster hands the back sample's to the next segment, and segments
+ * with no colour and no surface never compute one. */
+struct SampleGradient {
+  vec3 value;
+  bool known;
+};
 
 /* A tiny integer hash for per-pixel jitter that does not change between frames. */
 float pixel_hash(vec2 pixel)

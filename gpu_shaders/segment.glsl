@@ -1,7 +1,9 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
 /* The whole segment: DVR (lit when shading is on) and, outside DVR mode, the isosurfaces
- * crossed, front to back. Premultiplied colour. Requires: classification.glsl, lighting.glsl;
- * MODE, SHADING, COLOUR_FIELD. */
+ * crossed, front to back. Premultiplied colour.
+ * Requires: classification.glsl, lighting.glsl when USES_GRADIENT,
+ * scattering.glsl when SCATTERING.
+ * Reads: MODE, SHADING, SCATTERING, COLOUR_FIELD. */
 
 /* The main field's colour tinted by the smoke's per-voxel colour (COLOUR_FIELD), taken at
  * the segment's midpoint: RGB premultiplied by A, both interpolated, then divided, as

@@ -1,6 +1,7 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
 /* Emission-absorption arithmetic of one segment: stable 1 - exp(-x), optical depth of an
- * opacity, the partial-segment rule, the homogeneous slab. Requires nothing. */
+ * opacity, the partial-segment rule, the homogeneous slab.
+ * Requires: nothing. */
 
 /* 1 - exp(-x) without cancellation for small x (GLSL has no expm1). */
 float one_minus_exp(float x)

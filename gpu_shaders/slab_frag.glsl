@@ -2,7 +2,8 @@
 /* One slab of a slab stack (object-aligned or view-aligned; they differ only in the plane
  * function). The pixel's ray is cut by the slab's front and back planes, clipped to the box and
  * the scene depth, and the segment between the two cut points is integrated: sf on the front
- * slice, sb at the same ray's point on the back slice. Over-blending composites the slabs. */
+ * slice, sb at the same ray's point on the back slice. Over-blending composites the slabs.
+ * Requires: segment.glsl. */
 void main()
 {
   Ray ray = pixel_ray();

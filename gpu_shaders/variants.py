@@ -1,154 +1,48 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """What a volume shader variant is, in one place (docs/design.md §5).
 
-A :class:`VolumeVariant` (technique, classification, mode, shading, split, emission field,
-scattering, per-voxel colour) yields its GLSL
-defines (the enum ordinals included, so GLSL never writes them), its samplers with their
-bindings, and the textures ``renderer.resources`` must build for it. Features are small
-pieces (``SAMPLERS`` says which variants need which texture), the way Blender's own
-``workbench_volume_info.hh`` composes its variants.
-
-The uniform block is generated too: ``PARAMS`` lists every field by name, ``glsl_struct``
-writes the GLSL ``struct VolumeParams`` from that list and ``pack`` fills a float32 array by
-name. Only ``mat4``, ``vec4`` and runs of four ``float``s are allowed, so every field sits at
-the same offset under std140 and under Metal/Vulkan rules (no vec3, no implicit padding);
-``check_layout`` enforces it.
+A :class:`VolumeVariant` is the set of feature records (``gpu_shaders/features``) that
+apply to a volume this frame: its GLSL defines (the enum ordinals included, so GLSL never
+writes them), its samplers with their bindings, its uniform block (generated from the
+features' named fields, ``gpu_shaders/uniforms.py``), its GLSL sources (ordered by their
+``Requires:``, ``gpu_shaders.ordered``) and the textures ``renderer.resources`` builds for
+it are all loops over those features, the way Blender's own ``workbench_volume_info.hh``
+composes its variants.
 """
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-import numpy as np
-
-from ..core.scattering import MAX_LIGHTS
+from ..core.scattering import LIGHT_KINDS, MAX_LIGHTS
 from ..core.volume_settings import CLASSIFICATIONS, MODES, TECHNIQUES
+from . import uniforms
+from .features import FEATURES, Sampler
+from .features.frame import SCALAR
+from .features.lighting import LIGHTING, SHADING
+from .features.classification import SPLIT
+from .features.emission import EMISSION
+from .features.colour import COLOUR
+from .features.scattering import SCATTERING
+from .features.lights import LIGHTS
 
-# ------------------------------------------------------------------ the uniform block
-
-# (GLSL type, name, meaning); lengths are world units along the view ray.
-PARAMS = (
-    ("mat4", "inverse_view_projection", "clip -> world, for per-pixel rays and scene depth"),
-    ("mat4", "world_to_object", "world -> the volume's box space"),
-    ("vec4", "eye", "xyz: world position of the eye (w unused)"),
-    ("vec4", "box_min", "xyz: box corner, box space (w unused)"),
-    ("vec4", "box_size", "xyz: box size, box space (w unused)"),
-    ("vec4", "slab_plane", "box-space plane q(p) = dot(xyz, p) + w, |grad q| = 1 world unit"),
-    ("vec4", "light_direction", "xyz: world direction toward the light (w unused)"),
-    ("float", "viewport_width", "target width in pixels"),
-    ("float", "viewport_height", "target height in pixels"),
-    ("float", "perspective", "1 perspective, 0 orthographic"),
-    ("float", "early_termination_alpha", "the ray caster stops past this opacity"),
-    ("float", "max_segments", "the ray caster's loop bound"),
-    ("float", "segment_length", "nominal segment length d"),
-    ("float", "jitter", "1: offset each pixel's first segment"),
-    ("float", "table_layers", "layers of the pre-integration table stack"),
-    ("float", "table_first_length", "segment length of layer 0"),
-    ("float", "table_layer_spacing", "length step between layers (1 with one layer)"),
-    ("float", "table_size", "entries N per table axis"),
-    ("float", "iso_table_size", "entries per axis of the isosurface table"),
-    ("float", "slab_far_front", "q of the farthest slab's front plane"),
-    ("float", "slab_spacing", "slab spacing in q units (0: fixed ray steps)"),
-    ("float", "slab_count", "slabs drawn"),
-    ("float", "two_sided", "1: normals face the viewer"),
-    ("float", "ambient", "Blinn-Phong ambient weight"),
-    ("float", "diffuse", "Blinn-Phong diffuse weight"),
-    ("float", "specular", "Blinn-Phong specular weight"),
-    ("float", "shininess", "Blinn-Phong exponent"),
-    ("float", "headlight", "1: the light is at the eye (light_direction unused)"),
-    ("float", "max_segment_length", "the ray caster's longest segment (the plan's range)"),
-    ("float", "pad1", "(std140 row fill)"),
-    ("float", "pad2", "(std140 row fill)"),
-    ("float", "emission_table_size", "entries per axis of the emission field's table"),
-    ("float", "emission_table_layers", "layers of the emission table stack"),
-    ("float", "emission_table_first_length", "segment length of its layer 0"),
-    ("float", "emission_table_layer_spacing", "its length step between layers"),
-    ("mat4", "object_to_world", "the volume's box space -> world (scattering: light positions)"),
-    ("vec4", "ambient_radiance", "rgb: world light scattered unshadowed; w: HG anisotropy g"),
-    ("vec4", "albedo", "rgb: scattering albedo; w: 1 takes sigma_s from the ramp's emission"),
-) + tuple(
-    row for k in range(MAX_LIGHTS) for row in (
-        ("vec4", f"light_{k}_vector", "xyz: a sun's travel direction or a light's position; "
-                                      "w: 0 sun, 1 point, 2 spot"),
-        ("vec4", f"light_{k}_radiance", "rgb: colour x strength x volume factor; w: spot blend"
-                                        " width (1 - cos half angle) x blend"),
-        ("vec4", f"light_{k}_axis", "xyz: a spot's axis (travel direction); w: cos half angle"),
-    ))
-_FLOATS = {"mat4": 16, "vec4": 4, "float": 1}
+# Pure functions every volume shares (they read no uniform and no texture).
+SHARED_SOURCES = ("volume_axes", "segment_math")
 
 
-def check_layout(fields=PARAMS):
-    """{name: (offset in floats, size)}; raises ValueError unless every field is a mat4, a
-    vec4 or one of a run of four floats starting on a 16-byte row (then std140 and the
-    tighter Metal/Vulkan rules agree and nothing is padded implicitly)."""
-    offsets, offset, run = {}, 0, 0
-    for glsl_type, name, _meaning in fields:
-        if glsl_type not in _FLOATS:
-            raise ValueError(f"{name}: {glsl_type} is not allowed in the uniform block")
-        if glsl_type != "float" and run % 4:
-            raise ValueError(f"{name}: a {glsl_type} after {run % 4} floats is padded")
-        run = run + 1 if glsl_type == "float" else 0
-        if offset % (4 if glsl_type != "float" else 1):
-            raise ValueError(f"{name}: offset {offset} is not aligned")
-        if name in offsets:
-            raise ValueError(f"{name}: twice in the uniform block")
-        offsets[name] = (offset, _FLOATS[glsl_type])
-        offset += _FLOATS[glsl_type]
-    if offset % 4:
-        raise ValueError(f"the uniform block ends mid-row ({offset} floats)")
-    return offsets
-
-
-OFFSETS = check_layout()
-PARAMS_FLOATS = sum(size for _offset, size in OFFSETS.values())
-
-
-def glsl_struct(fields=PARAMS):
-    """The GLSL declaration of ``struct VolumeParams`` (typedef source of every volume shader)."""
-    lines = ["/* Generated from gpu_shaders/variants.PARAMS: edit the field list there. */",
-             "struct VolumeParams {"]
-    lines += [f"  {glsl_type} {name}; /* {meaning} */" for glsl_type, name, meaning in fields]
-    lines.append("};")
-    return "\n".join(lines) + "\n"
-
-
-def pack(**values):
-    """The uniform block as float32, every field given by name (matrices row-major numpy
-    4x4, written column-major as GLSL reads them; vec4 from up to 4 numbers, the rest 0)."""
-    missing = {name for _t, name, _m in PARAMS if not name.startswith("pad")} - set(values)
-    unknown = set(values) - set(OFFSETS)
-    if missing or unknown:
-        raise ValueError(f"uniform block: missing {sorted(missing)}, unknown {sorted(unknown)}")
-    block = np.zeros(PARAMS_FLOATS, dtype=np.float32)
-    for glsl_type, name, _meaning in PARAMS:
-        if name not in values:
-            continue
-        offset, size = OFFSETS[name]
-        value = values[name]
-        if glsl_type == "mat4":
-            block[offset:offset + 16] = np.asarray(value, dtype=np.float32).T.ravel()
-        elif glsl_type == "vec4":
-            flat = np.asarray(value, dtype=np.float32).ravel()
-            if flat.size > 4:
-                raise ValueError(f"{name}: {flat.size} values for a vec4")
-            block[offset:offset + flat.size] = flat
-        else:
-            block[offset] = float(value)
-    return block
-
-
-# ------------------------------------------------------------------ variants
-
-@dataclass(frozen=True)
-class Sampler:
-    slot: int
-    glsl_type: str
-    name: str          # the GLSL sampler
-    texture: str       # the renderer.resources.VolumeTextures attribute (None: scene depth)
-    part: int = None   # index into a tuple-valued texture attribute
+def enum_defines():
+    """The enum ordinals as defines, shared by every variant: the classifications, the modes
+    (``MODE_<name>``) and the light kinds (``LIGHT_<kind>``, core.scattering.LIGHT_KINDS)."""
+    defines = {name: str(index) for index, name in enumerate(CLASSIFICATIONS)}
+    defines.update({f"MODE_{name}": str(index) for index, name in enumerate(MODES)})
+    defines.update({f"LIGHT_{name}": str(index) for index, name in enumerate(LIGHT_KINDS)})
+    return defines
 
 
 @dataclass(frozen=True)
 class VolumeVariant:
+    """The switches a volume asks for (``of``: read from its frozen settings and the frame
+    plan); ``features`` the records that apply. A switch whose feature cannot apply is
+    switched off, so equal pictures share one program."""
     technique: str
     classification: str
     mode: str = "DVR"
@@ -158,6 +52,7 @@ class VolumeVariant:
     scattering: bool = False
     lights: int = 0
     colour: bool = False
+    features: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name, value, allowed in (("technique", self.technique, TECHNIQUES),
@@ -165,23 +60,14 @@ class VolumeVariant:
                                      ("mode", self.mode, MODES)):
             if value not in allowed:
                 raise ValueError(f"unknown {name} {value!r}; expected one of {allowed}")
-        # Features that cannot apply are switched off, so equal pictures share one program.
-        object.__setattr__(self, "shading", bool(self.shading) and self.mode != "ISOSURFACES")
-        object.__setattr__(self, "split", bool(self.split) and self.technique == "RAYCAST"
-                           and self.classifies("PRE_INTEGRATED"))
-        object.__setattr__(self, "emission", bool(self.emission)
-                           and self.classifies("PRE_INTEGRATED"))
-        # Scattering lights DVR in place of Blinn-Phong; one shadow texture per light.
-        scattering = bool(self.scattering) and self.mode == "DVR"
-        object.__setattr__(self, "scattering", scattering)
-        if scattering:
-            object.__setattr__(self, "shading", False)
-        # The per-voxel colour tints the DVR part; isosurfaces alone have none.
-        object.__setattr__(self, "colour", bool(self.colour) and self.mode != "ISOSURFACES")
-        lights = int(self.lights) if scattering else 0
-        if not 0 <= lights <= MAX_LIGHTS:
-            raise ValueError(f"{lights} lights; at most {MAX_LIGHTS}")
-        object.__setattr__(self, "lights", lights)
+        if SCATTERING.applies(self) and not 0 <= int(self.lights) <= MAX_LIGHTS:
+            raise ValueError(f"{self.lights} lights; at most {MAX_LIGHTS}")
+        features = tuple(feature for feature in FEATURES if feature.applies(self))
+        object.__setattr__(self, "features", features)
+        for name, feature in (("shading", SHADING), ("split", SPLIT), ("emission", EMISSION),
+                              ("scattering", SCATTERING), ("colour", COLOUR)):
+            object.__setattr__(self, name, feature in features)
+        object.__setattr__(self, "lights", int(self.lights) if LIGHTS in features else 0)
 
     @classmethod
     def of(cls, settings, plan):
@@ -190,106 +76,121 @@ class VolumeVariant:
                    settings.shaded, plan.split, settings.emission,
                    settings.scattering is not None, len(settings.lights), settings.colour)
 
+    def has(self, feature):
+        return feature in self.features
+
     def classifies(self, classification):
         """Whether the volume part is drawn with ``classification``."""
         return self.classification == classification and self.mode != "ISOSURFACES"
 
     @property
     def uses_gradient(self):
-        return self.shading or self.mode != "DVR"
+        return LIGHTING in self.features
 
     @property
     def uses_scalar(self):
-        # gradients are central differences of the scalar texture (gradient.glsl)
-        return self.classification != "PRE_CLASSIFIED" or self.uses_gradient
+        return SCALAR in self.features
 
     @property
     def fragment_body(self):
         """Both slab stacks share one fragment program; only their plane function differs."""
         return "raycast_frag" if self.technique == "RAYCAST" else "slab_frag"
 
-    def volume_sources(self):
-        """The GLSL files that draw this volume (everything reading ``params`` or its
-        textures), each after those it requires: what the interleaved pass compiles once per
-        volume."""
-        return (["rays"] + (["gradient"] if self.uses_gradient else [])
-                + ["classification", "lighting"]
-                + (["scattering"] if self.scattering else []) + ["segment"]
-                + (["raycast_march"] if self.technique == "RAYCAST" else []))
-
-    def fragment_sources(self):
-        """The GLSL files of the fragment program, each after those it requires."""
-        return list(SHARED_SOURCES) + self.volume_sources() + [self.fragment_body]
-
-    @property
-    def cache_key(self):
-        return ("volume", self.fragment_body, self.classification, self.mode, self.shading,
-                self.split, self.emission, self.scattering, self.lights, self.colour)
-
     def feature_defines(self):
-        """The defines that differ between variants (suffixed per volume when interleaved)."""
-        return dict(CLASSIFICATION=str(CLASSIFICATIONS.index(self.classification)),
-                    MODE=str(MODES.index(self.mode)), SHADING=str(int(self.shading)),
-                    SPLIT_SEGMENTS=str(int(self.split)),
-                    EMISSION_FIELD=str(int(self.emission)),
-                    SCATTERING=str(int(self.scattering)), LIGHT_COUNT=str(self.lights),
-                    COLOUR_FIELD=str(int(self.colour)),
-                    USES_GRADIENT=str(int(self.uses_gradient)),
-                    USES_SCALAR=str(int(self.uses_scalar)))
+        """The defines that differ between variants (suffixed per volume when interleaved):
+        every feature's, its off values too."""
+        defines = {}
+        for feature in FEATURES:
+            defines.update(feature.defines_of(self, feature in self.features))
+        return defines
 
     def defines(self):
         """GLSL defines, the enum ordinals among them (GLSL never writes them itself)."""
         return {**enum_defines(), **self.feature_defines()}
 
+    def volume_sources(self):
+        """The GLSL files that draw this volume (everything reading ``params`` or its
+        textures), each after those it requires: what the interleaved pass compiles once per
+        volume."""
+        names = [name for feature in self.features for name in feature.sources]
+        return [name for name in self._ordered(list(SHARED_SOURCES) + names)
+                if name not in SHARED_SOURCES]
+
+    def fragment_sources(self):
+        """The GLSL files of the fragment program, each after those it requires."""
+        return self._ordered(list(SHARED_SOURCES) + self.volume_sources()
+                             + [self.fragment_body])
+
+    def _ordered(self, names):
+        from . import ordered
+        return ordered(names, self.defines())
+
+    @property
+    def cache_key(self):
+        """The program: its body and its defines (which decide its sources)."""
+        return ("volume", self.fragment_body) + tuple(sorted(self.feature_defines().items()))
+
     def samplers(self):
-        return tuple(sampler for sampler, needed in _SAMPLERS if needed(self))
+        """Every feature's samplers, by binding slot."""
+        found = [s for feature in self.features for s in feature.samplers(self)]
+        return tuple(sorted(found, key=lambda sampler: sampler.slot))
 
     def textures(self):
         """The VolumeTextures attributes this variant binds (what resources must build)."""
         return {sampler.texture for sampler in self.samplers() if sampler.texture}
 
+    def fields(self):
+        """The uniform block's fields, laid out (``uniforms.layout``)."""
+        return uniforms.layout(f for feature in self.features for f in feature.fields(self))
 
-def enum_defines():
-    """The enum ordinals as defines, shared by every variant."""
-    defines = {name: str(index) for index, name in enumerate(CLASSIFICATIONS)}
-    defines.update({f"MODE_{name}": str(index) for index, name in enumerate(MODES)})
-    return defines
+    def typedefs(self, suffix=""):
+        """The GLSL structs of the uniform block (``struct VolumeParams<suffix>``)."""
+        return uniforms.declarations(self.fields(), "VolumeParams", suffix)
 
+    def pack(self, inputs):
+        """The uniform block as float32 from a ``features.DrawInputs``: every feature packs
+        its own fields."""
+        values = {}
+        for feature in self.features:
+            if feature.pack is not None:
+                values.update(feature.pack(inputs))
+        return uniforms.pack(self.fields(), values)
 
-# Pure functions every volume shares (they read no uniform and no texture).
-SHARED_SOURCES = ("volume_axes", "segment_math")
-
-# Which variants need which sampler: the one feature table.
-_SAMPLERS = (
-    (Sampler(0, "DEPTH_2D", "scene_depth", None), lambda v: True),
-    (Sampler(1, "FLOAT_3D", "volume_texture", "scalar"), lambda v: v.uses_scalar),
-    (Sampler(2, "FLOAT_3D", "classified_volume", "classified"),
-     lambda v: v.classifies("PRE_CLASSIFIED")),
-    (Sampler(2, "FLOAT_2D_ARRAY", "preintegration_table", "table"),
-     lambda v: v.classifies("PRE_INTEGRATED")),
-    (Sampler(2, "FLOAT_2D", "transfer_function", "transfer_function"),
-     lambda v: v.classifies("POST_CLASSIFIED")),
-    (Sampler(4, "FLOAT_2D", "iso_table", "iso", 0), lambda v: v.mode != "DVR"),
-    (Sampler(5, "FLOAT_2D", "iso_weight", "iso", 1), lambda v: v.mode != "DVR"),
-    (Sampler(6, "FLOAT_3D", "emission_volume", "emission_scalar"), lambda v: v.emission),
-    (Sampler(7, "FLOAT_2D_ARRAY", "emission_table", "emission_table"), lambda v: v.emission),
-    (Sampler(12, "FLOAT_3D", "colour_volume", "colour"), lambda v: v.colour),
-) + tuple(
-    (Sampler(8 + k, "FLOAT_3D", f"light_transmittance_{k}", "light_transmittance", k),
-     lambda v, k=k: v.lights > k) for k in range(MAX_LIGHTS))
+    def build_textures(self, textures, inputs):
+        """Every feature refreshes its textures on ``textures`` (a VolumeTextures) from a
+        ``features.TextureInputs``; then what they left to finish (a bake final renders wait
+        for, the scalar texture whose format follows the chosen table)."""
+        finishing = [feature.build(textures, inputs) for feature in self.features
+                     if feature.build is not None]
+        for finish in finishing:
+            if finish is not None:
+                finish()
 
 
 # ------------------------------------------------------------------ interleaved volumes
 
-# The interleaved ray caster marches at most this many volumes in one pass
-# (interleaved_frag.glsl has a case per slot), and binds at most this many textures: the
-# fragment-stage minimum of OpenGL 4.5, Metal and Vulkan's common devices.
+# The interleaved ray caster marches at most this many volumes in one pass, and binds at
+# most this many textures: the fragment-stage minimum of OpenGL 4.5, Metal and Vulkan's
+# common devices.
 MAX_INTERLEAVED = 4
 MAX_TEXTURE_UNITS = 16
+SLOT_MARK = "@"
 
 
 def slot_suffix(slot):
     return f"_s{slot}"
+
+
+def expand_slots(text, count):
+    """``text`` with each line holding SLOT_MARK written once per slot 0 .. count - 1, the
+    mark replaced by the slot's number (interleaved_frag.glsl)."""
+    lines = []
+    for line in text.splitlines():
+        if SLOT_MARK in line:
+            lines += [line.replace(SLOT_MARK, str(slot)) for slot in range(count)]
+        else:
+            lines.append(line)
+    return "\n".join(lines) + "\n"
 
 
 _TOP_LEVEL_NAME = re.compile(
@@ -303,10 +204,11 @@ def top_level_names(text):
 
 
 def suffixed(text, names, suffix):
-    """``text`` with every whole-word occurrence of ``names`` suffixed."""
+    """``text`` with every whole-word occurrence of ``names`` suffixed (not after a dot:
+    a struct member keeps its name)."""
     if not names:
         return text
-    pattern = re.compile(r"\b(" + "|".join(sorted(map(re.escape, names), key=len,
+    pattern = re.compile(r"(?<!\.)\b(" + "|".join(sorted(map(re.escape, names), key=len,
                                                     reverse=True)) + r")\b")
     return pattern.sub(lambda match: match.group(1) + suffix, text)
 
@@ -320,10 +222,10 @@ class SlotSampler:
 @dataclass(frozen=True)
 class InterleavedVariant:
     """Several ray-cast volumes in one program (interleaved_frag.glsl). Each volume keeps
-    its own variant: its sources are compiled once per slot with every top-level name, its
-    uniform block (``params``), its samplers and its feature defines suffixed
-    (:func:`slot_suffix`), so two volumes of different classifications, shading or fields
-    march side by side."""
+    its own variant: its sources and its steps of the pass (interleaved_slot.glsl) are
+    compiled once per slot with every top-level name, its uniform block (``params``) and
+    structs, its samplers and its feature defines suffixed (:func:`slot_suffix`), so two
+    volumes of different classifications, shading or fields march side by side."""
     slots: tuple
     ordered: bool = False   # the fast mode: whole segments in midpoint order, no cuts
 
@@ -372,17 +274,25 @@ class InterleavedVariant:
                             for name, value in variant.feature_defines().items()})
         return defines
 
+    def typedefs(self):
+        return "".join(v.typedefs(slot_suffix(i)) for i, v in enumerate(self.slots))
+
     def slot_renames(self, index, text):
         """The names slot ``index``'s sources must suffix."""
         variant = self.slots[index]
         return (top_level_names(text) | {"params"} | set(variant.feature_defines())
+                | uniforms.struct_names(variant.fields())
                 | {s.name for s in variant.samplers() if s.texture is not None})
 
     def fragment_source(self, source):
         """The whole fragment program; ``source(name)`` reads a GLSL file."""
+        from . import ordered
         parts = [source(name) for name in SHARED_SOURCES]
         for index, variant in enumerate(self.slots):
-            text = "\n".join(source(name) for name in variant.volume_sources())
+            names = ordered(list(SHARED_SOURCES) + variant.volume_sources()
+                            + ["interleaved_slot"], {**variant.defines(),
+                                                     "ORDERED": str(int(self.ordered))})
+            text = "\n".join(source(name) for name in names if name not in SHARED_SOURCES)
             parts.append(suffixed(text, self.slot_renames(index, text), slot_suffix(index)))
-        parts.append(source("interleaved_frag"))
+        parts.append(expand_slots(source("interleaved_frag"), len(self.slots)))
         return "\n".join(parts)

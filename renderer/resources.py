@@ -3,8 +3,9 @@
 
 Each texture has a key of exactly what it depends on: the scalar texture on the voxel data,
 the pre-integration table on its ``core.table_cache.TableKey``, the pre-classified texture on
-data and transfer function. Only what the chosen classification uses is built ("model only
-what a scene needs").
+data and transfer function. Only what the variant's features use is built ("model only what
+a scene needs"): each feature record (``gpu_shaders/features``) builds its own textures on
+this object; ``VolumeTextures.update`` is the loop over them.
 
 Pre-integration tables come from ``core.table_cache.baker``. Final renders wait for the exact
 stack (baked on the worker while the other textures upload). The viewport never waits: until
@@ -24,8 +25,9 @@ import numpy as np
 from ..core import preintegration
 from ..core.render_plan import TableLengths
 from ..core.table_cache import EDIT_SETTLE_SECONDS, TableKey, baker
-from ..gpu_shaders.variants import VolumeVariant
-from .textures import float_texture, table_stack_texture, table_texture, volume_texture
+from ..gpu_shaders import features, variants
+from ..gpu_shaders.features.frame import scalar_format
+from .textures import table_stack_texture, volume_texture
 
 
 def clock():
@@ -34,53 +36,9 @@ def clock():
 
 PROVISIONAL_MAX_SIZE = 256
 
-# The viewport's light-transmittance volumes are at most this many voxels per edge: a 64³
-# sweep takes ~30 ms, a 128³ one ~0.25 s (core/light_volume.py).
-INTERACTIVE_LIGHT_EDGE = 64
-
-
-# Post-classification reads the transfer function from a 1D lookup this fine, so its error
-# is the sampling of the ray, not the resolution of the lookup.
-TRANSFER_FUNCTION_SAMPLES = 4096
-
-
 class TextureAllocationError(RuntimeError):
     """The GPU refused a texture (too large for this GPU: there is no size query for 3D
     textures, so this is how the limit is found)."""
-
-
-def scalar_format(table_size, gradients=False):
-    """Half floats resolve 2^-11 near s = 1: enough while table cells are >= 4x coarser.
-    Gradients are differences of neighbouring scalars, which half floats would round to a
-    few bits where the field varies slowly, so a scalar texture that gradients are taken
-    from is R32F."""
-    return "R16F" if table_size <= 256 and not gradients else "R32F"
-
-
-def transfer_function_texture(tf, samples=TRANSFER_FUNCTION_SAMPLES):
-    """(emission density, extinction) sampled finely: a 1-row texture for post-classification."""
-    s = np.linspace(0.0, 1.0, samples)
-    rgba = np.concatenate([tf.emission_at(s), tf.extinction_at(s)[:, None]], axis=1)
-    return float_texture((samples, 1), rgba, "RGBA32F")
-
-
-def classified_texture(scalar, tf):
-    """Pre-classification: (emission density, extinction) per voxel, interpolated later."""
-    rgba = np.concatenate([tf.emission_at(scalar), tf.extinction_at(scalar)[..., None]], axis=-1)
-    return volume_texture(rgba, format="RGBA32F")
-
-
-def iso_textures(isosurfaces, size):
-    """The isosurface table (paper §5.3) as two nearest-filtered textures: straight RGB +
-    opacity of the first surface crossed, and the interpolation weight IP.
-    ``isosurfaces``: ``core.shading.Isosurface`` values."""
-    from ..core.isotable import build_iso_table
-    table = build_iso_table([iso.value for iso in isosurfaces],
-                            [iso.colour for iso in isosurfaces],
-                            [iso.opacity for iso in isosurfaces], size)
-    colour_opacity, weight = table.packed()
-    return (table_texture(colour_opacity, "RGBA32F", filtered=False),
-            table_texture(weight, "R32F", filtered=False))
 
 
 @dataclass
@@ -122,7 +80,9 @@ class VolumeTextures:
     _provisional_tf: object = None
     _provisional_table: object = None
 
-    def _refresh(self, name, key, build, nbytes):
+    def refresh(self, name, key, build, nbytes):
+        """Rebuild ``self.<name>`` with ``build()`` when ``key`` changed (``nbytes``: what it
+        takes on the GPU); a texture the GPU refuses raises TextureAllocationError."""
         if self.keys.get(name) != key:
             try:
                 value = build()
@@ -135,7 +95,7 @@ class VolumeTextures:
             self.gpu_bytes[name] = nbytes
 
     def _use_stack(self, key, stack, choice):
-        self._refresh("table", key, lambda: table_stack_texture(stack), key.nbytes)
+        self.refresh("table", key, lambda: table_stack_texture(stack), key.nbytes)
         self.table_size, self.table_lengths = key.size, TableLengths.of(key.lengths)
         self.table_choice, self.table_method = choice, key.method.upper()
         self.table_bake_ms = baker.bake_ms.get(key, self.table_bake_ms)
@@ -190,7 +150,7 @@ class VolumeTextures:
         else:
             table = preintegration.build_table(tf, length, size, "integral")
         self._provisional_table, self._provisional_tf = table, tf
-        self._refresh("table", key, lambda: table_stack_texture(table[None]), key.nbytes)
+        self.refresh("table", key, lambda: table_stack_texture(table[None]), key.nbytes)
         self.table_size, self.table_lengths = size, TableLengths(length, 0.0, 1)
         self.table_method, self.provisional = "INTEGRAL", True
 
@@ -219,7 +179,7 @@ class VolumeTextures:
                 baker.submit(name, *request)
                 size = min(self.table_size or 128, PROVISIONAL_MAX_SIZE)
                 key = TableKey.of(tf, size, "integral", (first,))
-                self._refresh("emission_table", key, lambda: table_stack_texture(
+                self.refresh("emission_table", key, lambda: table_stack_texture(
                     preintegration.build_table(tf, first, size, "integral")[None]), key.nbytes)
                 self.emission_table_size = size
                 self.emission_table_lengths = TableLengths(first, 0.0, 1)
@@ -227,14 +187,28 @@ class VolumeTextures:
         if stack is None and not interactive:
             key, stack, _choice = baker.bake_now(name, *request)
         if stack is not None:
-            self._refresh("emission_table", key, lambda: table_stack_texture(stack), key.nbytes)
+            self.refresh("emission_table", key, lambda: table_stack_texture(stack), key.nbytes)
             self.emission_table_size = key.size
             self.emission_table_lengths = TableLengths.of(key.lengths)
             self.emission_provisional = False
         fmt = scalar_format(self.emission_table_size)
-        self._refresh("emission_scalar", (data.key, fmt),
+        self.refresh("emission_scalar", (data.key, fmt),
                       lambda: volume_texture(data.emission, format=fmt),
                       data.emission.size * (2 if fmt == "R16F" else 4))
+
+    def start_table(self, tf, settings, plan, owner, interactive):
+        """The pre-integration table of ``tf`` for this frame (PRE_INTEGRATED's texture):
+        what ``_start_table`` chose; a callable that waits for the exact stack (final
+        renders) or None."""
+        request = self._table_request(tf, settings, plan)
+        started = self._start_table(request, owner, interactive)
+        if started is None:
+            return None
+        return lambda: self._finish_table(started, request, owner)
+
+    def update_emission(self, data, tf, settings, plan, owner, interactive):
+        """The emission field's scalar texture and table stack (EMISSION's textures)."""
+        self._update_emission(data, tf, settings, plan, owner, interactive)
 
     def update(self, data, tf, settings, plan, owner="", interactive=False, emission_tf=None,
                world=None):
@@ -243,119 +217,23 @@ class VolumeTextures:
         which never waits for a table bake; ``owner``: the name table bakes are tracked
         under (the datablock's ``name_full``); ``emission_tf``: the emitting field's
         transfer function (``blender.ramp.emission_transfer_function``); ``world``: the
-        object's world matrix (where scattering's lights shine from)."""
+        object's world matrix (where scattering's lights shine from). Each of the
+        variant's features builds its own textures (exactly what the variant binds)."""
         self.plan = plan
         self.box_min, self.box_size = data.box_min, data.box_size
-        variant = VolumeVariant.of(settings, plan)
-        needed = variant.textures()      # exactly what the variant binds
-        started = request = None
-        if "table" in needed:
-            request = self._table_request(tf, settings, plan)
-            started = self._start_table(request, owner, interactive)
-        if "classified" in needed:
-            self._refresh("classified", (data.key, tf.digest()),
-                          lambda: classified_texture(data.scalar, tf), data.scalar.size * 16)
-        self._update_scalar(data, variant)
-        if "iso" in needed:
-            key = (settings.isosurfaces, self.iso_table_size)
-            self._refresh("iso", key,
-                          lambda: iso_textures(settings.isosurfaces, self.iso_table_size),
-                          self.iso_table_size ** 2 * 20)
-        if "transfer_function" in needed:
-            self._refresh("transfer_function", tf.digest(),
-                          lambda: transfer_function_texture(tf), TRANSFER_FUNCTION_SAMPLES * 16)
-        if "emission_table" in needed:
-            self._update_emission(data, emission_tf, settings, plan, owner, interactive)
-        if "colour" in needed:
-            if data.colour is None:
-                raise ValueError(f"{owner}: the colour grids have no data")
-            # half floats: RGB / A keeps 11 bits where the smoke is thin
-            self._refresh("colour", data.key, lambda: volume_texture(data.colour,
-                                                                     format="RGBA16F"),
-                          data.colour.size * 2)
-        if "light_transmittance" in needed:
-            self._update_light_transmittance(data, tf, settings, world, interactive)
-        if started is not None:
-            self._finish_table(started, request, owner)
-            self._update_scalar(data, variant)   # the chosen table size may need R32F
+        variant = variants.VolumeVariant.of(settings, plan)
+        variant.build_textures(self, features.TextureInputs(
+            variant, data, tf, settings, plan, owner, interactive, emission_tf, world))
         return self
 
-    def _update_light_transmittance(self, data, tf, settings, world, interactive):
-        """One transmittance texture per light (core.light_volume), rebuilt only when the
-        light, the volume's placement, its data or its extinction change: never for a
-        camera move. The viewport builds it at most INTERACTIVE_LIGHT_EDGE voxels per edge
-        (dragging a light stays interactive), final renders at the volume's resolution."""
-        from ..core.light_volume import entry_faces, light_transmittance, with_face_texels
-        from ..core.volume import VolumeGrid
-        placement = np.asarray(data.centred_matrix(np.eye(4) if world is None else world))
-        textures, keys = [], []
-        for k, light in enumerate(settings.lights):
-            edge = INTERACTIVE_LIGHT_EDGE if interactive else None
-            key = (data.key, tf.digest(), light, placement.round(9).tobytes(), edge)
-            keys.append(key)
-            old = self.light_keys[k] if k < len(self.light_keys) else None
-            if old == key:
-                textures.append(self.light_transmittance[k])
-                continue
-            start = clock()
-            grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=placement)
-            transmittance = light_transmittance(grid, tf, light, max_edge=edge)
-            self.light_self[k] = transmittance
-            self.light_casters_key[k] = None
-            texels = with_face_texels(transmittance, entry_faces(grid, light))
-            self.light_bytes[k] = texels.size * 2
-            try:
-                textures.append(volume_texture(texels, format="R16F"))
-            except Exception as error:   # the gpu module reports allocation failures so
-                raise TextureAllocationError(f"light transmittance texture: {error}") from error
-            self.light_bake_ms = (clock() - start) * 1000.0
-        self.light_transmittance, self.light_keys = tuple(textures), keys
-        self.gpu_bytes["light_transmittance"] = sum(self.light_bytes.get(k, 0)
-                                                    for k in range(len(textures)))
-
     def apply_casters(self, data, settings, world, casters):
-        """Multiply other volumes' shadows into the light-transmittance textures:
-        ``casters`` [(key, reference_media.Medium)] of the other visible volumes. Rebuilt
-        only when a light's self-shadow or a caster changed."""
-        from ..core.light_volume import (CASTER_EDGE, caster_transmittance, entry_faces,
-                                         resample_linear, with_face_texels)
-        from ..core.volume import VolumeGrid
-        if not settings.lights:
-            return
-        placement = np.asarray(data.centred_matrix(np.eye(4) if world is None else world))
-        grid = VolumeGrid(data.scalar, voxel_size=data.voxel_size, object_matrix=placement)
-        caster_keys = tuple(key for key, _medium in casters)
-        media = [medium for _key, medium in casters]
-        textures = list(self.light_transmittance)
-        for k, light in enumerate(settings.lights):
-            key = (self.light_keys[k], caster_keys)
-            if self.light_casters_key.get(k) == key:
-                continue
-            own = self.light_self[k]
-            self.light_casters_key[k] = key
-            if not media and textures[k] is not None:
-                continue                 # the self-shadow texture is already bound
-            combined = with_face_texels(own, entry_faces(grid, light))
-            if media:
-                coarse = tuple(min(n, CASTER_EDGE) for n in own.shape)
-                step = min(float(np.min(m.volume.world_voxel_size)) for m in media) / 2.0
-                shadow = caster_transmittance(grid, media, light, coarse, step)
-                # the casters' shadow on the faces is their border's (the face texels
-                # bring the self-shadow to 1 on a face the light enters by, not theirs)
-                combined *= np.pad(resample_linear(shadow, own.shape), 1, mode="edge")
-            textures[k] = volume_texture(combined, format="R16F")
-        self.light_transmittance = tuple(textures)
-
-    def _update_scalar(self, data, variant):
-        if variant.uses_scalar:
-            fmt = scalar_format(self.table_size, variant.uses_gradient)
-            self._refresh("scalar", (data.key, fmt),
-                          lambda: volume_texture(data.scalar, format=fmt),
-                          data.scalar.size * (2 if fmt == "R16F" else 4))
+        """Multiply other volumes' shadows into the light-transmittance textures
+        (``features.lights.apply_casters``)."""
+        from ..gpu_shaders.features.lights import apply_casters
+        apply_casters(self, data, settings, world, casters)
 
     def free(self):
-        for name in ("scalar", "classified", "table", "transfer_function", "iso",
-                     "emission_scalar", "emission_table", "colour"):
+        for name in self.keys:       # every texture refresh built
             setattr(self, name, None)
         self.light_transmittance, self.light_keys = (), []
         self.light_self.clear()

@@ -2,94 +2,24 @@
 """The drawing core: one volume, one camera, into the bound target. Shared by the render
 engine and the viewport draw handler, so what tests check is what artists see."""
 
-import math
-
 import numpy as np
 import gpu
 from gpu_extras.batch import batch_for_shader
 
 from .. import gpu_shaders
-from ..gpu_shaders import variants
+from ..gpu_shaders import features, variants
 from ..core import render_plan
 
-EARLY_TERMINATION_ALPHA = 0.995
 
-
-def pack_params(plan, camera, object_matrix, box_min, box_size, table_size, jitter,
-                lighting=(0.2, 0.7, 0.3, 32.0), light_direction=None, two_sided=True,
-                iso_table_size=256, table_lengths=None, emission_table=None,
-                scattering=None, scene_lighting=None):
-    """The VolumeParams uniform block as float32, packed by name
-    (``gpu_shaders.variants.PARAMS``). ``light_direction`` is a world vector toward the
-    light, None for a headlight. ``table_lengths``: the layers of the bound table stack
-    (default: the plan's range at render_plan.LAYER_STEP). ``emission_table``: (size,
-    TableLengths) of the emission field's stack, None without one. ``scattering`` (a
-    ``core.scattering.ScatteringMedium``) and ``scene_lighting`` (its
-    ``SceneLighting``): the scattering rows, zero without them."""
-    lengths = table_lengths or render_plan.TableLengths.spanning(*plan.table_range)
-    emission_size, emission_lengths = emission_table or (0, render_plan.TableLengths(1.0, 0.0, 1))
-    ambient, diffuse, specular, shininess = lighting
-    return variants.pack(
-        inverse_view_projection=np.linalg.inv(camera.view_projection),
-        world_to_object=np.linalg.inv(np.asarray(object_matrix, dtype=np.float64)),
-        eye=camera.eye, box_min=box_min, box_size=box_size,
-        slab_plane=plan.slab_plane,
-        light_direction=(0.0, 0.0, 1.0) if light_direction is None else light_direction,
-        viewport_width=camera.width, viewport_height=camera.height,
-        perspective=0.0 if camera.is_orthographic else 1.0,
-        early_termination_alpha=EARLY_TERMINATION_ALPHA, max_segments=plan.max_segments,
-        segment_length=plan.segment_length, jitter=1.0 if jitter else 0.0,
-        table_layers=lengths.count, table_first_length=lengths.first,
-        table_layer_spacing=lengths.spacing or 1.0, table_size=table_size,
-        iso_table_size=iso_table_size, slab_far_front=plan.farthest_front,
-        slab_spacing=plan.slab_spacing, slab_count=plan.slab_count,
-        two_sided=1.0 if two_sided else 0.0, ambient=ambient, diffuse=diffuse,
-        specular=specular, shininess=shininess,
-        headlight=1.0 if light_direction is None else 0.0,
-        # a whole segment: the split ray caster's range holds half segments
-        max_segment_length=plan.table_range[1] * (2.0 if plan.split else 1.0),
-        emission_table_size=emission_size, emission_table_layers=emission_lengths.count,
-        emission_table_first_length=emission_lengths.first,
-        emission_table_layer_spacing=emission_lengths.spacing or 1.0,
-        object_to_world=np.asarray(object_matrix, dtype=np.float64),
-        **scattering_rows(scattering, scene_lighting))
-
-
-def scattering_rows(scattering, scene_lighting):
-    """The uniform block's scattering rows (core/scattering.py's lights, in
-    gpu_shaders/scattering.glsl's packing)."""
-    from ..core.scattering import MAX_LIGHTS
-    rows = {}
-    lights = scene_lighting.lights if scattering is not None else ()
-    for k in range(MAX_LIGHTS):
-        vector = radiance = axis = (0.0, 0.0, 0.0, 0.0)
-        if k < len(lights):
-            light = lights[k]
-            kind = ("SUN", "POINT", "SPOT").index(light.kind)
-            cos_half = math.cos(0.5 * light.spot_size)
-            place = light.direction if light.kind == "SUN" else light.position
-            vector = (*place, float(kind))
-            radiance = (*light.radiance_scale, (1.0 - cos_half) * light.spot_blend)
-            axis = (*light.direction, cos_half)
-        rows[f"light_{k}_vector"], rows[f"light_{k}_radiance"] = vector, radiance
-        rows[f"light_{k}_axis"] = axis
-    if scattering is None:
-        rows.update(ambient_radiance=(0.0, 0.0, 0.0, 0.0), albedo=(0.0, 0.0, 0.0, 0.0))
-    else:
-        rows.update(ambient_radiance=(*scene_lighting.ambient, scattering.anisotropy),
-                    albedo=((0.0, 0.0, 0.0, 1.0) if scattering.albedo is None
-                            else (*scattering.albedo, 0.0)))
-    return rows
+def pack_params(variant, textures, settings, camera, object_matrix, plan):
+    """The VolumeParams uniform block of ``variant`` as float32: every feature of the
+    variant packs its own named fields (``gpu_shaders/features``)."""
+    return variant.pack(features.DrawInputs(variant, textures, settings, camera,
+                                            object_matrix, plan))
 
 
 def _uniform_block(textures, settings, camera, object_matrix, plan, variant):
-    params = pack_params(plan, camera, object_matrix, textures.box_min, textures.box_size,
-                         textures.table_size, settings.jitter, settings.lighting_weights,
-                         settings.lighting.light_direction, settings.lighting.two_sided,
-                         textures.iso_table_size, textures.table_lengths,
-                         (textures.emission_table_size, textures.emission_table_lengths)
-                         if variant.emission else None,
-                         settings.scattering, settings.scene_lighting)
+    params = pack_params(variant, textures, settings, camera, object_matrix, plan)
     return gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", params.size, params))
 
 

@@ -56,7 +56,7 @@ def test_lights_follow_blenders_units():
     edge = math.radians(40)   # inside the blend band (45 deg half angle)
     factor = soft.spot_factor(np.array([math.sin(edge), 0.0, -math.cos(edge)]))
     assert 0.0 < factor < 1.0
-    for bad in (dict(kind="AREA"), dict(kind="SUN", strength=-1.0),
+    for bad in (dict(kind="NEON"), dict(kind="SUN", strength=-1.0),
                 dict(kind="SUN", colour=(1, 1)), dict(kind="SUN", direction=(0, 0, 0))):
         with pytest.raises(ValueError):
             Light(**bad)

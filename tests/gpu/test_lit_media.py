@@ -392,6 +392,7 @@ def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gp
     light drag stays interactive), the final render's is full size; the two pictures agree
     to 5e-3 max abs (measured 1.1e-3 at peak ~0.3: the shadow is smooth at this scale)."""
     from preintegrated_volumes.renderer import resources, viewport
+    from preintegrated_volumes.gpu_shaders.features.lights import INTERACTIVE_LIGHT_EDGE
     obj = _blob(96)
     _sun(rotation=(0.5, 0.3, 0.0), strength=6.0)
     rh.place_camera((1.8, -2.2, 1.2), lens=45.0)
@@ -404,7 +405,7 @@ def test_the_viewport_lights_a_large_volume_from_a_coarse_light_volume(addon, gp
         return rh.viewport_image(camera, 24)
 
     image = gpu_run(draw_interactive)
-    assert textures.light_keys[0][-1] == resources.INTERACTIVE_LIGHT_EDGE
+    assert textures.light_keys[0][-1] == INTERACTIVE_LIGHT_EDGE
     assert textures.light_bytes[0] == 50 ** 3 * 2              # blocks of 2
     error = np.abs(image - rendered).max()
     print(f"coarse viewport light volume: max abs {error:.2e}")

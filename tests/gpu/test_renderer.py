@@ -413,16 +413,16 @@ def test_midpoint_split_cuts_the_linear_scalar_error(addon, rotation, mode, boun
 def test_refused_texture_is_retried_at_half_resolution(addon, monkeypatch):
     """There is no 3D-texture size query: a texture the GPU refuses makes the volume drop to
     half resolution with a warning, never a crash."""
-    from preintegrated_volumes.renderer import resources, scene_draw
+    from preintegrated_volumes.renderer import scene_draw, textures
     from preintegrated_volumes.blender import volume_source
-    real = resources.volume_texture
+    real = textures.volume_texture
 
     def small_gpu(data, **kwargs):
         if max(data.shape[:3]) > 8:
             raise SystemError("GPUTexture: could not allocate")   # what the gpu module does
         return real(data, **kwargs)
 
-    monkeypatch.setattr(resources, "volume_texture", small_gpu)
+    monkeypatch.setattr(textures, "volume_texture", small_gpu)
     obj = rh.add_volume(np.full((32, 16, 16), 0.5, np.float32), voxel_size=0.125,
                         ramp=rh.linear_ramp(), extinction=0.3)
     rh.place_camera((0, 0, 5), ortho_scale=6.0)
