@@ -17,17 +17,18 @@ float triangle_solid_angle(vec3 a, vec3 b, vec3 c)
   return 2.0 * atan(det, la * lb * lc + dots);
 }
 
-/* The light arriving from the rectangle at the point ``offset`` = centre - point away. */
-vec3 area_irradiance(SceneLight light, vec3 offset)
+/* The light arriving from light k's rectangle (params.lights[k]) at the point ``offset`` =
+ * centre - point away. */
+vec3 area_irradiance(int k, vec3 offset)
 {
-  if (dot(offset, light.direction.xyz) >= 0.0) {
+  if (dot(offset, params.lights[k].direction.xyz) >= 0.0) {
     return vec3(0.0); /* behind the light: it shines one way */
   }
-  vec3 u = light.area_u.xyz;
-  vec3 v = light.area_v.xyz;
+  vec3 u = params.lights[k].area_u.xyz;
+  vec3 v = params.lights[k].area_v.xyz;
   vec3 a = offset - u - v;
   vec3 c = offset + u + v;
   float omega = triangle_solid_angle(a, offset + u - v, c) +
                 triangle_solid_angle(a, c, offset - u + v);
-  return light.radiance.rgb * (omega / (16.0 * length(cross(u, v))));
+  return params.lights[k].radiance.rgb * (omega / (16.0 * length(cross(u, v))));
 }

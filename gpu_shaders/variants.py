@@ -52,6 +52,7 @@ class VolumeVariant:
     scattering: bool = False
     lights: int = 0
     colour: bool = False
+    light_kinds: tuple = None     # the kinds among the lights (None: every kind)
     features: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -62,19 +63,27 @@ class VolumeVariant:
                 raise ValueError(f"unknown {name} {value!r}; expected one of {allowed}")
         if SCATTERING.applies(self) and not 0 <= int(self.lights) <= MAX_LIGHTS:
             raise ValueError(f"{self.lights} lights; at most {MAX_LIGHTS}")
+        kinds = LIGHT_KINDS if self.light_kinds is None else tuple(self.light_kinds)
+        unknown = set(kinds) - set(LIGHT_KINDS)
+        if unknown:
+            raise ValueError(f"unknown light kinds {sorted(unknown)}; expected {LIGHT_KINDS}")
+        object.__setattr__(self, "light_kinds", tuple(k for k in LIGHT_KINDS if k in kinds))
         features = tuple(feature for feature in FEATURES if feature.applies(self))
         object.__setattr__(self, "features", features)
         for name, feature in (("shading", SHADING), ("split", SPLIT), ("emission", EMISSION),
                               ("scattering", SCATTERING), ("colour", COLOUR)):
             object.__setattr__(self, name, feature in features)
         object.__setattr__(self, "lights", int(self.lights) if LIGHTS in features else 0)
+        if LIGHTS not in features:
+            object.__setattr__(self, "light_kinds", ())
 
     @classmethod
     def of(cls, settings, plan):
         """The variant drawing ``settings`` (a VolumeSettings) with ``plan`` (a FramePlan)."""
         return cls(settings.technique, settings.classification, settings.drawn_mode,
                    settings.shaded, plan.split, settings.emission,
-                   settings.scattering is not None, len(settings.lights), settings.colour)
+                   settings.scattering is not None, len(settings.lights), settings.colour,
+                   tuple(light.kind for light in settings.lights))
 
     def has(self, feature):
         return feature in self.features

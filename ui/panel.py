@@ -313,7 +313,7 @@ class PIV_PT_scattering(VolumePanel, bpy.types.Panel):
         self.layout.prop(_active_volume(context).piv, "scattering", text="")
 
     def draw(self, context):
-        from ..core.scattering import MAX_LIGHTS
+        from ..core.scattering import LIGHT_KINDS, MAX_LIGHTS
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
@@ -330,7 +330,7 @@ class PIV_PT_scattering(VolumePanel, bpy.types.Panel):
         if piv.mode != "DVR":
             column.label(text="Scattering lights Direct Volume Rendering only", icon="INFO")
         lights = [o for o in context.scene.objects
-                  if o.type == "LIGHT" and o.data.type in ("SUN", "POINT", "SPOT")
+                  if o.type == "LIGHT" and o.data.type in LIGHT_KINDS
                   and o.visible_get()]
         text = f"{min(len(lights), MAX_LIGHTS)} scene light(s) reach it"
         if len(lights) > MAX_LIGHTS:

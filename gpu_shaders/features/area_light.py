@@ -5,7 +5,7 @@ irradiance (area_light.glsl, one branch in lights.glsl); the model is
 
 from ..uniforms import Field
 from . import Feature
-from .lights import LIGHTS
+from .lights import lights_of_kind
 
 
 def _area_values(light):
@@ -16,7 +16,7 @@ def _area_values(light):
 
 
 AREA_LIGHTS = Feature(
-    "area_lights", applies=LIGHTS.applies,
+    "area_lights", applies=lights_of_kind("AREA"), flag="AREA_LIGHTS",
     light_fields=(
         Field("vec4", "area_u", "xyz: an area light's half side along its local x, world "
                                 "(w unused)"),

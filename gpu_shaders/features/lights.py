@@ -115,6 +115,12 @@ def _applies(variant):
     return SCATTERING.applies(variant) and int(variant.lights) > 0
 
 
+def lights_of_kind(kind):
+    """The predicate of a light kind's record: lights of ``kind`` among the variant's (its
+    code is compiled only then, so the others pay nothing for it)."""
+    return lambda variant: _applies(variant) and kind in variant.light_kinds
+
+
 LIGHTS = Feature(
     "lights", applies=_applies,
     defines=lambda v: dict(LIGHT_COUNT=str(v.lights)),
@@ -143,7 +149,7 @@ def _spot_values(light):
 
 
 SPOT_LIGHTS = Feature(
-    "spot_lights", applies=_applies,
+    "spot_lights", applies=lights_of_kind("SPOT"), flag="SPOT_LIGHTS",
     light_fields=(
         Field("float", "cos_half_angle", "a spot's cone: cos of its half angle"),
         Field("float", "blend_width", "a spot's edge: (1 - cos half angle) x blend")),

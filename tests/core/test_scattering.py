@@ -193,3 +193,84 @@ def test_a_per_voxel_colour_tints_the_scattering_as_cycles_reads_it():
     with pytest.raises(ValueError, match="RGBA on its voxels"):
         render_media([Medium(grid, ConstantTF(sigma, (1, 1, 1)), ScatteringMedium(),
                              np.ones((4, 4, 4, 3)))], _camera(), lighting=lighting)
+
+
+def test_a_rectangles_solid_angle_is_exact_near_and_far_and_zero_behind():
+    """core.scattering.rectangle_solid_angle: on the axis of an a x b rectangle at distance
+    d it is 4 asin(ab / sqrt((a² + 4d²)(b² + 4d²))) (to 1e-12); off the axis and close it is
+    the quadrature of cos(theta') / r² over the rectangle (to 1e-6); far away A cos(theta) /
+    r² (to 1e-6 at 1000 sides); 0 behind it (one-sided)."""
+    from preintegrated_volumes.core.scattering import rectangle_solid_angle
+    a, b, normal = 0.6, 0.2, np.array([0.0, 0.0, -1.0])
+    u, v = np.array([a / 2, 0, 0]), np.array([0, b / 2, 0])
+    for d in (0.05, 0.5, 3.0):
+        exact = 4 * math.asin(a * b / math.sqrt((a * a + 4 * d * d) * (b * b + 4 * d * d)))
+        assert rectangle_solid_angle(np.array([0, 0, d]), u, v, normal) == pytest.approx(
+            exact, rel=1e-12)
+    point = np.array([0.4, -0.3, -0.25])                    # below, beside the edge
+    n = 800
+    xs = (np.arange(n) + 0.5) / n * a - a / 2
+    ys = (np.arange(n) + 0.5) / n * b - b / 2
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    offset = np.stack([X - point[0], Y - point[1], np.full_like(X, -point[2])], axis=-1)
+    r = np.linalg.norm(offset, axis=-1)
+    quadrature = np.sum(offset[..., 2] / r ** 3) * (a / n) * (b / n)
+    assert rectangle_solid_angle(-point, u, v, normal) == pytest.approx(quadrature, rel=1e-6)
+    direction = np.array([0.3, -0.2, -1.0])
+    far = 1000 * a * direction / np.linalg.norm(direction)
+    cos_theta = float(far @ normal) / np.linalg.norm(far)
+    assert rectangle_solid_angle(-far, u, v, normal) == pytest.approx(
+        a * b * cos_theta / float(far @ far), rel=1e-6)
+    assert rectangle_solid_angle(np.array([0, 0, -0.5]), u, v, normal) == 0.0
+
+
+def test_an_area_light_is_a_one_sided_lambertian_emitter_in_blenders_units():
+    """An area light of power P: radiance P / (4 A) (Cycles' area.h), so far away it gives
+    P cos(theta) / (4 r²) (to 1e-5 at 300 sides) whatever its shape (a disk is the square of
+    its area); nothing behind it; its object's scale sizes it; a square and a disk take one
+    size for both sides."""
+    power, colour = 50.0, (1.0, 0.5, 0.25)
+    down = (0.0, 0.0, -1.0)
+    points = np.array([[0.0, 0.0, -30.0], [12.0, 5.0, -30.0], [0.0, 0.0, 30.0]])
+    for shape, size, size_y in (("SQUARE", 0.1, 7.0), ("RECTANGLE", 0.1, 0.05),
+                                ("DISK", 0.1, 7.0), ("ELLIPSE", 0.08, 0.05)):
+        light = Light("AREA", colour, power, direction=down, shape=shape, size=size,
+                      size_y=size_y)
+        assert light.size_y == (size if shape in ("SQUARE", "DISK") else size_y)
+        irradiance = light.irradiance(points)
+        for point, got in zip(points[:2], irradiance[:2]):
+            r2 = float(point @ point)
+            expected = power * (-point[2] / math.sqrt(r2)) / (4 * r2) * np.array(colour)
+            np.testing.assert_allclose(got, expected, rtol=1e-5)
+        np.testing.assert_array_equal(irradiance[2], 0.0)
+    scaled = Light("AREA", colour, power, direction=down, size=0.1, local_x=(2, 0, 0),
+                   local_y=(0, 3, 0))
+    np.testing.assert_allclose(scaled.half_extents[0], (0.1, 0, 0))
+    np.testing.assert_allclose(scaled.half_extents[1], (0, 0.15, 0))
+    far = points[:1] * 10
+    np.testing.assert_allclose(scaled.irradiance(far), Light(
+        "AREA", colour, power, direction=down, size=0.1).irradiance(far), rtol=1e-4)
+    for bad in (dict(shape="STAR"), dict(size=0.0), dict(size_y=float("nan")),
+                dict(local_x=(0, 0, 0))):
+        with pytest.raises(ValueError):
+            Light("AREA", **bad)
+
+
+def test_the_cpu_reference_lights_a_layer_with_an_area_light():
+    """render_media with a small area light far above a thin slab (its shadow ray toward
+    the light's centre), seen straight down at the centre: the single-scattering integral
+    over depth t of a s E(t) p(-1) exp(-2 s t) with the far field E = P / (4 (h + t)²), h
+    the light's height over the top face, to 1e-3 relative (the light 58 sides away)."""
+    sigma, thickness, power, height = 1.6, 0.5, 400.0, 6.0
+    albedo = np.array([0.9, 0.6, 0.3])
+    medium = Medium(_slab(sigma, thickness), ConstantTF(sigma, (0.2, 0.2, 0.2)),
+                    ScatteringMedium(tuple(albedo)))
+    lamp = Light("AREA", strength=power, position=(0, 0, height), direction=(0, 0, -1),
+                 size=0.1)
+    image = render_media([medium], _camera(size=9), lighting=SceneLighting((lamp,)),
+                         shadow_step=0.01)
+    t = (np.arange(4000) + 0.5) / 4000 * thickness
+    far_field = power / (4 * (height - thickness / 2 + t) ** 2)
+    expected = albedo * sigma * henyey_greenstein(-1.0, 0.0) * np.sum(
+        far_field * np.exp(-2 * sigma * t)) * (thickness / 4000)
+    np.testing.assert_allclose(image[4, 4, :3], expected, rtol=1e-3)

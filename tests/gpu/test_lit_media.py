@@ -230,6 +230,97 @@ def test_a_point_light_just_above_a_thin_layer_is_the_closed_form(addon, kind, r
     assert expected.min() > 0.0 and relative.max() < bound
 
 
+def _area_lamp(shape, size, size_y, power, location, rotation):
+    light = bpy.data.lights.new("Panel", "AREA")
+    light.energy, light.shape, light.size, light.size_y = power, shape, size, size_y
+    lamp = bpy.data.objects.new("Panel", light)
+    bpy.context.collection.objects.link(lamp)
+    lamp.location, lamp.rotation_euler = location, rotation
+    lamp.visible_camera = False       # Cycles would draw the panel itself
+    bpy.context.view_layer.update()
+    return lamp
+
+
+@pytest.mark.parametrize("shape, size, size_y", (("RECTANGLE", 0.5, 0.2), ("DISK", 0.4, 0.4)))
+def test_an_area_light_just_above_a_thin_layer_is_its_single_scattering_integral(
+        addon, shape, size, size_y):
+    """The fog layer lit by an area light 0.3 above its top face, tilted 15 deg (a
+    rectangle 0.5 x 0.2, a disk 0.4 across: about its own size away, where its size
+    decides the light), seen straight down: every pixel within 1.5% of the single-
+    scattering integral of its ray (``_point_over_layer_reference`` with the area light's
+    irradiance, core/scattering: radiance P / (4 A) times the solid angle its rectangle
+    subtends, the disk as the square of its area; the phase and the shadow toward its
+    centre), 1 segment per voxel (measured 0.70% rectangle, 0.75% disk; mean 0.24%). The
+    far-field light would be off here by up to 34% (printed)."""
+    from preintegrated_volumes.core.scattering import Light
+    sigma, thickness, albedo, g, power = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 0.3, 20.0
+    _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
+    top = thickness / 2
+    lamp = _area_lamp(shape, size, size_y, power, (0.1, -0.05, top + 0.3),
+                      (math.radians(15), 0.0, math.radians(30)))
+    rh.place_camera((0, 0, 4), ortho_scale=1.2)
+    pixels, camera = rh.render(16, 16)
+    matrix = np.array(lamp.matrix_world)
+    model = Light("AREA", strength=power, position=tuple(matrix[:3, 3]),
+                  direction=tuple(-matrix[:3, 2]), shape=shape, size=size, size_y=size_y,
+                  local_x=tuple(matrix[:3, 0]), local_y=tuple(matrix[:3, 1]))
+    expected = _point_over_layer_reference(camera, model, albedo, sigma, thickness, top, g)
+    relative = np.abs(pixels[..., :3] / expected - 1.0)
+    origins, _directions = camera.rays()
+    centre = np.stack([origins[..., 0], origins[..., 1], np.full(origins.shape[:2], top)], -1)
+    offset = np.asarray(model.position) - centre
+    r2 = np.sum(offset * offset, axis=-1)
+    far = power * np.maximum(-offset @ np.asarray(model.direction), 0) / (4 * r2 ** 1.5)
+    near = model.irradiance(centre)[..., 0]
+    print(f"area {shape}: max relative {relative.max():.2e}, mean {relative.mean():.2e}; "
+          f"the far field at the top face off by up to {np.abs(far / near - 1).max():.0%}")
+    reference = np.concatenate([expected, np.full_like(expected[..., :1], -math.expm1(
+        -sigma * thickness))], axis=-1)
+    rh.save_png(np.kron(np.concatenate([pixels, reference], axis=1), np.ones((8, 8, 1))),
+                f"area_{shape.lower()}_over_a_thin_layer.png", background=0.1)
+    assert expected.min() > 0.0 and relative.max() < 1.5e-2
+
+
+@pytest.mark.slow
+def test_a_small_area_light_at_a_distance_matches_cycles(addon):
+    """The fog layer (optical depth 0.8, g = 0.3) lit by a 0.1 x 0.1 area light 1.5 away
+    (beside the view, aimed at the layer's centre, 50 W), seen straight down, beside Cycles
+    rendering the same grid with Volume Scatter + Volume Absorption (direct light only): the
+    mean over the frame of the add-on within 2% of Cycles' and every pixel of the add-on
+    within 1.5% of the single-scattering integral of its ray (measured in the print;
+    Cycles' standard error there too)."""
+    import cycles_oracle
+    from preintegrated_volumes.core.scattering import Light
+    sigma, thickness, albedo, g, power = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 0.3, 50.0
+    obj = _thin_layer(sigma, thickness=thickness, albedo=tuple(albedo), g=g)
+    _cycles_scatter_material(obj, sigma, tuple(albedo), g)
+    top = thickness / 2
+    lamp = _area_lamp("SQUARE", 0.1, 0.1, power, (0.9, 0.0, top + 1.2),
+                      (0.0, math.atan2(0.9, 1.2), 0.0))
+    rh.place_camera((0, 0, 4), ortho_scale=1.0)
+    scene = bpy.context.scene
+    ours = cycles_oracle.render_piv(scene, 24)
+    cycles = cycles_oracle.render_cycles(scene, 24, samples=64, max_bounces=0,
+                                         volume_bounces=0, volume_step_rate=0.25)
+    cycles_oracle.side_by_side_png(np.kron(ours, np.ones((4, 4, 1))),
+                                   np.kron(cycles, np.ones((4, 4, 1))),
+                                   rh.output_path("thin_layer_area_light_vs_cycles.png"))
+    matrix = np.array(lamp.matrix_world)
+    model = Light("AREA", strength=power, position=tuple(matrix[:3, 3]),
+                  direction=tuple(-matrix[:3, 2]), size=0.1,
+                  local_x=tuple(matrix[:3, 0]), local_y=tuple(matrix[:3, 1]))
+    _pixels, camera = rh.render(24, 24)
+    expected = _point_over_layer_reference(camera, model, albedo, sigma, thickness, top, g)
+    mean_ours = ours[..., :3].reshape(-1, 3).mean(axis=0)
+    mean_cycles = cycles[..., :3].reshape(-1, 3).mean(axis=0)
+    noise = cycles[..., :3].reshape(-1, 3).std(axis=0) / math.sqrt(cycles[..., 0].size)
+    relative = np.abs(ours[..., :3] / expected - 1.0)
+    print(f"area light: ours / Cycles - 1 = {mean_ours / mean_cycles - 1} (Cycles' standard "
+          f"error {noise / mean_cycles}); ours against its integral: max {relative.max():.2e}")
+    assert relative.max() < 1.5e-2
+    np.testing.assert_allclose(mean_ours, mean_cycles, rtol=2e-2)
+
+
 def _blob(n=24, name="Smoke"):
     from preintegrated_volumes import api
     x = (np.arange(n) + 0.5) / n - 0.5
@@ -246,7 +337,7 @@ def _blob(n=24, name="Smoke"):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ("SUN", "POINT", "SPOT"))
+@pytest.mark.parametrize("kind", ("SUN", "POINT", "SPOT", "AREA"))
 def test_lit_smoke_matches_the_shadow_ray_reference(addon, kind):
     """Self-shadowed smoke (albedo from the ramp, g = 0.3) lit by one light and the world,
     rotated, in perspective, at 1 sample per voxel, against the CPU reference with shadow
@@ -261,11 +352,13 @@ def test_lit_smoke_matches_the_shadow_ray_reference(addon, kind):
     light.energy = 12.0 if kind == "SUN" else 1000.0
     if kind == "SPOT":
         light.spot_size, light.spot_blend = math.radians(50), 0.3
+    if kind == "AREA":
+        light.shape, light.size, light.size_y = "RECTANGLE", 0.6, 0.3
     lamp = bpy.data.objects.new("Key", light)
     bpy.context.collection.objects.link(lamp)
     lamp.location = (1.5, -1.0, 2.0)
     lamp.rotation_euler = (0.6, 0.5, 0.0)
-    if kind == "SPOT":     # aim it at the smoke
+    if kind in ("SPOT", "AREA"):     # aim it at the smoke
         from mathutils import Vector
         lamp.rotation_euler = (Vector((0, 0, 0)) - lamp.location).to_track_quat(
             "-Z", "Y").to_euler()

@@ -284,8 +284,14 @@ def test_scattering_variants_compile(addon, gpu_run):
         gpu_shaders.interleaved_shader(variants.InterleavedVariant((
             _raycast(scattering=True, lights=2, split=True),
             _raycast(emission=True, split=True))))
+        for kinds in (("SUN",), ("POINT", "AREA"), ("SPOT",)):   # a kind's code only if used
+            variant = _raycast(scattering=True, lights=2, split=True, light_kinds=kinds)
+            assert ("cos_half_angle" in variant.typedefs()) == ("SPOT" in kinds)
+            assert ("area_u" in variant.typedefs()) == ("AREA" in kinds)
+            gpu_shaders.volume_shader(variant)
+            count += 1
         return count + 1
-    assert gpu_run(compile_all) == 3 * 3 * 5 + 1
+    assert gpu_run(compile_all) == 3 * 3 * 5 + 3 + 1
 
 
 @pytest.mark.gpu
