@@ -32,10 +32,10 @@ Lights (Blender's conventions, as Cycles renders them)
   ((1 - cos(size/2)) * blend))``.
 * Area: a one-sided Lambertian emitter of power ``P`` on its rectangle (``size`` x
   ``size_y`` along the light's local x and y, the object's scale included), shining along
-  its local -Z: radiance ``P / (4 A)`` as Cycles gives it (``area.h``: ``eval_fac = 0.25 /
-  area``), so the light arriving at x is that radiance times the solid angle ``Omega(x)``
-  the rectangle subtends there (0 behind it; exact, Van Oosterom–Strackee), which far
-  away is ``P cos(theta) / (4 r^2)``. A disk or an ellipse is taken as the rectangle of the
+  its local -Z: radiance ``P / (pi A)`` as Cycles gives it (``area.h``: ``eval_fac = 1 /
+  (pi area)``, so ``P`` is the flux it emits), so the light arriving at x is that radiance
+  times the solid angle ``Omega(x)`` the rectangle subtends there (0 behind it; exact,
+  Van Oosterom–Strackee), which far away is ``P cos(theta) / (pi r^2)``. A disk or an ellipse is taken as the rectangle of the
   same area and aspect (the same far field). The phase and the shadow ray are taken toward
   its centre (``toward``), exact for g = 0 and far from the light; Spread below 180 deg is
   not modelled.
@@ -170,7 +170,7 @@ class Light:
             return np.broadcast_to(scale, points.shape).copy()
         if self.kind == "AREA":
             u, v = self.half_extents
-            radiance = scale / (16.0 * np.linalg.norm(np.cross(u, v)))   # P / (4 A)
+            radiance = scale / (4.0 * math.pi * np.linalg.norm(np.cross(u, v)))  # P/(pi A)
             return rectangle_solid_angle(np.asarray(self.position) - points, u, v,
                                          np.asarray(self.direction))[..., None] * radiance
         to_light, distance = self.toward(points)

@@ -1,7 +1,7 @@
 /* SPDX-License-Identifier: GPL-3.0-or-later */
 /* An area light (AREA_LIGHTS, gpu_shaders/features/area_light.py; core/scattering.Light is
  * the definition): a one-sided Lambertian rectangle centre +- area_u +- area_v of radiance
- * P / (4 A), as Cycles gives it; the light reaching a point is that radiance times the
+ * P / (pi A), as Cycles gives it; the light reaching a point is that radiance times the
  * solid angle the rectangle subtends there, 0 behind it.
  * Requires: nothing. */
 
@@ -30,5 +30,6 @@ vec3 area_irradiance(int k, vec3 offset)
   vec3 c = offset + u + v;
   float omega = triangle_solid_angle(a, offset + u - v, c) +
                 triangle_solid_angle(a, c, offset - u + v);
-  return params.lights[k].radiance.rgb * (omega / (16.0 * length(cross(u, v))));
+  /* pi A = 4 pi |u x v| */
+  return params.lights[k].radiance.rgb * (omega / (12.566370614359172 * length(cross(u, v))));
 }

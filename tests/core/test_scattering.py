@@ -225,8 +225,8 @@ def test_a_rectangles_solid_angle_is_exact_near_and_far_and_zero_behind():
 
 
 def test_an_area_light_is_a_one_sided_lambertian_emitter_in_blenders_units():
-    """An area light of power P: radiance P / (4 A) (Cycles' area.h), so far away it gives
-    P cos(theta) / (4 r²) (to 1e-5 at 300 sides) whatever its shape (a disk is the square of
+    """An area light of power P: radiance P / (pi A) (Cycles' area.h), so far away it gives
+    P cos(theta) / (pi r²) (to 1e-5 at 300 sides) whatever its shape (a disk is the square of
     its area); nothing behind it; its object's scale sizes it; a square and a disk take one
     size for both sides."""
     power, colour = 50.0, (1.0, 0.5, 0.25)
@@ -240,7 +240,7 @@ def test_an_area_light_is_a_one_sided_lambertian_emitter_in_blenders_units():
         irradiance = light.irradiance(points)
         for point, got in zip(points[:2], irradiance[:2]):
             r2 = float(point @ point)
-            expected = power * (-point[2] / math.sqrt(r2)) / (4 * r2) * np.array(colour)
+            expected = power * (-point[2] / math.sqrt(r2)) / (math.pi * r2) * np.array(colour)
             np.testing.assert_allclose(got, expected, rtol=1e-5)
         np.testing.assert_array_equal(irradiance[2], 0.0)
     scaled = Light("AREA", colour, power, direction=down, size=0.1, local_x=(2, 0, 0),
@@ -259,7 +259,7 @@ def test_an_area_light_is_a_one_sided_lambertian_emitter_in_blenders_units():
 def test_the_cpu_reference_lights_a_layer_with_an_area_light():
     """render_media with a small area light far above a thin slab (its shadow ray toward
     the light's centre), seen straight down at the centre: the single-scattering integral
-    over depth t of a s E(t) p(-1) exp(-2 s t) with the far field E = P / (4 (h + t)²), h
+    over depth t of a s E(t) p(-1) exp(-2 s t) with the far field E = P / (pi (h + t)²), h
     the light's height over the top face, to 1e-3 relative (the light 58 sides away)."""
     sigma, thickness, power, height = 1.6, 0.5, 400.0, 6.0
     albedo = np.array([0.9, 0.6, 0.3])
@@ -270,7 +270,7 @@ def test_the_cpu_reference_lights_a_layer_with_an_area_light():
     image = render_media([medium], _camera(size=9), lighting=SceneLighting((lamp,)),
                          shadow_step=0.01)
     t = (np.arange(4000) + 0.5) / 4000 * thickness
-    far_field = power / (4 * (height - thickness / 2 + t) ** 2)
+    far_field = power / (math.pi * (height - thickness / 2 + t) ** 2)
     expected = albedo * sigma * henyey_greenstein(-1.0, 0.0) * np.sum(
         far_field * np.exp(-2 * sigma * t)) * (thickness / 4000)
     np.testing.assert_allclose(image[4, 4, :3], expected, rtol=1e-3)

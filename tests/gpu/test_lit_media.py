@@ -248,7 +248,7 @@ def test_an_area_light_just_above_a_thin_layer_is_its_single_scattering_integral
     rectangle 0.5 x 0.2, a disk 0.4 across: about its own size away, where its size
     decides the light), seen straight down: every pixel within 1.5% of the single-
     scattering integral of its ray (``_point_over_layer_reference`` with the area light's
-    irradiance, core/scattering: radiance P / (4 A) times the solid angle its rectangle
+    irradiance, core/scattering: radiance P / (pi A) times the solid angle its rectangle
     subtends, the disk as the square of its area; the phase and the shadow toward its
     centre), 1 segment per voxel (measured 0.70% rectangle, 0.75% disk; mean 0.24%). The
     far-field light would be off here by up to 34% (printed)."""
@@ -270,7 +270,7 @@ def test_an_area_light_just_above_a_thin_layer_is_its_single_scattering_integral
     centre = np.stack([origins[..., 0], origins[..., 1], np.full(origins.shape[:2], top)], -1)
     offset = np.asarray(model.position) - centre
     r2 = np.sum(offset * offset, axis=-1)
-    far = power * np.maximum(-offset @ np.asarray(model.direction), 0) / (4 * r2 ** 1.5)
+    far = power * np.maximum(-offset @ np.asarray(model.direction), 0) / (math.pi * r2 ** 1.5)
     near = model.irradiance(centre)[..., 0]
     print(f"area {shape}: max relative {relative.max():.2e}, mean {relative.mean():.2e}; "
           f"the far field at the top face off by up to {np.abs(far / near - 1).max():.0%}")
@@ -287,8 +287,9 @@ def test_a_small_area_light_at_a_distance_matches_cycles(addon):
     (beside the view, aimed at the layer's centre, 50 W), seen straight down, beside Cycles
     rendering the same grid with Volume Scatter + Volume Absorption (direct light only): the
     mean over the frame of the add-on within 2% of Cycles' and every pixel of the add-on
-    within 1.5% of the single-scattering integral of its ray (measured in the print;
-    Cycles' standard error there too)."""
+    within 1.5% of the single-scattering integral of its ray (measured: -0.09% with
+    Cycles' standard error 0.83% at 64 samples; 0.19%). With the radiance P / (4 A) of an
+    older Cycles the add-on was 21.5% dark here: Cycles 4's is P / (pi A)."""
     import cycles_oracle
     from preintegrated_volumes.core.scattering import Light
     sigma, thickness, albedo, g, power = 1.6, 0.5, np.array([0.9, 0.6, 0.3]), 0.3, 50.0
@@ -343,7 +344,8 @@ def test_lit_smoke_matches_the_shadow_ray_reference(addon, kind):
     rotated, in perspective, at 1 sample per voxel, against the CPU reference with shadow
     rays at fine steps: RMSE within the renderer's bound 5e-3 (measured in the print; the
     light is taken constant over each segment, at its midpoint, and from the swept
-    transmittance volume; measured 3.1e-4 sun, 3.4e-4 point and spot at peak 0.3)."""
+    transmittance volume; measured 3.1e-4 sun, 3.4e-4 point and spot at peak 0.3, 1.3e-3
+    area at peak 1.06)."""
     metrics_module = __import__("preintegrated_volumes.core.metrics", fromlist=["rmse"])
     obj = _blob()
     obj.data.piv.anisotropy = 0.3
