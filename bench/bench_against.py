@@ -18,7 +18,9 @@ scenes:
 
 Per case: the median frame ms of each (``LastRender.frame_ms``), the median of the per-round
 ratios this / other, the ratio of the fastest frames (the least disturbed by other load),
-and the largest pixel difference between the two (0 when the change keeps every pixel). Run ``.venv/bin/python bench/bench_against.py --against DIR``
+the ratio of the median CPU times of the render call (this process's, llvmpipe's threads
+included: what a frame costs, less disturbed by other processes than wall time), and the
+largest pixel difference between the two (0 when the change keeps every pixel). Run ``.venv/bin/python bench/bench_against.py --against DIR``
 (``--quick``: 32³ and 3 rounds); writes ``against.json`` and ``against.md`` into ``--out``.
 """
 
@@ -28,6 +30,7 @@ import argparse
 import importlib.util
 import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -123,8 +126,10 @@ def measure(args, report):
         scene.render.resolution_x = scene.render.resolution_y = edge
         scene.render.resolution_percentage = 100
         scene.render.film_transparent = True
+        cpu = time.process_time()
         bpy.ops.render.render()
-        return last.frame_ms, np.array(last.pixels)
+        cpu_ms = (time.process_time() - cpu) * 1000.0
+        return (last.frame_ms, cpu_ms), np.array(last.pixels)
 
     rows = []
     wanted = set(args.cases.split(",")) if args.cases else None
@@ -133,22 +138,27 @@ def measure(args, report):
             continue
         pixels = {which: render(case, which)[1] for which in ("this", "other")}  # warm-up
         times = {"this": [], "other": []}
+        cpu = {"this": [], "other": []}
         for round_index in range(args.rounds):
             order = ("this", "other") if round_index % 2 == 0 else ("other", "this")
             for which in order:
-                times[which].append(render(case, which)[0])
+                (wall, cpu_ms), _pixels = render(case, which)
+                times[which].append(wall)
+                cpu[which].append(cpu_ms)
         ratios = [a / b for a, b in zip(times["this"], times["other"])]
         row = {"case": case, "this_ms": statistics.median(times["this"]),
                "other_ms": statistics.median(times["other"]),
                "ratio": statistics.median(ratios),
                "ratio_of_fastest": min(times["this"]) / min(times["other"]),
+               "cpu_ratio": statistics.median(cpu["this"]) / statistics.median(cpu["other"]),
                "this_ms_all": [round(t, 2) for t in times["this"]],
                "other_ms_all": [round(t, 2) for t in times["other"]],
                "max_abs_pixel_difference": float(np.abs(pixels["this"]
                                                         - pixels["other"]).max())}
         rows.append(row)
         print(f"  {case:<34} this {row['this_ms']:7.1f} ms  other {row['other_ms']:7.1f} ms  "
-              f"ratio {row['ratio']:.3f} (fastest {row['ratio_of_fastest']:.3f})  max |pixel "
+              f"ratio {row['ratio']:.3f} (fastest {row['ratio_of_fastest']:.3f}, CPU time "
+              f"{row['cpu_ratio']:.3f})  max |pixel "
               f"difference| "
               f"{row['max_abs_pixel_difference']:.1e}", flush=True)
     scene.render.engine = "PIV_RENDER"
@@ -165,11 +175,11 @@ def write_markdown(report, path):
              "engines in alternating order after a warm-up each; the ratio is the median of "
              f"the rounds' ratios. Load average (1 min) {report['load_average_1min_start']} "
              f"at the start, {report['load_average_1min_end']} at the end.", "",
-             "| case | this ms | other ms | this / other | fastest / fastest | max pixel "
-             "difference |", "|---|---:|---:|---:|---:|---:|"]
+             "| case | this ms | other ms | this / other | fastest / fastest | CPU time "
+             "this / other | max pixel difference |", "|---|---:|---:|---:|---:|---:|---:|"]
     lines += [f"| {r['case']} | {r['this_ms']:.1f} | {r['other_ms']:.1f} | {r['ratio']:.3f} "
-              f"| {r['ratio_of_fastest']:.3f} | {r['max_abs_pixel_difference']:.1e} |"
-              for r in report["rows"]]
+              f"| {r['ratio_of_fastest']:.3f} | {r['cpu_ratio']:.3f} "
+              f"| {r['max_abs_pixel_difference']:.1e} |" for r in report["rows"]]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 

@@ -3,11 +3,12 @@
  * core/scattering.Light is the definition): each light's irradiance (one branch per kind
  * of core.scattering.LIGHT_KINDS, compared with the generated LIGHT_<KIND> defines), its
  * Henyey-Greenstein phase and its shadow (its light-transmittance volume).
- * A kind with code of its own is compiled only where the variant has such a light
- * (SPOT_LIGHTS, AREA_LIGHTS: a SIMD rasteriser runs an `if`'s body whenever any lane, or
- * under llvmpipe even none, takes it).
+ * A kind's code is compiled only where the variant has such a light (SUN_LIGHTS,
+ * POSITIONAL_LIGHTS: any other kind, SPOT_LIGHTS, AREA_LIGHTS): llvmpipe runs the code
+ * after a branch every lane returned from (a sun-only frame 7% faster without the point
+ * lights' code).
  * Requires: rays.glsl, area_light.glsl when AREA_LIGHTS.
- * Reads: LIGHT_COUNT, SPOT_LIGHTS, AREA_LIGHTS. */
+ * Reads: LIGHT_COUNT, SUN_LIGHTS, POSITIONAL_LIGHTS, SPOT_LIGHTS, AREA_LIGHTS. */
 
 #define PI_4 12.566370614359172
 
@@ -23,20 +24,26 @@ float henyey_greenstein(float cos_theta, float g)
 vec3 light_irradiance(int k, vec3 p, out vec3 to_light)
 {
   int kind = int(params.lights[k].kind);
+#if SUN_LIGHTS
   if (kind == LIGHT_SUN) { /* the same everywhere */
     to_light = -params.lights[k].direction.xyz;
     return params.lights[k].radiance.rgb;
   }
+#endif
+#if !POSITIONAL_LIGHTS
+  to_light = vec3(0.0, 0.0, 1.0); /* not reached: every light is a sun */
+  return vec3(0.0);
+#else
   vec3 offset = params.lights[k].position.xyz - p;
   float distance_squared = max(dot(offset, offset), 1e-12);
   to_light = offset * inversesqrt(distance_squared);
-#if AREA_LIGHTS
+#  if AREA_LIGHTS
   if (kind == LIGHT_AREA) { /* its rectangle's solid angle (area_light.glsl) */
     return area_irradiance(k, offset);
   }
-#endif
+#  endif
   float falloff = 1.0 / (PI_4 * max(distance_squared, 1e-12));
-#if SPOT_LIGHTS
+#  if SPOT_LIGHTS
   if (kind == LIGHT_SPOT) { /* the cone, its edge smoothed over the blend */
     float cos_angle = dot(-to_light, params.lights[k].direction.xyz);
     float cos_half_angle = params.lights[k].cos_half_angle;
@@ -45,8 +52,9 @@ vec3 light_irradiance(int k, vec3 p, out vec3 to_light)
                                   : float(cos_angle > cos_half_angle);
     falloff *= x * x * (3.0 - 2.0 * x);
   }
-#endif
+#  endif
   return params.lights[k].radiance.rgb * falloff;
+#endif
 }
 
 /* Light k's in-scattered radiance per unit scattering coefficient at world point p:

@@ -123,7 +123,10 @@ def lights_of_kind(kind):
 
 LIGHTS = Feature(
     "lights", applies=_applies,
-    defines=lambda v: dict(LIGHT_COUNT=str(v.lights)),
+    # which kinds' code lights.glsl compiles (the spot's and the area light's: their records)
+    defines=lambda v: dict(LIGHT_COUNT=str(v.lights),
+                           SUN_LIGHTS=str(int("SUN" in v.light_kinds)),
+                           POSITIONAL_LIGHTS=str(int(any(k != "SUN" for k in v.light_kinds)))),
     samplers=lambda v: tuple(Sampler(8 + k, "FLOAT_3D", f"light_transmittance_{k}",
                                      "light_transmittance", k) for k in range(v.lights)),
     fields=lambda v: (Field(light_struct(v), "lights", "the scene's lights", count=v.lights),),
