@@ -257,7 +257,7 @@ class PIV_VolumeSettings(bpy.types.PropertyGroup):
     scattering: BoolProperty(
         name="Scatter Light", default=False, update=_tag_redraw,
         description="Light the volume as a scattering medium (smoke, steam, clouds, fog): "
-                    "the scene's Sun, Point and Spot lights (up to 4), self-shadowed, and "
+                    "the scene's Sun, Point, Spot and Area lights (up to 4), self-shadowed, and "
                     "the world colour. Off: the ramp's colour is emitted (the fast path)")
     albedo_source: EnumProperty(
         name="Albedo", default="RAMP", update=_tag_redraw,

@@ -20,8 +20,9 @@ Per case: the median frame ms of each (``LastRender.frame_ms``), the median of t
 ratios this / other, the ratio of the fastest frames (the least disturbed by other load),
 the ratio of the median CPU times of the render call (this process's, llvmpipe's threads
 included: what a frame costs, less disturbed by other processes than wall time), and the
-largest pixel difference between the two (0 when the change keeps every pixel). Run ``.venv/bin/python bench/bench_against.py --against DIR``
-(``--quick``: 32³ and 3 rounds); writes ``against.json`` and ``against.md`` into ``--out``.
+largest pixel difference between the two (0 when the change keeps every pixel). Run
+``.venv/bin/python bench/bench_against.py --against DIR`` (``--quick``: 32³ and 3 rounds;
+``--cases``: some of them); writes ``against.json`` and ``against.md`` into ``--out``.
 """
 
 from __future__ import annotations

@@ -35,8 +35,8 @@ Lights (Blender's conventions, as Cycles renders them)
   its local -Z: radiance ``P / (pi A)`` as Cycles gives it (``area.h``: ``eval_fac = 1 /
   (pi area)``, so ``P`` is the flux it emits), so the light arriving at x is that radiance
   times the solid angle ``Omega(x)`` the rectangle subtends there (0 behind it; exact,
-  Van Oosterom–Strackee), which far away is ``P cos(theta) / (pi r^2)``. A disk or an ellipse is taken as the rectangle of the
-  same area and aspect (the same far field). The phase and the shadow ray are taken toward
+  Van Oosterom–Strackee), which far away is ``P cos(theta) / (pi r^2)``. A disk or an
+  ellipse is taken as the rectangle of the same area and aspect (the same far field). The phase and the shadow ray are taken toward
   its centre (``toward``), exact for g = 0 and far from the light; Spread below 180 deg is
   not modelled.
 Each light's colour and its *Volume* multiplier (``volume_factor``) scale it. At most

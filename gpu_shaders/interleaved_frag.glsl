@@ -11,8 +11,9 @@
  * exact for homogeneous media), then composited front to back.
  *
  * Each line holding the slot mark (an at sign) is written once per volume, the mark
- * replaced by its slot number (variants.expand_slots): no dispatch on a slot index (a switch in a loop made llvmpipe
- * run every slot's integration under a mask, 9x the sum of the volumes alone).
+ * replaced by its slot number (variants.expand_slots): no dispatch on a slot index (a
+ * switch in a loop made llvmpipe run every slot's integration under a mask, 9x the sum of
+ * the volumes alone).
  * Requires: interleaved_slot.glsl, segment_math.glsl.
  * Reads: ORDERED. */
 
