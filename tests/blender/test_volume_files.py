@@ -389,10 +389,12 @@ CRASHING_SESSION = textwrap.dedent("""
 """)
 
 
-def _session(mode, user):
+def _session(mode, user, temporary=None):
     script = (CRASHING_SESSION.replace("TESTS", repr(str(REPO_ROOT / "tests")))
               .replace("TOOLS", repr(str(REPO_ROOT / "tools"))).replace("MODE", repr(mode)))
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    if temporary is not None:
+        env["TMPDIR"] = str(temporary)
     process = subprocess.Popen([sys.executable, "-c", script], env=env, text=True,
                                stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE)
@@ -404,18 +406,24 @@ def _session(mode, user):
 
 
 @pytest.mark.slow
-def test_start_up_removes_folders_of_crashed_sessions_only(tmp_path):
+def test_start_up_removes_folders_of_crashed_sessions_only(tmp_path, monkeypatch):
     """Two sessions crash, one is still running: at start-up the crashed sessions' folders
     go, except one whose Blender auto-save still exists (File > Recover > Auto Save needs
-    its volumes); the running session's folder stays."""
+    its volumes); the running session's folder stays. The sessions use a temporary folder
+    of the test's own: any Blender starting elsewhere on the machine would (rightly) clear
+    the crashed ones from the shared one first."""
     from addon_loader import load_addon
-    crashed, crashed_folder, _pid = _session("crash", tmp_path / "u1")
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))
+    crashed, crashed_folder, _pid = _session("crash", tmp_path / "u1", temporary)
     crashed.wait(timeout=60)
-    recoverable, recoverable_folder, recoverable_pid = _session("crash", tmp_path / "u2")
+    recoverable, recoverable_folder, recoverable_pid = _session("crash", tmp_path / "u2",
+                                                                temporary)
     recoverable.wait(timeout=60)
     autosave = Path(bpy.app.tempdir).parent / f"{recoverable_pid}_autosave.blend"
     autosave.write_bytes(b"BLENDER")
-    running, running_folder, _pid = _session("run", tmp_path / "u3")
+    running, running_folder, _pid = _session("run", tmp_path / "u3", temporary)
     base = Path(tempfile.gettempdir())
     victim = tmp_path / "victim"
     victim.mkdir()
@@ -427,6 +435,7 @@ def test_start_up_removes_folders_of_crashed_sessions_only(tmp_path):
     os.chown(stranger, 65534, 65534)
     try:
         assert crashed_folder.is_dir() and recoverable_folder.is_dir()
+        assert crashed_folder.parent == running_folder.parent == temporary
         bpy.ops.wm.read_factory_settings(use_empty=True)
         module = load_addon()
         module.register()                                    # what start-up does
